@@ -49,6 +49,11 @@ class EfeConfig(_Section):
         explore_probability: When novelty is known, transitions at least this likely form the
             exploration field and the reachability of the stop rule (lower than
             ``confident_probability``: a doubtful edge is costed by its risk, not cut).
+        explore_by_path: When novelty is known, choose among the path policies to every place
+            (``core.plan_explore_path``); False: the tree search chooses the move.
+        explore_stop_cost_nats: With ``explore_by_path``, exploration is complete when no place
+            offers more information gain than this per step of the way there (0: only when none
+            offers more than ``min_novelty_gain_nats``).
     """
 
     exploration_weight: float = Field(default=1.0, ge=0)
@@ -70,6 +75,8 @@ class EfeConfig(_Section):
     novelty_commit_nats: float = Field(default=1.5, ge=0)
     min_novelty_gain_nats: float = Field(default=0.1, ge=0)
     explore_probability: float = Field(default=0.05, gt=0, le=1)
+    explore_by_path: bool = True
+    explore_stop_cost_nats: float = Field(default=0.2, ge=0)
 
 
 class MctsConfig(_Section):

@@ -271,6 +271,11 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
                                f"above {bound:g} nats (best {best:.3f})")
         if lidar:
             gain = np.where(fields.info_gain >= bound, w_e * fields.info_gain, -np.inf)
+            if config.efe.explore_by_path:
+                plan = plan_explore_path(ctx, config, root=root, cg=cg, fields=fields, gain=gain,
+                                         time_cost=time_cost, w_e=w_e)
+                if plan is not None:
+                    return plan
             goal_place = _best_target(cg, root, gain, time_cost)
     gamma = config.mcts.discount
     if w_p > 0:
@@ -315,13 +320,13 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
 
 
 def one_step_values(graph: PlaceGraph, root: int, fields: Fields, *, w_p: float,
-                    config: PlannerConfig) -> list[tuple[int, int, float, efe.Terms]]:
-    """Value of every action from ``root`` with the goal field as the value of what follows.
+                    config: PlannerConfig, w_e: float = 0.0) -> list[tuple[int, int, float, efe.Terms]]:
+    """Value of every action from ``root`` with the field as the value of what follows.
 
-    ``value(a) = w_p U(root, a) - w_c P(BLOCKED) + gamma sum_o B[o | root, a] leaf(o)``, BLOCKED
-    valued at ``leaf(root)``, ``leaf`` the goal field (``compute_fields``, nats). With no information
-    gain (``w_e`` 0) the field is the exact value of the rest of the path, so a depth-one look-ahead
-    equals the tree search, at the cost of one row per action.
+    ``value(a) = w_e IG(root, a) + w_p U(root, a) - w_c P(BLOCKED) + gamma sum_o B[o | root, a] leaf(o)``,
+    BLOCKED valued at ``leaf(root)``, ``leaf`` the goal or novelty field (``compute_fields``, nats).
+    With no information gain (``w_e`` 0) the goal field is the exact value of the rest of the path,
+    so a depth-one look-ahead equals the tree search, at the cost of one row per action.
 
     Returns:
         ``(action, most likely place index or -1, value in nats, unweighted terms)`` for every
@@ -339,7 +344,7 @@ def one_step_values(graph: PlaceGraph, root: int, fields: Fields, *, w_p: float,
         terms = efe.row_terms(row, root, fields.info_gain, ln_c, frozenset({root}), transition_info_weight=0.0)
         ahead = sum(p * leaf[root if o == BLOCKED else o] for o, p in zip(row.outcomes, row.probabilities,
                                                                             strict=True))
-        value = terms.value(w_e=0.0, w_p=w_p, w_c=cfg.collision_weight) + gamma * ahead
+        value = terms.value(w_e=w_e, w_p=w_p, w_c=cfg.collision_weight) + gamma * ahead
         out.append((a, _first_place(row.outcomes), value, terms))
     return out
 
@@ -399,6 +404,87 @@ def plan_known_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg: g
                 reason=f"goal: shortest known path, {len(path) - 1} places ({steps:.1f} steps), "
                        f"driving {len(waypoints)} waypoints to place {graph.place_ids[last]}",
                 timeout_s=config.move_timeout_s * len(waypoints))
+
+
+def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg: goal_field.ConfidentGraph,
+                      fields: Fields, gain: FloatArray, time_cost: float, w_e: float) -> Plan | None:
+    """Explore by the best path policy: go to the place whose view is worth most, net of the way there.
+
+    With lidar novelty the policies that matter are "drive to place ``o`` and look": their
+    expected free energy is ``-(w_e ig_o) + time_cost d(root, o)``, ``d`` the cheapest confident
+    path in steps of ``graph.step_m`` (each hop costed by its length and its risk,
+    ``goal_field.metric_graph`` over the risk-costed ``cg``), which one Dijkstra evaluates for every
+    place at once, however far beyond the search horizon. The plan is the first hop of the best
+    policy's path, a single-sector move (the belief learns its transition; a blocked hop weakens
+    it and the next decision routes around it). The previous decision's target carries the
+    commitment bonus of ``compute_fields``, so the robot does not flip between two similar targets.
+    Exploration is complete when no place's gain exceeds ``efe.explore_stop_cost_nats`` per step
+    of the way there (its length in steps, risk aside: the expected free energy of every policy,
+    at that rate, is no better than stopping's 0): the last scraps of unseen space are not worth a
+    tour of the warehouse.
+    Candidates report ``one_step_values``. A tree search from the root sees about
+    ``mcts.max_depth`` steps and, measured on warehouse_large, dithered for tens of metres when
+    every novelty lay beyond it.
+
+    Args:
+        gain: ``w_e ig`` by place, ``-inf`` for places below the stop bound.
+
+    Returns:
+        The plan (a done plan when nothing is worth the way), or None when no place with gain is
+        reachable (or the first hop has no action).
+    """
+    graph, belief = ctx.graph, ctx.belief
+    metric = goal_field.metric_graph(cg, graph.x_m, graph.y_m, step_m=graph.step_m)
+    dist, pred = dijkstra(metric.matrix, directed=True, indices=root, return_predecessors=True)
+    reach = np.isfinite(dist) & np.isfinite(gain)
+    reach[root] = False
+    if not reach.any():
+        return None
+    stop_cost = config.efe.explore_stop_cost_nats
+    if stop_cost > 0:
+        hops = goal_field.ConfidentGraph(cg.matrix, cg.source, cg.target, np.ones(cg.source.size))
+        length = goal_field.metric_graph(hops, graph.x_m, graph.y_m, step_m=graph.step_m)
+        way = np.asarray(dijkstra(length.matrix, directed=True, indices=root), dtype=np.float64)
+        worth = np.where(reach, gain - stop_cost * way, -np.inf)
+        best = int(np.argmax(worth))
+        if worth[best] <= 0:
+            return Plan(PlannerMode.EXPLORE, -1, -1, done=True,
+                        reason=f"exploration complete: no place offers more than {stop_cost:g} nats per step "
+                               f"of the way (best: place {graph.place_ids[best]}, ig "
+                               f"{fields.info_gain[best]:.2f} at {way[best]:.1f} steps)")
+    score = np.where(reach, gain - time_cost * dist, -np.inf)
+    target = int(np.argmax(score))
+    if not np.isfinite(score[target]):
+        return None
+    path = [target]
+    while path[-1] != root:
+        path.append(int(pred[path[-1]]))
+    first = path[-2]
+    best_p, action = 0.0, -1
+    for a in range(graph.action_count):
+        row = graph.row(root, a)
+        if a == graph.stay_action or row is None:
+            continue
+        for o, p in zip(row.outcomes, row.probabilities, strict=True):
+            if o == first and p > best_p:
+                best_p, action = p, a
+    if action < 0:
+        return None
+    moves = one_step_values(graph, root, fields, w_p=0.0, w_e=w_e, config=config)
+    probs = efe.softmax([v for _, _, v, _ in moves], config.mcts.precision)
+    candidates = [
+        CandidateTerms(action=a, target_place_id=graph.place_ids[t] if t >= 0 else -1,
+                       info_gain=w_e * terms.info_gain, utility=0.0,
+                       collision_cost=config.efe.collision_weight * terms.collision, visits=0, value=v,
+                       probability=p)
+        for (a, t, v, terms), p in zip(moves, probs, strict=True)
+    ]
+    return Plan(PlannerMode.EXPLORE, action, graph.place_ids[first], _top(candidates, config),
+                [_pt(graph.x_m[first], graph.y_m[first])],
+                reason=f"explore: best path policy, {len(path) - 1} places ({dist[target]:.1f} steps) to "
+                       f"place {graph.place_ids[target]} (ig {fields.info_gain[target]:.2f}, "
+                       f"value {score[target]:.2f})",
+                goal_place_id=graph.place_ids[target])
 
 
 def _best_target(cg: goal_field.ConfidentGraph, root: int, gain: FloatArray, cost_per_step: float) -> int:

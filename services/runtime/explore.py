@@ -3,7 +3,8 @@
 It starts a router and the five services under the supervisor (from ``compose/sim.toml`` with the
 world, seed, start, planner and scenario filled in), sends an explore mission, shows a live progress
 bar, ends when the planner says exploration is complete or a limit is hit, stops every process and
-writes ``metrics.json``, ``trajectory.csv``, ``map.png``, ``coverage.png`` and ``drift.png``.
+writes ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` (every decision and its
+reason), ``map.png``, ``coverage.png`` and ``drift.png``.
 Checkpoints (the belief's map, perception's views) live in ``OUT/state/`` so ``--resume OUT``
 continues a stopped or crashed run.
 """

@@ -29,7 +29,7 @@ from schemas.perception import Observation
 from schemas.planner import Decision
 from schemas.simulator import SimCommand, TruthState
 from services.runtime.bus import ZenohBus
-from services.runtime.report import BeliefSample, RunRecord, TruthSample, save_record
+from services.runtime.report import BeliefSample, DecisionSample, RunRecord, TruthSample, save_record
 
 log = logging.getLogger(__name__)
 
@@ -206,6 +206,11 @@ class Harness:
             case Decision():
                 self.record.steps += 1
                 self.record.decision_ms.append(msg.latency_ms)
+                t = self.truth
+                self.record.decisions.append(DecisionSample(
+                    msg.step, t.sim_time_s if t else 0.0, t.distance_m if t else 0.0,
+                    t.coverage_fraction if t else 0.0, msg.mode.value, msg.action, msg.target_place_id,
+                    msg.latency_ms, msg.reason))
                 if msg.done:
                     self.done_reason = "complete"
                 elif self.record.steps >= self.limits.max_steps:

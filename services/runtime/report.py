@@ -62,6 +62,21 @@ class BeliefSample:
 
 
 @dataclass
+class DecisionSample:
+    """One planner decision with the truth when it arrived."""
+
+    step: int
+    sim_time_s: float
+    distance_m: float
+    coverage_fraction: float
+    mode: str
+    action: int
+    target_place_id: int
+    latency_ms: float
+    reason: str
+
+
+@dataclass
 class RunRecord:
     """Everything a run report is made of."""
 
@@ -71,6 +86,7 @@ class RunRecord:
     beliefs: list[BeliefSample] = field(default_factory=list)
     observation_points: list[tuple[float, float]] = field(default_factory=list)
     decision_ms: list[float] = field(default_factory=list)
+    decisions: list[DecisionSample] = field(default_factory=list)
     steps: int = 0
     places: int = 0
     views: int = 0
@@ -103,6 +119,7 @@ def load_record(path: Path) -> RunRecord | None:
         return None
     data["truth"] = [TruthSample(**t) for t in data.get("truth", [])]
     data["beliefs"] = [BeliefSample(**b) for b in data.get("beliefs", [])]
+    data["decisions"] = [DecisionSample(**d) for d in data.get("decisions", [])]
     data["observation_points"] = [tuple(p) for p in data.get("observation_points", [])]
     data["start_pose"] = tuple(data.get("start_pose", (0.0, 0.0, 0.0)))
     try:
@@ -344,7 +361,7 @@ def write_image(path: Path, image: np.ndarray) -> None:
 
 
 def write_report(out_dir: Path, record: RunRecord, world: Any) -> dict[str, Any]:
-    """Write ``metrics.json``, ``trajectory.csv``, ``map.png``, ``coverage.png`` and ``drift.png``."""
+    """Write ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` and the pictures."""
     out_dir.mkdir(parents=True, exist_ok=True)
     metrics = compute_metrics(record, world)
     tmp = out_dir / "metrics.json.tmp"
@@ -367,6 +384,13 @@ def write_report(out_dir: Path, record: RunRecord, world: Any) -> dict[str, Any]
         for t in record.truth:
             writer.writerow([t.tick, f"{t.sim_time_s:.2f}", f"{t.distance_m:.3f}", f"{t.coverage_fraction:.5f}",
                              f"{t.covered_m2:.3f}"])
+    with open(out_dir / "decisions.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["step", "sim_time_s", "distance_m", "coverage_fraction", "mode", "action",
+                         "target_place_id", "latency_ms", "reason"])
+        for d in record.decisions:
+            writer.writerow([d.step, f"{d.sim_time_s:.2f}", f"{d.distance_m:.3f}", f"{d.coverage_fraction:.5f}",
+                             d.mode, d.action, d.target_place_id, f"{d.latency_ms:.2f}", d.reason])
     write_image(out_dir / "map.png", draw_map(record, world))
     write_image(out_dir / "coverage.png", draw_coverage(record))
     write_image(out_dir / "drift.png", draw_drift(record, world))

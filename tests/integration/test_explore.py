@@ -35,6 +35,9 @@ def test_explore_a_small_world_and_write_the_report(tmp_path, monkeypatch):
     rows = (out / "trajectory.csv").read_text().splitlines()
     assert rows[0].startswith("step,tick,sim_time_s,true_x_m")
     assert len(rows) > 10
+    decisions = (out / "decisions.csv").read_text().splitlines()
+    assert decisions[0].startswith("step,sim_time_s,distance_m,coverage_fraction,mode")
+    assert len(decisions) == metrics["steps"] + 1
     assert (out / "state" / "belief").is_dir() and any((out / "state" / "belief").iterdir())
     assert not list(env_state.glob("*.json")), "the composition's state file should be gone after the run"
 

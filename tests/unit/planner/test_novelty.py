@@ -96,3 +96,41 @@ def test_a_place_below_the_stop_bound_is_not_a_target_even_next_door():
     plan = decide(PlanContext(g, belief_at(u, here), Goal("explore")), CFG)
     assert plan.goal_place_id == far
     assert list(cells)[plan.target_place_id][0] == -1
+
+
+def test_a_novelty_far_beyond_the_search_horizon_is_approached_step_by_step():
+    # 30 steps west along a corridor: far beyond mcts.max_depth, the path policy still heads there
+    cells, u = _corridor(length=30)
+    index = {c: i for i, c in enumerate(cells)}
+    g = _with_novelty(u, {index[(-30, 0)]: 80.0})
+    for x in (0, -1, -2, -15):
+        plan = decide(PlanContext(g, belief_at(u, index[(x, 0)]), Goal("explore")), CFG)
+        assert not plan.done
+        assert plan.goal_place_id == index[(-30, 0)]
+        assert plan.target_place_id == index[(x - 1, 0)], x  # the first hop of the path
+        assert len(plan.waypoints) == 1 and plan.action >= 0  # a sector move: its transition is learned
+        assert "best path policy" in plan.reason
+
+
+def test_exploration_ends_when_what_is_left_is_not_worth_the_way_there():
+    cells, u = _corridor(length=30)
+    index = {c: i for i, c in enumerate(cells)}
+    here = belief_at(u, index[(0, 0)])
+    # 4 m² (0.8 nats) 25 steps away: worth less than 0.2 nats per step of the way
+    far_scrap = _with_novelty(u, {index[(-25, 0)]: 4.0})
+    plan = decide(PlanContext(far_scrap, here, Goal("explore")), CFG)
+    assert plan.done and "per step of the way" in plan.reason
+    # the same scrap 2 steps away is worth it, and with no stop rate so is the far one
+    assert not decide(PlanContext(_with_novelty(u, {index[(-2, 0)]: 4.0}), here, Goal("explore")), CFG).done
+    patient = CFG.model_copy(update={"efe": CFG.efe.model_copy(update={"explore_stop_cost_nats": 0.0})})
+    assert decide(PlanContext(far_scrap, here, Goal("explore")), patient).goal_place_id == index[(-25, 0)]
+
+
+def test_without_path_policies_the_tree_search_chooses_the_move():
+    cells, u = _corridor()
+    index = {c: i for i, c in enumerate(cells)}
+    g = _with_novelty(u, {index[(-3, 0)]: 20.0})
+    tree = CFG.model_copy(update={"efe": CFG.efe.model_copy(update={"explore_by_path": False})})
+    plan = decide(PlanContext(g, belief_at(u, index[(0, 0)]), Goal("explore")), tree)
+    assert "simulations" in plan.reason
+    assert list(cells)[plan.target_place_id][0] == -1
