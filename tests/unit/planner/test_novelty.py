@@ -116,12 +116,12 @@ def test_exploration_ends_when_what_is_left_is_not_worth_the_way_there():
     cells, u = _corridor(length=30)
     index = {c: i for i, c in enumerate(cells)}
     here = belief_at(u, index[(0, 0)])
-    # 4 m² (0.8 nats) 25 steps away: worth less than 0.2 nats per step of the way
-    far_scrap = _with_novelty(u, {index[(-25, 0)]: 4.0})
+    # 2 m² (0.4 nats) 25 steps away: worth less than 0.1 nats per step of the way
+    far_scrap = _with_novelty(u, {index[(-25, 0)]: 2.0})
     plan = decide(PlanContext(far_scrap, here, Goal("explore")), CFG)
     assert plan.done and "per step of the way" in plan.reason
     # the same scrap 2 steps away is worth it, and with no stop rate so is the far one
-    assert not decide(PlanContext(_with_novelty(u, {index[(-2, 0)]: 4.0}), here, Goal("explore")), CFG).done
+    assert not decide(PlanContext(_with_novelty(u, {index[(-2, 0)]: 2.0}), here, Goal("explore")), CFG).done
     patient = CFG.model_copy(update={"efe": CFG.efe.model_copy(update={"explore_stop_cost_nats": 0.0})})
     assert decide(PlanContext(far_scrap, here, Goal("explore")), patient).goal_place_id == index[(-25, 0)]
 
