@@ -411,17 +411,19 @@ def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg:
     """Explore by the best path policy: go to the place whose view is worth most, net of the way there.
 
     With lidar novelty the policies that matter are "drive to place ``o`` and look": their
-    expected free energy is ``-(w_e ig_o) + time_cost d(root, o)``, ``d`` the cheapest confident
-    path in steps of ``graph.step_m`` (each hop costed by its length and its risk,
-    ``goal_field.metric_graph`` over the risk-costed ``cg``), which one Dijkstra evaluates for every
+    expected free energy is ``-(w_e ig_o) + time_cost d(root, o)``, ``d`` the length of the
+    shortest path over the transitions of ``cg`` in steps of ``graph.step_m`` (hop lengths, not
+    risks: ``cg`` already leaves out the unlikely ones), which one Dijkstra evaluates for every
     place at once, however far beyond the search horizon. The plan is the first hop of the best
     policy's path, a single-sector move (the belief learns its transition; a blocked hop weakens
-    it and the next decision routes around it). The previous decision's target carries the
-    commitment bonus of ``compute_fields``, so the robot does not flip between two similar targets.
-    Exploration is complete when no place's gain exceeds ``efe.explore_stop_cost_nats`` per step
-    of the way there (its length in steps, risk aside: the expected free energy of every policy,
-    at that rate, is no better than stopping's 0): the last scraps of unseen space are not worth a
-    tour of the warehouse.
+    it, and below ``efe.explore_probability`` cuts it, so the next decision routes around it).
+    Costing each hop by its expected retries instead made the routes flap as the probabilities
+    were learned (warehouse_large, 10 runs: median distance to 95 % 48.9 m against 38.8 m). The
+    previous decision's target carries the commitment bonus of ``compute_fields``, so the robot
+    does not flip between two similar targets. Exploration is complete when no place's gain
+    exceeds ``efe.explore_stop_cost_nats`` per step of the way there (the expected free energy of
+    every policy, at that rate, is no better than stopping's 0): the last scraps of unseen space
+    are not worth a tour of the warehouse.
     Candidates report ``one_step_values``. A tree search from the root sees about
     ``mcts.max_depth`` steps and, measured on warehouse_large, dithered for tens of metres when
     every novelty lay beyond it.
@@ -434,24 +436,22 @@ def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg:
         reachable (or the first hop has no action).
     """
     graph, belief = ctx.graph, ctx.belief
-    metric = goal_field.metric_graph(cg, graph.x_m, graph.y_m, step_m=graph.step_m)
-    dist, pred = dijkstra(metric.matrix, directed=True, indices=root, return_predecessors=True)
+    hops = goal_field.ConfidentGraph(cg.matrix, cg.source, cg.target, np.ones(cg.source.size))
+    length = goal_field.metric_graph(hops, graph.x_m, graph.y_m, step_m=graph.step_m)
+    dist, pred = dijkstra(length.matrix, directed=True, indices=root, return_predecessors=True)
     reach = np.isfinite(dist) & np.isfinite(gain)
     reach[root] = False
     if not reach.any():
         return None
     stop_cost = config.efe.explore_stop_cost_nats
     if stop_cost > 0:
-        hops = goal_field.ConfidentGraph(cg.matrix, cg.source, cg.target, np.ones(cg.source.size))
-        length = goal_field.metric_graph(hops, graph.x_m, graph.y_m, step_m=graph.step_m)
-        way = np.asarray(dijkstra(length.matrix, directed=True, indices=root), dtype=np.float64)
-        worth = np.where(reach, gain - stop_cost * way, -np.inf)
+        worth = np.where(reach, gain - stop_cost * dist, -np.inf)
         best = int(np.argmax(worth))
         if worth[best] <= 0:
             return Plan(PlannerMode.EXPLORE, -1, -1, done=True,
                         reason=f"exploration complete: no place offers more than {stop_cost:g} nats per step "
                                f"of the way (best: place {graph.place_ids[best]}, ig "
-                               f"{fields.info_gain[best]:.2f} at {way[best]:.1f} steps)")
+                               f"{fields.info_gain[best]:.2f} at {dist[best]:.1f} steps)")
     score = np.where(reach, gain - time_cost * dist, -np.inf)
     target = int(np.argmax(score))
     if not np.isfinite(score[target]):
