@@ -65,7 +65,7 @@ class EfeConfig(_Section):
     transition_info_weight: float = Field(default=0.2, ge=0)
     unknown_block_probability: float = Field(default=0.5, ge=0, le=1)
     unknown_info_gain_nats: float = Field(default=0.0, ge=0)
-    explore_step_cost_nats: float = Field(default=0.5, ge=0)
+    explore_step_cost_nats: float = Field(default=0.7, ge=0)
     min_info_gain_nats: float = Field(default=0.2, ge=0)
     confident_probability: float = Field(default=0.2, gt=0, le=1)
     goal_pose_sigma_m: float = Field(default=0.5, gt=0)
