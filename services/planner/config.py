@@ -193,7 +193,7 @@ class PlannerConfig(_Section):
     view_query_timeout_s: float = Field(default=2.0, gt=0)
     snapshot_timeout_s: float = Field(default=5.0, gt=0)
     max_candidates: int = Field(default=64, ge=1, le=64)
-    goal_path_max_m: float = Field(default=4.0, gt=0)
+    goal_path_max_m: float = Field(default=1.5, gt=0)
     efe: EfeConfig = EfeConfig()
     mcts: MctsConfig = MctsConfig()
     relocalise: RelocaliseConfig = RelocaliseConfig()

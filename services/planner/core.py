@@ -28,6 +28,10 @@ from services.planner.mcts import SearchParams, SearchProblem, search
 from services.planner.plan import Goal, Plan, PlanContext, PlanningStrategy
 
 
+LAST_RESORT_PROBABILITY = 1e-4
+"""A goal no transition of at least ``efe.explore_probability`` leads to is routed over any this likely."""
+
+
 def _pt(x: float, y: float) -> Point2D:
     return Point2D(x_m=float(x), y_m=float(y))
 
@@ -235,14 +239,22 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
     cg = goal_field.confident_graph(graph, min_probability=cfg.confident_probability)
     explore_w = goal.exploration_weight if goal.exploration_weight is not None else cfg.exploration_weight
     if goal_known:
-        mode = PlannerMode.GOAL
         w_p = goal.preference_weight if goal.preference_weight is not None else cfg.preference_weight
         w_e = goal.exploration_weight if goal.exploration_weight is not None else cfg.goal_exploration_weight
-        time_cost = 0.0
         fields = compute_fields(graph, cg, score, w_e=w_e, w_p=w_p, time_cost=0.0, config=config)
-        if not np.isfinite(fields.goal_distance[root]) and w_e == 0:
-            w_e = max(explore_w, 1e-3)
-            fields = compute_fields(graph, cg, score, w_e=w_e, w_p=w_p, time_cost=0.0, config=config)
+        # no confident way there: try the doubtful transitions exploration uses, then any (a robot
+        # boxed in by BLOCKED counts tries its least blocked move); else explore for a way
+        for floor in (cfg.explore_probability, LAST_RESORT_PROBABILITY):
+            if np.isfinite(fields.goal_distance[root]):
+                break
+            loose = goal_field.confident_graph(graph, min_probability=floor)
+            loose_fields = compute_fields(graph, loose, score, w_e=w_e, w_p=w_p, time_cost=0.0, config=config)
+            if np.isfinite(loose_fields.goal_distance[root]):
+                cg, fields = loose, loose_fields
+        goal_known = bool(np.isfinite(fields.goal_distance[root]))
+    if goal_known:
+        mode = PlannerMode.GOAL
+        time_cost = 0.0
         if w_e == 0 and belief.localised and math.isfinite(fields.goal_distance[root]):
             plan = plan_known_path(ctx, config, root=root, cg=cg, fields=fields, w_p=w_p)
             if plan is not None:

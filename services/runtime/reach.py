@@ -27,7 +27,7 @@ from services.errors import ConfigError
 from services.runtime.evaluation import shortest_path_m
 from services.runtime.explore import build_compose, composition, parse_pose, world_of
 from services.runtime.harness import Harness, Limits, progress_bar
-from services.runtime.report import RunRecord, load_record
+from services.runtime.report import RunRecord, load_record, write_decisions
 
 SUCCESS_RADIUS_M = 0.5
 
@@ -134,6 +134,7 @@ def run_reach(source: Path, out: Path, *, goal_pose: tuple[float, float] | None 
         })
     else:
         result["success"] = record.finished == "complete"
+    write_decisions(out / "decisions.csv", record)
     (out / "reach.json").write_text(json.dumps(result, indent=1) + "\n")
     return result
 

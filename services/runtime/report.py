@@ -360,6 +360,17 @@ def write_image(path: Path, image: np.ndarray) -> None:
     os.replace(tmp, path)
 
 
+def write_decisions(path: Path, record: RunRecord) -> None:
+    """Every decision of ``record`` with the truth when it arrived and the planner's reason, as CSV."""
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["step", "sim_time_s", "distance_m", "coverage_fraction", "mode", "action",
+                         "target_place_id", "latency_ms", "reason"])
+        for d in record.decisions:
+            writer.writerow([d.step, f"{d.sim_time_s:.2f}", f"{d.distance_m:.3f}", f"{d.coverage_fraction:.5f}",
+                             d.mode, d.action, d.target_place_id, f"{d.latency_ms:.2f}", d.reason])
+
+
 def write_report(out_dir: Path, record: RunRecord, world: Any) -> dict[str, Any]:
     """Write ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` and the pictures."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -384,13 +395,7 @@ def write_report(out_dir: Path, record: RunRecord, world: Any) -> dict[str, Any]
         for t in record.truth:
             writer.writerow([t.tick, f"{t.sim_time_s:.2f}", f"{t.distance_m:.3f}", f"{t.coverage_fraction:.5f}",
                              f"{t.covered_m2:.3f}"])
-    with open(out_dir / "decisions.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["step", "sim_time_s", "distance_m", "coverage_fraction", "mode", "action",
-                         "target_place_id", "latency_ms", "reason"])
-        for d in record.decisions:
-            writer.writerow([d.step, f"{d.sim_time_s:.2f}", f"{d.distance_m:.3f}", f"{d.coverage_fraction:.5f}",
-                             d.mode, d.action, d.target_place_id, f"{d.latency_ms:.2f}", d.reason])
+    write_decisions(out_dir / "decisions.csv", record)
     write_image(out_dir / "map.png", draw_map(record, world))
     write_image(out_dir / "coverage.png", draw_coverage(record))
     write_image(out_dir / "drift.png", draw_drift(record, world))

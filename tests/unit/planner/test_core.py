@@ -147,3 +147,26 @@ def test_current_place_not_in_map_stays():
     b = belief_at(u, 0).model_copy(update={"current_place_id": 7})
     plan = decide(PlanContext(_graph(u), b, Goal("explore")), ARGMAX)
     assert plan.action == ACTIONS - 1 and plan.waypoints
+
+
+def test_a_goal_behind_a_doubtful_transition_is_still_driven_to():
+    # the only way on is a transition of p = 0.15, below the confident 0.2: the goal field is cut
+    # there, so the planner routes over the doubtful transitions exploration uses (it used to
+    # STAY forever with every value at -500)
+    cells = {(i, 0): (True, 9 if i == 6 else i % 4) for i in range(0, 7)}
+    start = list(cells).index((0, 0))
+    u = lattice_map(cells, diagonal=False, blocked={(start, sector_of(1, 0)): 0.85})
+    plan = decide(PlanContext(_graph(u), belief_at(u, start), Goal("reach", view_id=9)), ARGMAX)
+    assert plan.mode is PlannerMode.GOAL and not plan.done
+    assert _cell_of(cells, plan.target_place_id) == (1, 0)
+    assert plan.waypoints
+
+
+def test_a_goal_no_known_transition_leads_to_is_looked_for_by_exploring():
+    cells = {(i, 0): (i < 3 or i == 6, 9 if i == 6 else (-1 if 3 <= i < 6 else i % 4)) for i in range(0, 7)}
+    start = list(cells).index((0, 0))
+    gap = list(cells).index((2, 0))
+    u = lattice_map(cells, diagonal=False, blocked={(gap, sector_of(1, 0)): 1.0})
+    plan = decide(PlanContext(_graph(u), belief_at(u, start), Goal("reach", view_id=9)), ARGMAX)
+    assert plan.mode is PlannerMode.EXPLORE
+    assert plan.action != ACTIONS - 1 or plan.done  # never a STAY that waits for ever

@@ -4,6 +4,8 @@ between places ends at the pose itself."""
 import math
 
 from services.planner.config import PlannerConfig
+
+LONG = PlannerConfig(goal_path_max_m=4.0)  # several places per move, whatever the default
 from services.planner.core import decide
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
@@ -29,7 +31,7 @@ def test_a_goal_beyond_the_search_depth_is_approached_along_the_shortest_known_p
     cells = _corridor(50)  # 50 places, 31.9 m: beyond the 22-step (14.3 m) search depth
     update = lattice_map(cells)
     g = _graph(update)
-    config = PlannerConfig()
+    config = LONG
     goal = Goal("reach", view_id=49)
     x, y, steps = 0.0, 0.0, 0
     belief = belief_at(update, 0)
@@ -55,7 +57,7 @@ def test_a_pose_goal_between_places_ends_at_the_pose():
     update = lattice_map(cells)
     g = _graph(update)
     goal_xy = (4.5 * STEP_M, 0.5 * STEP_M)  # between four places
-    plan = decide(PlanContext(g, belief_at(update, 0), Goal("reach", believed_xy_m=goal_xy)), PlannerConfig())
+    plan = decide(PlanContext(g, belief_at(update, 0), Goal("reach", believed_xy_m=goal_xy)), LONG)
     assert not plan.done and len(plan.waypoints) > 1
     last = plan.waypoints[-1]
     assert math.isclose(last.x_m, goal_xy[0]) and math.isclose(last.y_m, goal_xy[1])
@@ -68,5 +70,5 @@ def test_the_shortest_path_avoids_a_blocked_shortcut():
     cells = {(0, 0): (True, 0), (0, 1): (True, 1), (1, 1): (True, 2), (2, 1): (True, 3), (2, 0): (True, 4)}
     update = lattice_map(cells, diagonal=False)
     g = _graph(update)
-    plan = decide(PlanContext(g, belief_at(update, 0), Goal("reach", view_id=4)), PlannerConfig())
+    plan = decide(PlanContext(g, belief_at(update, 0), Goal("reach", view_id=4)), LONG)
     assert [(round(w.x_m / STEP_M), round(w.y_m / STEP_M)) for w in plan.waypoints] == [(0, 1), (1, 1), (2, 1), (2, 0)]
