@@ -108,10 +108,14 @@ class RelocaliseConfig(_Section):
     Attributes:
         enabled: Choose disambiguating actions while not localised (else plan from the MAP place).
         min_gain_nats: Below this expected entropy reduction, fall back to ordinary planning.
+        local_radius_m: Top places this close to the likeliest one are one hypothesis.
+        local_mass: No re-localisation while that hypothesis holds this share of the posterior.
     """
 
     enabled: bool = True
     min_gain_nats: float = Field(default=0.01, ge=0)
+    local_radius_m: float = Field(default=1.0, ge=0)
+    local_mass: float = Field(default=0.8, gt=0, le=1)
 
 
 class FrontierConfig(_Section):

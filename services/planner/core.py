@@ -161,6 +161,28 @@ def compute_fields(graph: PlaceGraph, cg: goal_field.ConfidentGraph, score: Floa
     return Fields(ig, score, leaf, goal_distance, novelty_distance)
 
 
+def _nearly_localised(graph: PlaceGraph, belief: BeliefState, config: PlannerConfig) -> bool:
+    """Whether the top places holding ``relocalise.local_mass`` of the posterior are all near the likeliest.
+
+    A posterior split between neighbouring places (the robot is between them, or a long move widened
+    the motion model) knows where the robot is; re-localising moves only help when the hypotheses
+    are apart (``relocalise.local_radius_m``).
+    """
+    cfg = config.relocalise
+    if not graph.has_place(belief.current_place_id):
+        return False
+    here = graph.index_of(belief.current_place_id)
+    total = near = 0.0
+    for p in belief.top_places:
+        if not graph.has_place(p.place_id):
+            continue
+        i = graph.index_of(p.place_id)
+        total += p.probability
+        if math.hypot(graph.x_m[i] - graph.x_m[here], graph.y_m[i] - graph.y_m[here]) <= cfg.local_radius_m:
+            near += p.probability
+    return total > 0 and near >= cfg.local_mass * total
+
+
 def _relocalise(ctx: PlanContext, config: PlannerConfig, rng: np.random.Generator) -> Plan | None:
     graph, belief = ctx.graph, ctx.belief
     q = [(graph.index_of(p.place_id), p.probability) for p in belief.top_places if graph.has_place(p.place_id)]
@@ -225,7 +247,7 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
     if not graph.has_place(belief.current_place_id):
         return _stay_plan(belief, PlannerMode.EXPLORE, stay,
                           f"place {belief.current_place_id} is not in the map yet: stay and look")
-    if not belief.localised and config.relocalise.enabled:
+    if not belief.localised and config.relocalise.enabled and not _nearly_localised(graph, belief, config):
         plan = _relocalise(ctx, config, rng)
         if plan is not None:
             return plan

@@ -141,6 +141,16 @@ def test_relocalisation_picks_the_disambiguating_action():
     assert best.info_gain == pytest.approx(math.log(2), abs=0.2)
 
 
+def test_no_relocalisation_while_the_hypotheses_are_neighbours():
+    # the same look-alike map, but the posterior is split between A and the place just east of it
+    # (0.65 m apart): the robot knows where it is, it goes on with its mission
+    cells = {(0, 0): (True, 1), (1, 0): (True, 2), (0, 1): (True, 4),
+             (5, 0): (True, 1), (6, 0): (True, 3), (5, 1): (True, 4)}
+    u = lattice_map(cells, diagonal=False)
+    b = belief_at(u, 0, localised=False, top=[(0, 0.55), (1, 0.45)])
+    assert decide(PlanContext(_graph(u), b, Goal("explore")), ARGMAX).mode is not PlannerMode.RELOCALISE
+
+
 def test_current_place_not_in_map_stays():
     cells = {(0, 0): (True, 1)}
     u = lattice_map(cells)
