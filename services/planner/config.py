@@ -36,6 +36,8 @@ class EfeConfig(_Section):
         confident_probability: Transitions at least this likely form the goal/exploration fields
             and the reachability of the stop rule.
         goal_pose_sigma_m: Width of the preference around a goal pose.
+        goal_pose_snap_m: A goal pose with no place within the reach of its preference is led to
+            through the nearest visited place this close to it.
         goal_reached_score: A place whose goal score reaches this is "the goal".
         novelty_nats_per_m2: Information gain per m² of expected novelty (unknown area the lidar
             would see from a place, ``PlaceInfo.novelty_m2``).
@@ -69,6 +71,7 @@ class EfeConfig(_Section):
     min_info_gain_nats: float = Field(default=0.2, ge=0)
     confident_probability: float = Field(default=0.2, gt=0, le=1)
     goal_pose_sigma_m: float = Field(default=0.5, gt=0)
+    goal_pose_snap_m: float = Field(default=1.5, ge=0)
     goal_reached_score: float = Field(default=0.5, gt=0, le=1)
     novelty_nats_per_m2: float = Field(default=0.2, ge=0)
     novelty_view_nats: float = Field(default=0.02, ge=0)

@@ -27,9 +27,10 @@ from services.planner.graph import BLOCKED, FloatArray, PlaceGraph
 from services.planner.mcts import SearchParams, SearchProblem, search
 from services.planner.plan import Goal, Plan, PlanContext, PlanningStrategy
 
-
 LAST_RESORT_PROBABILITY = 1e-4
 """A goal no transition of at least ``efe.explore_probability`` leads to is routed over any this likely."""
+ISLAND_EXIT_M = 2.0
+"""Farthest visited place a robot whose place leads nowhere drives to directly, metres."""
 
 
 def _pt(x: float, y: float) -> Point2D:
@@ -161,6 +162,55 @@ def compute_fields(graph: PlaceGraph, cg: goal_field.ConfidentGraph, score: Floa
     return Fields(ig, score, leaf, goal_distance, novelty_distance)
 
 
+def _snap_pose_goal(graph: PlaceGraph, score: FloatArray, xy: tuple[float, float],
+                    config: PlannerConfig) -> FloatArray:
+    """A pose goal with no place close enough to score as the goal: the nearest visited place stands in.
+
+    Within ``efe.goal_pose_snap_m`` of the pose (a pose between places, or beside the place where
+    the panorama was taken, drift having moved it): the path leads there and then to the pose
+    itself (``plan_known_path``). The goal is reached by the unsnapped scores only.
+    """
+    visited = np.flatnonzero(graph.visited[: graph.size])
+    if visited.size == 0:
+        return score
+    d = np.hypot(graph.x_m[visited] - xy[0], graph.y_m[visited] - xy[1])
+    k = int(np.argmin(d))
+    if d[k] > config.efe.goal_pose_snap_m:
+        return score
+    out = score.copy()
+    out[visited[k]] = 1.0
+    return out
+
+
+def _leave_island(graph: PlaceGraph, belief: BeliefState, root: int, config: PlannerConfig) -> Plan | None:
+    """A direct move to the nearest visited place no transition from ``root`` leads to (None if none near).
+
+    The robot's place can end up an island: every sector there gathered BLOCKED counts (it stood
+    close to a rack) and only its neighbours link back. No path then leads anywhere, whatever the
+    goal; a person would just drive to the next known spot. The move is a sector move, so the
+    belief learns the transition (or, if it fails, that it is blocked).
+    """
+    cg = goal_field.confident_graph(graph, min_probability=LAST_RESORT_PROBABILITY)
+    island = np.zeros(graph.size, dtype=bool)
+    island[goal_field.reachable_from(cg, root)] = True
+    others = np.flatnonzero(graph.visited[: graph.size] & ~island)
+    if others.size == 0:
+        return None
+    x, y = belief.believed.x_m, belief.believed.y_m
+    d = np.hypot(graph.x_m[others] - x, graph.y_m[others] - y)
+    k = int(np.argmin(d))
+    if d[k] > ISLAND_EXIT_M:
+        return None
+    target = int(others[k])
+    sectors = graph.action_count - 1
+    yaw = math.atan2(graph.y_m[target] - y, graph.x_m[target] - x) % (2.0 * math.pi)
+    action = int(yaw / (2.0 * math.pi / sectors)) % sectors
+    return Plan(PlannerMode.GOAL, action, graph.place_ids[target],
+                waypoints=[_pt(graph.x_m[target], graph.y_m[target])],
+                reason=f"no transition leads on from place {belief.current_place_id}: a direct move to place "
+                       f"{graph.place_ids[target]}, {d[k]:.2f} m away")
+
+
 def _nearly_localised(graph: PlaceGraph, belief: BeliefState, config: PlannerConfig) -> bool:
     """Whether the top places holding ``relocalise.local_mass`` of the posterior are all near the likeliest.
 
@@ -258,6 +308,18 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
     if goal_known and score[root] >= cfg.goal_reached_score and belief.localised:
         return Plan(PlannerMode.GOAL, -1, belief.current_place_id, done=True,
                     reason=f"goal reached at place {belief.current_place_id} (score {score[root]:.2f})")
+    if goal.kind == "reach" and not goal_known and goal.view_id < 0 and goal.believed_xy_m is not None:
+        score = _snap_pose_goal(graph, score, goal.believed_xy_m, config)
+        goal_known = bool(np.any(score >= cfg.goal_reached_score))
+        if goal_known and score[root] >= cfg.goal_reached_score:  # at the stand-in place: on to the pose
+            gx, gy = goal.believed_xy_m
+            gap = math.hypot(gx - belief.believed.x_m, gy - belief.believed.y_m)
+            if gap <= cfg.goal_pose_sigma_m * math.sqrt(2.0 * math.log(2.0)):
+                return Plan(PlannerMode.GOAL, -1, belief.current_place_id, done=True,
+                            reason=f"goal reached: {gap:.2f} m from the goal pose")
+            return Plan(PlannerMode.GOAL, -1, belief.current_place_id, waypoints=[_pt(gx, gy)],
+                        reason=f"goal: from place {belief.current_place_id}, the nearest to the goal pose, "
+                               f"{gap:.2f} m to the pose")
     cg = goal_field.confident_graph(graph, min_probability=cfg.confident_probability)
     explore_w = goal.exploration_weight if goal.exploration_weight is not None else cfg.exploration_weight
     if goal_known:
@@ -274,6 +336,10 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
             if np.isfinite(loose_fields.goal_distance[root]):
                 cg, fields = loose, loose_fields
         goal_known = bool(np.isfinite(fields.goal_distance[root]))
+        if not goal_known:
+            plan = _leave_island(graph, belief, root, config)
+            if plan is not None:
+                return plan
     if goal_known:
         mode = PlannerMode.GOAL
         time_cost = 0.0
@@ -463,13 +529,20 @@ def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg:
     every novelty lay beyond it.
 
     Args:
+        ctx: Map, belief state and goal.
+        config: Planner configuration.
+        root: Index of the robot's place.
+        cg: Transitions exploring may use (at least ``efe.explore_probability`` likely).
+        fields: This decision's fields (information gain with the commitment bonus).
         gain: ``w_e ig`` by place, ``-inf`` for places below the stop bound.
+        time_cost: Nats per step of the way.
+        w_e: Exploration weight.
 
     Returns:
         The plan (a done plan when nothing is worth the way), or None when no place with gain is
         reachable (or the first hop has no action).
     """
-    graph, belief = ctx.graph, ctx.belief
+    graph = ctx.graph
     hops = goal_field.ConfidentGraph(cg.matrix, cg.source, cg.target, np.ones(cg.source.size))
     length = goal_field.metric_graph(hops, graph.x_m, graph.y_m, step_m=graph.step_m)
     dist, pred = dijkstra(length.matrix, directed=True, indices=root, return_predecessors=True)

@@ -180,3 +180,14 @@ def test_a_goal_no_known_transition_leads_to_is_looked_for_by_exploring():
     plan = decide(PlanContext(_graph(u), belief_at(u, start), Goal("reach", view_id=9)), ARGMAX)
     assert plan.mode is PlannerMode.EXPLORE
     assert plan.action != ACTIONS - 1 or plan.done  # never a STAY that waits for ever
+
+
+def test_a_robot_whose_place_leads_nowhere_drives_to_the_next_known_place():
+    # every sector of the start place is BLOCKED (it stood against a rack): no path leads to the goal,
+    # the planner drives straight to the nearest visited place instead of giving up
+    cells = {(i, 0): (True, 9 if i == 5 else i % 4) for i in range(0, 6)}
+    blocked = {(0, a): 1.0 for a in range(ACTIONS - 1)}
+    u = lattice_map(cells, diagonal=False, blocked=blocked)
+    plan = decide(PlanContext(_graph(u), belief_at(u, 0), Goal("reach", view_id=9)), ARGMAX)
+    assert not plan.done and _cell_of(cells, plan.target_place_id) == (1, 0)
+    assert plan.action == sector_of(1, 0) and "direct move" in plan.reason

@@ -3,13 +3,15 @@ between places ends at the pose itself."""
 
 import math
 
+from schemas.base import Pose2D
+from schemas.planner import PlannerMode
 from services.planner.config import PlannerConfig
-
-LONG = PlannerConfig(goal_path_max_m=4.0)  # several places per move, whatever the default
 from services.planner.core import decide
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
-from tests.unit.planner.maps import STEP_M, belief_at, lattice_map
+from tests.unit.planner.maps import ACTIONS, STEP_M, belief_at, lattice_map
+
+LONG = PlannerConfig(goal_path_max_m=4.0)  # several places per move, whatever the default
 
 
 def _corridor(length: int, *, width: int = 1) -> dict:
@@ -72,3 +74,19 @@ def test_the_shortest_path_avoids_a_blocked_shortcut():
     g = _graph(update)
     plan = decide(PlanContext(g, belief_at(update, 0), Goal("reach", view_id=4)), LONG)
     assert [(round(w.x_m / STEP_M), round(w.y_m / STEP_M)) for w in plan.waypoints] == [(0, 1), (1, 1), (2, 1), (2, 0)]
+
+
+def test_a_goal_pose_far_from_every_place_is_reached_through_the_nearest_one():
+    # places every 0.65 m along x; the goal pose 1 m off the corridor, beside the last place: no
+    # place scores as the goal (sigma 0.5 m), the nearest visited one stands in
+    cells = {(i, 0): (True, i % 4) for i in range(0, 8)}
+    update = lattice_map(cells, diagonal=False)
+    g = PlaceGraph(ACTIONS)
+    g.apply_update(update)
+    goal = Goal("reach", believed_xy_m=(7 * 0.65, 1.0))
+    plan = decide(PlanContext(g, belief_at(update, 0), goal), LONG)
+    assert plan.mode is PlannerMode.GOAL and not plan.done and plan.target_place_id == 1
+    at_last = decide(PlanContext(g, belief_at(update, 7), goal), LONG)
+    assert not at_last.done and math.isclose(at_last.waypoints[-1].y_m, 1.0)  # on to the pose itself
+    there = belief_at(update, 7).model_copy(update={"believed": Pose2D(x_m=7 * 0.65, y_m=0.9)})
+    assert decide(PlanContext(g, there, goal), LONG).done
