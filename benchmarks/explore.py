@@ -73,6 +73,7 @@ def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
     from services.runtime.report import draw_chart, write_image
 
     series = []
+    settled = 0.0  # where the slowest run came within 0.5 % of its final coverage: the chart ends past it
     for planner, dirs in runs.items():
         for k, run_dir in enumerate(dirs):
             path = run_dir / "coverage.csv"
@@ -80,10 +81,14 @@ def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
                 continue
             with open(path) as f:
                 rows = list(csv.DictReader(f))
-            series.append(([float(r["distance_m"]) for r in rows], [float(r["coverage_fraction"]) for r in rows],
-                           COLOURS.get(planner, (0, 150, 0)), f"{planner} start {k}" if k == 0 else ""))
+            xs, ys = [float(r["distance_m"]) for r in rows], [float(r["coverage_fraction"]) for r in rows]
+            if xs:
+                settled = max(settled, next(x for x, y in zip(xs, ys, strict=True) if y >= ys[-1] - 0.005))
+            label = f"{planner} ({len(dirs)} starts)" if k == 0 else ""
+            series.append((xs, ys, COLOURS.get(planner, (0, 150, 0)), label))
     image = draw_chart(series, title=f"{world}: coverage against distance (blue aif, red frontier)",
-                       xlabel="distance travelled (m)", ylabel="covered fraction", hlines=(0.9, 0.95, 0.99))
+                       xlabel="distance travelled (m)", ylabel="covered fraction", hlines=(0.9, 0.95, 0.99),
+                       x_max=max(1.0, 1.2 * settled))
     write_image(out / f"coverage_{world}.png", image)
 
 

@@ -314,12 +314,19 @@ def draw_drift(record: RunRecord, world: Any) -> np.ndarray:
 
 
 def draw_chart(series: list[tuple[list[float], list[float], BGR, str]], *, title: str, xlabel: str, ylabel: str,
-               y_max: float = 1.0, size: tuple[int, int] = (800, 500), hlines: tuple[float, ...] = ()) -> np.ndarray:
-    """A simple line chart: ``series`` of ``(xs, ys, colour, label)``."""
+               y_max: float = 1.0, size: tuple[int, int] = (800, 500), hlines: tuple[float, ...] = (),
+               x_max: float | None = None) -> np.ndarray:
+    """A simple line chart: ``series`` of ``(xs, ys, colour, label)``, labels as a legend at the lower right.
+
+    ``x_max`` (default: the largest x) clips the series: points beyond it are not drawn.
+    """
     w, h = size
     img = np.full((h, w, 3), 255, np.uint8)
     left, right, top, bottom = 70, 20, 40, 50
-    x_max = max((max(xs) for xs, _, _, _ in series if xs), default=1.0) or 1.0
+    if x_max is None:
+        x_max = max((max(xs) for xs, _, _, _ in series if xs), default=1.0) or 1.0
+    series = [([x for x in xs if x <= x_max], ys[: sum(1 for x in xs if x <= x_max)], c, lab)
+              for xs, ys, c, lab in series]
 
     def px(x: float, y: float) -> tuple[int, int]:
         return (int(left + (w - left - right) * x / x_max), int(h - bottom - (h - top - bottom) * y / y_max))
@@ -332,11 +339,14 @@ def draw_chart(series: list[tuple[list[float], list[float], BGR, str]], *, title
         cv2.putText(img, f"{fy:.2f}", (10, px(0, fy)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0))
     for hl in hlines:
         cv2.line(img, px(0, hl), px(x_max, hl), (200, 200, 200), 1)
-    for k, (xs, ys, colour, label) in enumerate(series):
+    for xs, ys, colour, _label in series:
         if len(xs) >= 2:
             pts = np.array([px(x, y) for x, y in zip(xs, ys, strict=True)], np.int32).reshape(-1, 1, 2)
             cv2.polylines(img, [pts], False, colour, 2, cv2.LINE_AA)
-        cv2.putText(img, label, (left + 10, top + 20 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
+    labels = [(label, colour) for _, _, colour, label in series if label]
+    for j, (label, colour) in enumerate(reversed(labels)):
+        cv2.putText(img, label, (w - right - 170, h - bottom - 12 - 18 * j), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1,
+                    cv2.LINE_AA)
     cv2.putText(img, title, (left, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, xlabel, (w // 2 - 60, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, ylabel, (5, top - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
