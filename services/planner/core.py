@@ -257,7 +257,10 @@ def _relocalise(ctx: PlanContext, config: PlannerConfig, rng: np.random.Generato
                                          info_gain=mi, utility=0.0, collision_cost=w_c * pb, visits=0,
                                          value=v, probability=probs[a]))
     return Plan(PlannerMode.RELOCALISE, k, candidates[k].target_place_id, _top(candidates, config),
-                [_waypoint(graph, belief, k, targets[k])],
+                # a step along the sector from where the robot believes it is: the target place's
+                # pose is only where the robot would be under one hypothesis (under another, a drive
+                # of metres: measured up to 12 m per re-localising move)
+                [_pt(*graph.sector_point(belief.believed.x_m, belief.believed.y_m, k))],
                 reason=f"not localised over {len(q)} places: expected entropy reduction {gains[k][0]:.3f} nats")
 
 

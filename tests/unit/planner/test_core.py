@@ -141,6 +141,20 @@ def test_relocalisation_picks_the_disambiguating_action():
     assert best.info_gain == pytest.approx(math.log(2), abs=0.2)
 
 
+def test_a_relocalising_move_is_one_step_from_where_the_robot_believes_it_is():
+    # the believed pose sits at B while the likeliest place is A: the move must not drive to the
+    # place east of A (3 m away), only one step east
+    cells = {(0, 0): (True, 1), (1, 0): (True, 2), (0, 1): (True, 4),
+             (5, 0): (True, 1), (6, 0): (True, 3), (5, 1): (True, 4)}
+    u = lattice_map(cells, diagonal=False)
+    b = belief_at(u, 0, localised=False, top=[(0, 0.5), (3, 0.5)])
+    b = b.model_copy(update={"believed": b.believed.model_copy(update={"x_m": 5 * 0.65})})
+    plan = decide(PlanContext(_graph(u), b, Goal("explore")), ARGMAX)
+    assert plan.mode is PlannerMode.RELOCALISE
+    (w,) = plan.waypoints
+    assert math.hypot(w.x_m - b.believed.x_m, w.y_m - b.believed.y_m) <= 0.65 + 1e-9
+
+
 def test_no_relocalisation_while_the_hypotheses_are_neighbours():
     # the same look-alike map, but the posterior is split between A and the place just east of it
     # (0.65 m apart): the robot knows where it is, it goes on with its mission
