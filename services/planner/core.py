@@ -202,13 +202,20 @@ def _leave_island(graph: PlaceGraph, belief: BeliefState, root: int, config: Pla
     if d[k] > ISLAND_EXIT_M:
         return None
     target = int(others[k])
+    return _direct_move(graph, belief, (float(graph.x_m[target]), float(graph.y_m[target])), graph.place_ids[target],
+                        reason=f"no transition leads on from place {belief.current_place_id}: a direct move to "
+                               f"place {graph.place_ids[target]}, {d[k]:.2f} m away")
+
+
+def _direct_move(graph: PlaceGraph, belief: BeliefState, xy: tuple[float, float], target_place_id: int, *,
+                 reason: str) -> Plan:
+    """A goal-mode move straight to ``xy`` as the sector action pointing there (its only candidate)."""
     sectors = graph.action_count - 1
-    yaw = math.atan2(graph.y_m[target] - y, graph.x_m[target] - x) % (2.0 * math.pi)
+    yaw = math.atan2(xy[1] - belief.believed.y_m, xy[0] - belief.believed.x_m) % (2.0 * math.pi)
     action = int(yaw / (2.0 * math.pi / sectors)) % sectors
-    return Plan(PlannerMode.GOAL, action, graph.place_ids[target],
-                waypoints=[_pt(graph.x_m[target], graph.y_m[target])],
-                reason=f"no transition leads on from place {belief.current_place_id}: a direct move to place "
-                       f"{graph.place_ids[target]}, {d[k]:.2f} m away")
+    only = CandidateTerms(action=action, target_place_id=target_place_id, info_gain=0.0, utility=0.0,
+                          collision_cost=0.0, visits=0, value=0.0, probability=1.0)
+    return Plan(PlannerMode.GOAL, action, target_place_id, [only], [_pt(*xy)], reason=reason)
 
 
 def _nearly_localised(graph: PlaceGraph, belief: BeliefState, config: PlannerConfig) -> bool:
@@ -320,9 +327,9 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
             if gap <= cfg.goal_pose_sigma_m * math.sqrt(2.0 * math.log(2.0)):
                 return Plan(PlannerMode.GOAL, -1, belief.current_place_id, done=True,
                             reason=f"goal reached: {gap:.2f} m from the goal pose")
-            return Plan(PlannerMode.GOAL, -1, belief.current_place_id, waypoints=[_pt(gx, gy)],
-                        reason=f"goal: from place {belief.current_place_id}, the nearest to the goal pose, "
-                               f"{gap:.2f} m to the pose")
+            return _direct_move(graph, belief, (gx, gy), belief.current_place_id,
+                                reason=f"goal: from place {belief.current_place_id}, the nearest to the goal "
+                                       f"pose, {gap:.2f} m to the pose")
     cg = goal_field.confident_graph(graph, min_probability=cfg.confident_probability)
     explore_w = goal.exploration_weight if goal.exploration_weight is not None else cfg.exploration_weight
     if goal_known:

@@ -205,3 +205,4 @@ def test_a_robot_whose_place_leads_nowhere_drives_to_the_next_known_place():
     plan = decide(PlanContext(_graph(u), belief_at(u, 0), Goal("reach", view_id=9)), ARGMAX)
     assert not plan.done and _cell_of(cells, plan.target_place_id) == (1, 0)
     assert plan.action == sector_of(1, 0) and "direct move" in plan.reason
+    assert sum(c.probability for c in plan.candidates) == pytest.approx(1.0)  # a decision like any other
