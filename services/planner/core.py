@@ -182,7 +182,7 @@ def _snap_pose_goal(graph: PlaceGraph, score: FloatArray, xy: tuple[float, float
     return out
 
 
-def _leave_island(graph: PlaceGraph, belief: BeliefState, root: int, config: PlannerConfig) -> Plan | None:
+def _leave_island(graph: PlaceGraph, belief: BeliefState, root: int) -> Plan | None:
     """A direct move to the nearest visited place no transition from ``root`` leads to (None if none near).
 
     The robot's place can end up an island: every sector there gathered BLOCKED counts (it stood
@@ -347,7 +347,7 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
                 cg, fields = loose, loose_fields
         goal_known = bool(np.isfinite(fields.goal_distance[root]))
         if not goal_known:
-            plan = _leave_island(graph, belief, root, config)
+            plan = _leave_island(graph, belief, root)
             if plan is not None:
                 return plan
     if goal_known:
