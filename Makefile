@@ -24,7 +24,7 @@ test: $(VENV)/.installed-dev
 	$(BIN)/python -m pytest -q -p no:cacheprovider
 
 lint: $(VENV)/.installed-dev
-	$(BIN)/ruff check schemas services benchmarks tests
+	$(BIN)/ruff check schemas runtime worlds services evaluation benchmarks cli tests
 	$(BIN)/pyright
 
 clean:

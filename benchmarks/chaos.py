@@ -1,5 +1,5 @@
 """``cogmap bench chaos``: kill each service and the router during an exploration (target: all recovered, 0 lost)."""
 
-from services.runtime.chaos import main
+from evaluation.chaos import main
 
 __all__ = ["main"]

@@ -70,7 +70,7 @@ def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
     """All coverage-against-distance curves of one world (Fig. 6)."""
     import csv
 
-    from services.runtime.report import draw_chart, write_image
+    from evaluation.report import draw_chart, write_image
 
     series = []
     settled = 0.0  # where the slowest run came within 0.5 % of its final coverage: the chart ends past it
@@ -94,9 +94,9 @@ def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
 
 def pick_goals(run_dir: Path, *, near_m: float = 7.0, far_m: float = 20.0) -> list[tuple[float, float, float]]:
     """Two goals of an explored run: ``(x, y, shortest_m)`` near ``near_m`` and near ``far_m`` (> 14 m)."""
-    from services.runtime.evaluation import grid_distances, inflate
-    from services.runtime.report import load_record
-    from services.simulator.world import load_world
+    from evaluation.paths import grid_distances, inflate
+    from evaluation.report import load_record
+    from worlds.maps import load_world
 
     record = load_record(run_dir / "state" / "harness.json")
     if record is None or not record.truth or not record.observation_points:
@@ -122,8 +122,8 @@ def pick_goals(run_dir: Path, *, near_m: float = 7.0, far_m: float = 20.0) -> li
 
 def goal_runs(run_dir: Path, out: Path, *, max_wall_s: float) -> list[dict[str, Any]]:
     """``cogmap reach`` from the end of one exploration to its near and far goals."""
-    from services.errors import ConfigError
-    from services.runtime.reach import run_reach
+    from evaluation.reach import run_reach
+    from schemas.errors import ConfigError
 
     results = []
     for k, (x, y, shortest) in enumerate(pick_goals(run_dir)):
@@ -137,7 +137,7 @@ def goal_runs(run_dir: Path, out: Path, *, max_wall_s: float) -> list[dict[str, 
 
 def goal_chart(world: str, goals: list[dict[str, Any]], out: Path) -> None:
     """Path driven against the shortest path, one point per goal (Fig. 7); failures at the top."""
-    from services.runtime.report import draw_chart, write_image
+    from evaluation.report import draw_chart, write_image
 
     ok = [g for g in goals if g.get("success") and g.get("shortest_m")]
     failed = [g for g in goals if not g.get("success") and g.get("shortest_m")]
@@ -155,7 +155,7 @@ def goal_chart(world: str, goals: list[dict[str, Any]], out: Path) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the comparison and print the summary JSON."""
-    from services.runtime.explore import add_run_args, run_exploration
+    from evaluation.explore import add_run_args, run_exploration
 
     parser = argparse.ArgumentParser(prog="cogmap bench explore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -45,7 +45,7 @@ from schemas.planner import MoveTo
 from services.motion import controller
 from services.motion.config import ControllerConfig
 from services.simulator.core import Simulator
-from services.simulator.world import World, load_world
+from worlds.maps import World, load_world
 
 START_CLEARANCE_M = 0.4
 MIN_TARGET_M = 0.5

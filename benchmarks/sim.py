@@ -81,9 +81,9 @@ def in_process(world: str, ticks: int) -> dict[str, Any]:
 
 def lockstep(world: str, ticks: int, warmup: int) -> dict[str, Any]:
     """Drive the simulator service process tick by tick over zenoh through an in-process router."""
-    from services.runtime.bus import ZenohBus
-    from services.runtime.router import Router
-    from services.runtime.zconfig import client_settings
+    from runtime.bus import ZenohBus
+    from runtime.router import Router
+    from runtime.zconfig import client_settings
 
     with Router(["tcp/127.0.0.1:0"]) as router:
         proc = subprocess.Popen(

@@ -1,5 +1,5 @@
 """``cogmap bench transport``: round-trip latency and throughput through a router (target small p50 <= 0.5 ms)."""
 
-from services.runtime.transport_bench import main
+from runtime.transport_bench import main
 
 __all__ = ["main"]

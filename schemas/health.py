@@ -8,7 +8,15 @@ from schemas.base import Message
 
 
 class Health(Message):
-    """Counters of one service process. ``rejected`` counts bad payloads by ``<key>|<kind>``."""
+    """Counters of one service process. ``rejected`` counts bad payloads by ``<key>|<kind>``.
+
+    ``subscribes``, ``publishes`` and ``serves`` are the schema names the service declares (its
+    ``ServiceSpec``), so a monitor knows the graph without importing any service's code.
+
+    Change log:
+        v1 (rev 1): ``handle_ms_p99``, ``rss_peak_mb``, ``subscribes``, ``publishes``, ``serves``
+        (optional; a rev-0 payload still decodes).
+    """
 
     SERVICE = "any"
     TOPIC = "health"
@@ -26,3 +34,8 @@ class Health(Message):
     handle_ms_p50: float = Field(ge=0)
     handle_ms_max: float = Field(ge=0)
     connected: bool = True
+    handle_ms_p99: float = Field(default=0.0, ge=0)
+    rss_peak_mb: float = Field(default=0.0, ge=0, description="Peak resident memory of the process.")
+    subscribes: list[str] = Field(default_factory=list, max_length=64)
+    publishes: list[str] = Field(default_factory=list, max_length=64)
+    serves: list[str] = Field(default_factory=list, max_length=64)

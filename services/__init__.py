@@ -1,1 +1,1 @@
-"""cogmap services: the runtime plumbing and the five processes (simulator, perception, belief, planner, motion)."""
+"""The five cogmap processes: simulator, perception, belief, planner, motion (``python -m services.NAME``)."""

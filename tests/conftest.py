@@ -27,7 +27,7 @@ WORLDS = REPO.parent / "shared" / "worlds"
 @pytest.fixture
 def zrouter() -> Iterator[object]:
     """A zenoh router in this process on ``tcp/127.0.0.1:<free port>``; ``.endpoint`` for clients."""
-    from services.runtime.router import Router
+    from runtime.router import Router
 
     with Router(["tcp/127.0.0.1:0"]) as router:
         yield router
@@ -36,8 +36,8 @@ def zrouter() -> Iterator[object]:
 @contextmanager
 def client_bus(endpoint: str, robot_id: str = "tb3") -> Iterator[object]:
     """A ``ZenohBus`` client session connected to ``endpoint`` only."""
-    from services.runtime.bus import ZenohBus
-    from services.runtime.zconfig import client_settings
+    from runtime.bus import ZenohBus
+    from runtime.zconfig import client_settings
 
     with ZenohBus.open(client_settings(endpoint, connect_timeout_ms=5000), robot_id=robot_id) as bus:
         yield bus
@@ -52,7 +52,7 @@ def bus_factory(zrouter):
 @contextmanager
 def service_thread(bus, spec, handler) -> Iterator[threading.Event]:
     """Run ``run_service`` in a thread until the block ends; yields once the service is declared."""
-    from services.runtime.service import run_service
+    from runtime.service import run_service
 
     stop = threading.Event()
     ready = threading.Event()

@@ -10,6 +10,8 @@ import logging
 from collections.abc import Iterable
 from pathlib import Path
 
+from runtime.bus import Bus
+from runtime.service import ServiceSpec
 from schemas.base import Message
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
 from schemas.mission import Mission
@@ -17,8 +19,6 @@ from schemas.perception import Observation
 from services.belief import checkpoint, core, messages
 from services.belief.config import BeliefServiceConfig
 from services.belief.errors import BeliefError
-from services.runtime.bus import Bus
-from services.runtime.service import ServiceSpec
 
 log = logging.getLogger(__name__)
 

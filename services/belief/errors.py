@@ -1,6 +1,6 @@
 """Errors of the belief service."""
 
-from services.errors import CogmapError
+from schemas.errors import CogmapError
 
 
 class BeliefError(CogmapError):

@@ -1,12 +1,12 @@
-"""``python -m services.motion``: run the motion service (see ``services.runtime.settings.service_main``)."""
+"""``python -m services.motion``: run the motion service (see ``runtime.settings.service_main``)."""
 
 from __future__ import annotations
 
 import sys
 
+from runtime.settings import service_main
 from services.motion.adapter import build
 from services.motion.config import MotionConfig
-from services.runtime.settings import service_main
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,6 +16,8 @@ import logging
 import time
 from collections.abc import Callable, Iterable
 
+from runtime.bus import Bus
+from runtime.service import Handler, ServiceSpec
 from schemas.base import Message
 from schemas.motion import MoveResult, Twist
 from schemas.planner import MoveTo
@@ -23,8 +25,6 @@ from schemas.simulator import LaserScan, Odometry
 from services.motion import controller
 from services.motion.config import MotionConfig
 from services.motion.errors import UnexpectedMessage
-from services.runtime.bus import Bus
-from services.runtime.service import Handler, ServiceSpec
 
 log = logging.getLogger(__name__)
 

@@ -6,7 +6,7 @@ cannot honour.
 
 from __future__ import annotations
 
-from services.errors import CogmapError
+from schemas.errors import CogmapError
 
 
 class MotionError(CogmapError):

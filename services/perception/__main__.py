@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
+from runtime.settings import service_main
 from services.perception.adapter import build
 from services.perception.config import PerceptionConfig
-from services.runtime.settings import service_main
 
 
 def main(argv: list[str] | None = None) -> int:

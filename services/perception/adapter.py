@@ -40,6 +40,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from runtime.bus import Bus
+from runtime.service import ServiceSpec
 from schemas.base import Message, Pose2D
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult
@@ -59,8 +61,6 @@ from services.perception.profiles import scan_range_profile
 from services.perception.sectors import scan_sector_distances
 from services.perception.storage import Progress, load_progress, load_views, save_progress, save_views
 from services.perception.views import ViewMatchResult, ViewMemory
-from services.runtime.bus import Bus
-from services.runtime.service import ServiceSpec
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ class _Pending:
 
 
 class PerceptionHandler:
-    """The perception ``Handler`` (see ``services.runtime.service``)."""
+    """The perception ``Handler`` (see ``runtime.service``)."""
 
     def __init__(self, config: PerceptionConfig, bus: Bus, *, clock: Callable[[], float] = time.monotonic):
         self.config = config

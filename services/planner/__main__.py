@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
+from runtime.settings import service_main
 from services.planner.adapter import build
 from services.planner.config import PlannerConfig
-from services.runtime.settings import service_main
 
 if __name__ == "__main__":
     sys.exit(service_main("planner", PlannerConfig, build,

@@ -20,6 +20,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from runtime.bus import Bus
+from runtime.service import Handler, ServiceSpec
 from schemas.base import Message, Pose2D
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
 from schemas.mission import Mission, MissionKind
@@ -32,8 +34,6 @@ from services.planner.core import decide
 from services.planner.frontier import FrontierState, OccupancyGrid
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, Plan, PlanContext
-from services.runtime.bus import Bus
-from services.runtime.service import Handler, ServiceSpec
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from services.errors import CogmapError
+from schemas.errors import CogmapError
 
 
 class PlannerError(CogmapError):

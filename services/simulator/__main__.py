@@ -1,6 +1,6 @@
 """``python -m services.simulator``: run the simulator service."""
 
-from services.runtime.settings import service_main
+from runtime.settings import service_main
 from services.simulator.adapter import build
 from services.simulator.config import SimulatorConfig
 

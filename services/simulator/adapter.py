@@ -16,11 +16,11 @@ import time
 from collections.abc import Iterable
 from pathlib import Path
 
+from runtime.bus import Bus
+from runtime.service import ServiceSpec
 from schemas.base import Message
 from schemas.motion import Twist
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry, SimCommand, TruthState
-from services.runtime.bus import Bus
-from services.runtime.service import ServiceSpec
 from services.simulator import checkpoint
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator

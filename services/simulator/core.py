@@ -37,14 +37,14 @@ import numpy as np
 
 from schemas.simulator import CameraFrames, LaserScan, Odometry, TruthState
 from services.simulator.camera import CameraRig
-from services.simulator.config import SimulatorConfig
+from services.simulator.config import OdometryConfig, SimulatorConfig
 from services.simulator.coverage import Coverage
 from services.simulator.errors import PoseError
 from services.simulator.lidar import Lidar
 from services.simulator.odometry import WheelOdometry, wrap_angle
 from services.simulator.physics import Physics
-from services.simulator.scenario import Scenario, load_scenario
-from services.simulator.world import FloatArray, Pose, World, default_start, load_world
+from worlds.maps import FloatArray, Pose, World, default_start, load_world
+from worlds.scenario import Scenario, load_scenario
 
 _STREAM_LIDAR = 1
 _STREAM_ODOM = 2
@@ -76,7 +76,7 @@ class Simulator:
                  start: Pose | None = None, seed: int | None = None):
         config = config or SimulatorConfig()
         if scenario is not None and scenario.drift is not None:
-            config = config.model_copy(update={"odometry": scenario.drift})
+            config = config.model_copy(update={"odometry": OdometryConfig(**scenario.drift.model_dump())})
         self.config = config
         self.world = world
         self.scenario = scenario or Scenario()

@@ -10,7 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from services.simulator.world import FloatArray, World
+from worlds.maps import FloatArray, World
 
 _SHIFT = 4
 

@@ -1,18 +1,10 @@
-"""Errors of the simulator service."""
+"""Errors of the simulator service (a world or scenario that cannot be loaded raises ``worlds.errors``)."""
 
-from services.errors import CogmapError
+from schemas.errors import CogmapError
 
 
 class SimulatorError(CogmapError):
     """Base class of every error the simulator raises on purpose."""
-
-
-class WorldError(SimulatorError):
-    """A world (map yaml, image, object list or start poses) cannot be loaded."""
-
-
-class ScenarioError(SimulatorError):
-    """A scenario file is missing or invalid; the message names the bad entry."""
 
 
 class PoseError(SimulatorError):

@@ -18,7 +18,7 @@ from schemas.simulator import LaserScan
 from services.simulator.config import LidarConfig
 from services.simulator.physics import LIDAR_FILTER
 from services.simulator.raycast import RayCaster
-from services.simulator.world import FloatArray
+from worlds.maps import FloatArray
 
 
 class Lidar:

@@ -18,11 +18,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
 import pymunk
 
 from services.simulator.config import RobotConfig
-from services.simulator.world import FloatArray, World, boundary_segments
+from worlds.maps import FloatArray, World, boundary_segments
 
 CAT_LIDAR = 0b001
 CAT_INVISIBLE = 0b010
@@ -182,12 +181,3 @@ class Physics:
     def overlaps(self) -> bool:
         """Whether the robot disc currently overlaps any geometry."""
         return bool(self.space.shape_query(self.shape))
-
-
-def box_polygon(x_m: float, y_m: float, yaw_rad: float, size_x_m: float, size_y_m: float) -> FloatArray:
-    """Corners of a rectangle centred at ``(x, y)`` rotated by ``yaw``, shape (4, 2), metres, CCW."""
-    hx, hy = size_x_m / 2.0, size_y_m / 2.0
-    local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    rot = np.array([[c, -s], [s, c]])
-    return local @ rot.T + np.array([x_m, y_m])

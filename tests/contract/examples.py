@@ -91,7 +91,9 @@ EXAMPLES: dict[type[Message], Message] = {
     Mission: Mission(mission_id=1, kind=MissionKind.REACH, goal_view_id=2, preference_weight=5.0),
     Health: Health(service="planner", pid=1234, uptime_s=12.5, handled=40, published=80, rejected_total=1,
                    rejected={"cogmap/tb3/belief/state/v1|decode": 1}, dropped=0, handler_errors=0,
-                   inbox_depth=0, handle_ms_p50=2.0, handle_ms_max=9.5),
+                   inbox_depth=0, handle_ms_p50=2.0, handle_ms_max=9.5, handle_ms_p99=8.0, rss_peak_mb=96.5,
+                   subscribes=["belief.BeliefState", "belief.MapUpdate"], publishes=["planner.Decision"],
+                   serves=[]),
 }
 
 

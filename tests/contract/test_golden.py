@@ -4,7 +4,7 @@ import pytest
 
 from schemas import REGISTRY
 from schemas.codec import decode, decode_body, encode, encoding_for
-from tests.contract.examples import EXAMPLES, golden_path
+from tests.contract.examples import EXAMPLES, GOLDEN_DIR, golden_path
 
 SCHEMAS = sorted(REGISTRY.values(), key=lambda c: c.SCHEMA)
 
@@ -26,3 +26,16 @@ def test_example_encoding_names_schema_and_version(cls):
     _payload, encoding = encode(EXAMPLES[cls])
     assert encoding == f"application/msgpack;{cls.SCHEMA}/{cls.VERSION}"
     assert decode_body(_payload, cls) == EXAMPLES[cls]
+
+
+LEGACY = sorted((GOLDEN_DIR / "legacy").glob("*.msgpack"))
+
+
+@pytest.mark.parametrize("path", LEGACY, ids=lambda p: p.name)
+def test_payloads_of_earlier_revisions_still_decode(path):
+    """A payload from before an optional field was added (same VERSION) decodes with the defaults."""
+    schema, version = path.name.split(".v")[0], int(path.name.split(".v")[1].split(".")[0])
+    cls = REGISTRY[schema]
+    assert cls.VERSION == version
+    msg = decode(path.read_bytes(), encoding_for(cls), cls)
+    assert isinstance(msg, cls)

@@ -9,11 +9,11 @@ from collections.abc import Iterable
 
 from pydantic import BaseModel, ConfigDict
 
+from runtime.service import ServiceSpec
+from runtime.settings import service_main
 from schemas.base import Message
 from schemas.motion import Twist
 from schemas.simulator import Odometry
-from services.runtime.service import ServiceSpec
-from services.runtime.settings import service_main
 
 SPEC = ServiceSpec(name="echo", subscribes=(Twist,), publishes=(Odometry,))
 

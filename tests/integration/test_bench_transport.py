@@ -10,7 +10,7 @@ from tests.conftest import REPO
 @pytest.mark.integration
 @pytest.mark.timeout(60)
 def test_bench_transport_prints_its_json():
-    out = subprocess.run([sys.executable, "-m", "services.runtime.cli", "bench", "transport", "--quick", "--json"],
+    out = subprocess.run([sys.executable, "-m", "cli.main", "bench", "transport", "--quick", "--json"],
                          cwd=REPO, capture_output=True, text=True, timeout=50)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)

@@ -15,7 +15,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(180
 def test_explore_a_small_world_and_write_the_report(tmp_path, monkeypatch):
     out = tmp_path / "run"
     env_state = tmp_path / "state"
-    proc = subprocess.run([sys.executable, "-m", "services.runtime.cli", "explore", "--world", "warehouse_mini",
+    proc = subprocess.run([sys.executable, "-m", "cli.main", "explore", "--world", "warehouse_mini",
                            "--max-steps", "12", "--out", str(out), "--json", "--quiet", "--max-wall-s", "120"],
                           cwd=REPO, capture_output=True, text=True, timeout=170,
                           env={**__import__("os").environ, "COGMAP_STATE_DIR": str(env_state)})
@@ -43,7 +43,7 @@ def test_explore_a_small_world_and_write_the_report(tmp_path, monkeypatch):
 
 
 def _explore(*args, state_dir):
-    return subprocess.run([sys.executable, "-m", "services.runtime.cli", "explore", "--world", "warehouse_mini",
+    return subprocess.run([sys.executable, "-m", "cli.main", "explore", "--world", "warehouse_mini",
                            "--json", "--quiet", "--max-wall-s", "120", *args], cwd=REPO, capture_output=True,
                           text=True, timeout=170, env={**__import__("os").environ, "COGMAP_STATE_DIR": str(state_dir)})
 
@@ -98,7 +98,7 @@ def test_every_shipped_scenario_runs(tmp_path, scenario):
 
 def test_bench_explore_quick_writes_the_comparison(tmp_path):
     out = tmp_path / "bench"
-    proc = subprocess.run([sys.executable, "-m", "services.runtime.cli", "bench", "explore", "--quick", "--out",
+    proc = subprocess.run([sys.executable, "-m", "cli.main", "bench", "explore", "--quick", "--out",
                            str(out)], cwd=REPO, capture_output=True, text=True, timeout=170,
                           env={**__import__("os").environ, "COGMAP_STATE_DIR": str(tmp_path / "s")})
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -12,12 +12,14 @@ import sys
 import msgpack
 import pytest
 
+from evaluation.explore import add_run_args, run_exploration
 from schemas.codec import encode, encoding_for
 from schemas.health import Health
-from services.runtime.explore import add_run_args, run_exploration
-from services.runtime.monitor import SERVICE_MODULES
 from tests.conftest import REPO
 from tests.contract.examples import EXAMPLES
+
+SERVICES = ("simulator", "perception", "belief", "planner", "motion")
+SERVICE_MODULES = {name: f"services.{name}.adapter" for name in SERVICES}
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -90,7 +92,7 @@ def test_bad_payloads_on_every_key_during_a_run(tmp_path, monkeypatch):
 
 
 def test_chaos_quick_recovers_every_process_and_loses_nothing(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "services.runtime.cli", "bench", "chaos", "--quick", "--json",
+    out = subprocess.run([sys.executable, "-m", "cli.main", "bench", "chaos", "--quick", "--json",
                           "--out", str(tmp_path / "chaos")], cwd=REPO, capture_output=True, text=True, timeout=230,
                          env={**__import__("os").environ, "COGMAP_STATE_DIR": str(tmp_path / "state")})
     assert out.returncode == 0, out.stderr[-2000:]

@@ -19,7 +19,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(400
 
 
 def _cli(*args, state_dir, timeout=150):
-    return subprocess.run([sys.executable, "-m", "services.runtime.cli", *args, "--json", "--quiet"], cwd=REPO,
+    return subprocess.run([sys.executable, "-m", "cli.main", *args, "--json", "--quiet"], cwd=REPO,
                           capture_output=True, text=True, timeout=timeout,
                           env={**os.environ, "COGMAP_STATE_DIR": str(state_dir)})
 

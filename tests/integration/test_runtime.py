@@ -93,8 +93,8 @@ def state_dir(tmp_path, monkeypatch):
 
 
 def test_supervisor_restarts_a_killed_child(state_dir):
-    from services.runtime.compose import load_compose
-    from services.runtime.supervisor import Supervisor
+    from runtime.compose import load_compose
+    from runtime.supervisor import Supervisor
 
     sup = Supervisor(load_compose(ECHO_COMPOSE))
     stop = threading.Event()
@@ -120,13 +120,13 @@ def test_supervisor_restarts_a_killed_child(state_dir):
 
 
 def _cogmap(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "services.runtime.cli", *args], cwd=REPO, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "cli.main", *args], cwd=REPO, capture_output=True,
                           text=True, timeout=30, **kw)
 
 
 def test_cogmap_up_ps_down_leave_no_orphan(state_dir):
     env = {**os.environ, "COGMAP_STATE_DIR": str(state_dir)}
-    up = subprocess.Popen([sys.executable, "-m", "services.runtime.cli", "up", str(ECHO_COMPOSE)], cwd=REPO,
+    up = subprocess.Popen([sys.executable, "-m", "cli.main", "up", str(ECHO_COMPOSE)], cwd=REPO,
                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         assert wait_for(lambda: (state_dir / "echo-test.json").exists(), timeout=15)
@@ -151,7 +151,7 @@ def test_cogmap_up_ps_down_leave_no_orphan(state_dir):
 
 def test_sigint_stops_everything_within_three_seconds(state_dir):
     env = {**os.environ, "COGMAP_STATE_DIR": str(state_dir)}
-    up = subprocess.Popen([sys.executable, "-m", "services.runtime.cli", "up", str(ECHO_COMPOSE)], cwd=REPO,
+    up = subprocess.Popen([sys.executable, "-m", "cli.main", "up", str(ECHO_COMPOSE)], cwd=REPO,
                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         assert wait_for(lambda: (state_dir / "echo-test.json").exists(), timeout=15)
@@ -177,14 +177,14 @@ def test_bad_compose_file_is_a_clear_error(tmp_path, state_dir):
 
 
 def _alive(pid):
-    from services.runtime.supervisor import pid_alive
+    from runtime.supervisor import pid_alive
     return pid_alive(pid)
 
 
 def test_monitor_and_graph_show_the_key_space(zrouter):
     with service_process("tests.integration.echo_service", zrouter.endpoint), client_bus(zrouter.endpoint) as bus:
         assert wait_for(lambda: "echo" in bus.alive_services())
-        mon = subprocess.Popen([sys.executable, "-m", "services.runtime.cli", "monitor", "--connect",
+        mon = subprocess.Popen([sys.executable, "-m", "cli.main", "monitor", "--connect",
                                 zrouter.endpoint, "--duration", "2.5", "--json"], cwd=REPO, stdout=subprocess.PIPE,
                                text=True)
         time.sleep(1.0)
@@ -206,7 +206,7 @@ def test_monitor_and_graph_show_the_key_space(zrouter):
 
 def test_cogmap_up_connect_joins_a_router_that_runs_elsewhere(zrouter, state_dir):
     env = {**os.environ, "COGMAP_STATE_DIR": str(state_dir)}
-    up = subprocess.Popen([sys.executable, "-m", "services.runtime.cli", "up", str(ECHO_COMPOSE), "--connect",
+    up = subprocess.Popen([sys.executable, "-m", "cli.main", "up", str(ECHO_COMPOSE), "--connect",
                            zrouter.endpoint, "--name", "remote-echo"], cwd=REPO, env=env,
                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 
+from runtime.bus import ZenohBus
+from runtime.router import Router
+from runtime.security import OPERATOR, make_certificates, make_credentials, router_security_config
+from runtime.zconfig import ZenohSettings
 from schemas.motion import Twist
 from schemas.planner import MoveTo
 from schemas.simulator import Odometry, TruthState
-from services.runtime.bus import ZenohBus
-from services.runtime.router import Router
-from services.runtime.security import OPERATOR, make_certificates, make_credentials, router_security_config
-from services.runtime.zconfig import ZenohSettings
 from tests.contract.examples import EXAMPLES
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
@@ -146,8 +146,8 @@ def test_tls_link_needs_the_right_ca(tmp_path):
 
 def test_supervised_secure_composition_gives_each_service_its_own_login(tmp_path, monkeypatch):
     """The echo service logs in as itself; a client with its password but another user name is refused."""
-    from services.runtime.compose import load_compose
-    from services.runtime.supervisor import Supervisor
+    from runtime.compose import load_compose
+    from runtime.supervisor import Supervisor
     from tests.integration.test_runtime import ECHO_COMPOSE
 
     monkeypatch.setenv("COGMAP_STATE_DIR", str(tmp_path / "state"))
@@ -177,12 +177,12 @@ def test_a_remote_module_joins_over_tls_with_credentials_and_takes_over(tmp_path
     import subprocess
     import sys
 
-    from services.runtime.security import read_credentials
+    from runtime.security import read_credentials
     from tests.conftest import REPO
 
     state = tmp_path / "state"
     env = {**os.environ, "COGMAP_STATE_DIR": str(state)}
-    up = subprocess.Popen([sys.executable, "-m", "services.runtime.cli", "up",
+    up = subprocess.Popen([sys.executable, "-m", "cli.main", "up",
                            str(REPO / "tests" / "integration" / "echo_secure.toml")], cwd=REPO, env=env,
                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     remote = None
@@ -203,7 +203,7 @@ def test_a_remote_module_joins_over_tls_with_credentials_and_takes_over(tmp_path
                                        "--root-ca", comp["ca_certificate"], "--user", "echo", "--set", "gain=5.0"],
                                       cwd=REPO, env={**env, "COGMAP_ZENOH_PASSWORD": creds.password("echo")},
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            down = subprocess.run([sys.executable, "-m", "services.runtime.cli", "down", "echo-secure", "--service",
+            down = subprocess.run([sys.executable, "-m", "cli.main", "down", "echo-secure", "--service",
                                    "echo"], cwd=REPO, env=env, capture_output=True, text=True, timeout=30)
             assert down.returncode == 0, down.stderr
             comp = json.loads((state / "echo-secure.json").read_text())

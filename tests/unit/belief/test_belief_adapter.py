@@ -3,12 +3,12 @@ import time
 
 import numpy as np
 
+from runtime.service import run_service
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
 from schemas.mission import Mission, MissionKind
 from services.belief import checkpoint
 from services.belief.adapter import SPEC, BeliefHandler, build
 from services.belief.config import BeliefServiceConfig
-from services.runtime.service import run_service
 from tests.fakes import FakeBus
 from tests.unit.belief.synth import World, drive_to_place, target_of
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import threading
 import time
 
+from runtime.service import run_service
 from schemas.base import Point2D, Pose2D
 from schemas.motion import MoveResult, MoveStatus, Twist
 from schemas.planner import MoveTo
 from services.motion.adapter import SPEC, MotionHandler
 from services.motion.config import MotionConfig
-from services.runtime.service import run_service
 from tests.fakes import FakeBus
 from tests.unit.motion.gridsim import GridWorld, KinematicSim
 

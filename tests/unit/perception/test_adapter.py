@@ -3,6 +3,7 @@ import threading
 import numpy as np
 import pytest
 
+from runtime.service import run_service
 from schemas.base import Pose2D
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus
@@ -11,7 +12,6 @@ from schemas.simulator import CameraFrames, CameraRequest, Odometry
 from services.perception.adapter import SPEC, PerceptionHandler, build
 from services.perception.config import PerceptionConfig
 from services.perception.panorama import array_to_image
-from services.runtime.service import run_service
 from tests.fakes import FakeBus
 
 from .conftest import aisle_segments, cast_ranges, make_scan, textured_scene

@@ -1,5 +1,6 @@
 import struct
 
+from runtime.service import run_service
 from schemas.base import Image, Pose2D
 from schemas.belief import MapSnapshot, MapSnapshotRequest, MapUpdate
 from schemas.mission import Mission, MissionKind
@@ -9,7 +10,6 @@ from schemas.planner import Decision, MoveTo, PlannerMode
 from schemas.simulator import LaserScan, Odometry
 from services.planner.adapter import SPEC, PlannerHandler
 from services.planner.config import MctsConfig, PlannerConfig
-from services.runtime.service import run_service
 from tests.fakes import FakeBus
 from tests.unit.planner.maps import belief_at, lattice_map
 

@@ -2,11 +2,11 @@ import threading
 
 import pytest
 
+from runtime.service import ServiceSpec, run_service
 from schemas.codec import encode
 from schemas.health import Health
 from schemas.motion import Twist
 from schemas.simulator import CameraFrames, CameraRequest, Odometry
-from services.runtime.service import ServiceSpec, run_service
 from tests.contract.examples import EXAMPLES
 from tests.fakes import FakeBus
 

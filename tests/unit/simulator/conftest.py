@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from services.simulator.config import LidarConfig, OdometryConfig, SimulatorConfig
-from services.simulator.world import World, world_from_grid
+from worlds.maps import World, world_from_grid
 
 RES = 0.05
 

@@ -5,9 +5,9 @@ import time
 
 import pytest
 
+from runtime.service import run_service
 from schemas.motion import Twist
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry, SimCommand, TruthState
-from services.runtime.service import run_service
 from services.simulator.adapter import SPEC, SimulatorAdapter, build
 from services.simulator.config import SimulatorConfig
 from tests.fakes import FakeBus

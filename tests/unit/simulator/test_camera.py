@@ -8,8 +8,8 @@ import pytest
 from services.simulator.camera import CEILING, FLOOR, WALL, CameraRig
 from services.simulator.config import CameraConfig, CameraRigConfig
 from services.simulator.core import Simulator
-from services.simulator.scenario import Faults, Interval, Scenario
-from services.simulator.world import load_world
+from worlds.maps import load_world
+from worlds.scenario import Faults, Interval, Scenario
 
 from .conftest import quiet_config
 

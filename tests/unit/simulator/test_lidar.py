@@ -7,7 +7,7 @@ import pytest
 
 from services.simulator.config import LidarConfig
 from services.simulator.core import Simulator
-from services.simulator.scenario import ObstacleSpec, Scenario
+from worlds.scenario import ObstacleSpec, Scenario
 
 from .conftest import quiet_config
 

@@ -8,7 +8,7 @@ import pytest
 from services.simulator.config import RobotConfig
 from services.simulator.core import Simulator
 from services.simulator.physics import Physics
-from services.simulator.world import world_from_grid
+from worlds.maps import world_from_grid
 
 from .conftest import quiet_config, room_world
 

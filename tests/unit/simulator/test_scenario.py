@@ -6,8 +6,8 @@ import pytest
 
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
-from services.simulator.errors import ScenarioError
-from services.simulator.scenario import Scenario, load_scenario, parse_scenario
+from worlds.errors import ScenarioError
+from worlds.scenario import Scenario, load_scenario, parse_scenario
 
 from .conftest import quiet_config
 

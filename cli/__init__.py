@@ -1,0 +1,1 @@
+"""The ``cogmap`` command line: the one layer allowed to import every other."""

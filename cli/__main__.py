@@ -1,0 +1,5 @@
+"""``python -m cli``: the ``cogmap`` command."""
+
+from cli.main import main
+
+raise SystemExit(main())

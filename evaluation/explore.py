@@ -1,0 +1,221 @@
+"""``cogmap explore``: explore a world with the whole system and write a report folder.
+
+It starts a router and the five services under the supervisor (from ``compose/sim.toml`` with the
+world, seed, start, planner and scenario filled in), sends an explore mission, shows a live progress
+bar, ends when the planner says exploration is complete or a limit is hit, stops every process and
+writes ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` (every decision and its
+reason), ``map.png``, ``coverage.png`` and ``drift.png``.
+Checkpoints (the belief's map, perception's views) live in ``OUT/state/`` so ``--resume OUT``
+continues a stopped or crashed run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from evaluation.harness import Harness, Limits, progress_bar
+from evaluation.report import RunRecord, load_record, write_report
+from runtime.bus import ZenohBus
+from runtime.compose import Compose, load_compose
+from runtime.supervisor import Supervisor, parse_service_sets
+from schemas.errors import ConfigError
+from schemas.mission import MissionKind
+from worlds.maps import load_world
+from worlds.scenario import load_scenario
+
+log = logging.getLogger(__name__)
+AGENT_SERVICES = ("simulator", "perception", "belief", "planner", "motion")
+
+
+def parse_pose(text: str) -> tuple[float, float, float]:
+    """``X,Y[,YAW]`` in metres and radians."""
+    try:
+        parts = [float(p) for p in text.split(",")]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected X,Y[,YAW] in metres/radians, got {text!r}") from exc
+    if len(parts) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"expected X,Y[,YAW], got {text!r}")
+    return (parts[0], parts[1], parts[2] if len(parts) == 3 else 0.0)
+
+
+def add_run_args(parser: argparse.ArgumentParser) -> None:
+    """World, robot and limit flags shared by ``explore`` and ``bench explore``."""
+    parser.add_argument("--world", default="warehouse_large",
+                        help="shipped world: warehouse_mini, warehouse_small, warehouse_large, "
+                        "aws_small_warehouse_slam (default warehouse_large)")
+    parser.add_argument("--map", type=Path, help="any ROS map_server yaml instead of --world")
+    parser.add_argument("--seed", type=int, default=0, help="random seed of the simulator and planner")
+    parser.add_argument("--start", type=parse_pose, help="start pose X,Y,YAW (default: the world's first start)")
+    parser.add_argument("--start-index", type=int, default=0, help="which start of starts.toml (0-4)")
+    parser.add_argument("--planner", choices=["aif", "frontier"], default="aif", help="planning strategy")
+    parser.add_argument("--scenario", type=Path, help="scenario TOML (moved obstacles, faults, drift)")
+    parser.add_argument("--max-distance", type=float, default=400.0, metavar="M", help="stop after M metres")
+    parser.add_argument("--max-steps", type=int, default=1500, metavar="N", help="stop after N decisions")
+    parser.add_argument("--max-wall-s", type=float, default=900.0, help="stop after this many wall seconds")
+    parser.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE",
+                        help="override a service parameter, e.g. --set planner.mcts.num_simulations=60")
+    parser.add_argument("--compose", default="sim",
+                        help="base composition: sim (default) or secure (authentication, access control)")
+
+
+def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
+    """The composition of one run: ``compose/sim.toml`` with the run's parameters."""
+    compose = load_compose(getattr(args, "compose", None) or "sim")
+    services = {k: v.model_copy(deep=True) for k, v in compose.services.items()}
+    sim = services["simulator"].params
+    if args.map is not None:
+        if not args.map.is_file():
+            raise ConfigError(f"--map {args.map}: no such file")
+        sim["world"] = str(args.map.resolve())
+    else:
+        sim["world"] = args.world
+    sim["seed"] = args.seed
+    sim["start_index"] = args.start_index
+    if args.start is not None:
+        sim["start"] = list(args.start)
+    if args.scenario is not None:
+        if not args.scenario.is_file():
+            raise ConfigError(f"--scenario {args.scenario}: no such file")
+        sim["scenario"] = str(args.scenario.resolve())
+    services["simulator"].params["state_dir"] = str((out / "state" / "simulator").resolve())
+    services["perception"].params["state_dir"] = str((out / "state" / "perception").resolve())
+    services["belief"].params["checkpoint_dir"] = str((out / "state" / "belief").resolve())
+    services["planner"].params["strategy"] = args.planner
+    services["planner"].params["seed"] = args.seed
+    return compose.model_copy(update={
+        "name": name, "services": services,
+        "router": compose.router.model_copy(update={"listen": ["tcp/127.0.0.1:0"]}),
+    })
+
+
+@contextmanager
+def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]] | None = None
+                ) -> Iterator[tuple[Supervisor, ZenohBus]]:
+    """Run ``compose`` under a supervisor (logs in ``out/logs``) and open a bus to it as the operator.
+
+    Raises:
+        ConfigError: a service did not come up within 30 s.
+    """
+    stop = threading.Event()
+    supervisor = Supervisor(compose, run_dir=out, extra_args=extra_args)
+    supervisor.start()
+
+    def watch() -> None:
+        while not stop.wait(0.1):
+            supervisor.poll()
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    try:
+        with ZenohBus.open(supervisor.client_settings(), robot_id=compose.robot_id) as bus:
+            deadline = time.monotonic() + 30.0
+            while (missing := set(AGENT_SERVICES) - bus.alive_services()) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            if missing:
+                raise ConfigError(f"services did not come up: {sorted(missing)} (logs in {out / 'logs'})")
+            yield supervisor, bus
+    finally:
+        stop.set()
+        watcher.join(2)
+        supervisor.stop()
+
+
+def world_of(compose: Compose) -> str:
+    """The world the simulator will load: a scenario's own world wins over the configured one."""
+    params = compose.services["simulator"].params
+    if params.get("scenario"):
+        scenario = load_scenario(params["scenario"])
+        if scenario.world:
+            return scenario.world
+    return str(params["world"])
+
+
+def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool, resume: bool = False,
+                    during: Callable[[Harness, Supervisor], None] | None = None) -> dict[str, Any]:
+    """Run one exploration into ``out`` and return its metrics.
+
+    Args:
+        args: The parsed ``add_run_args`` flags.
+        out: Report folder (checkpoints in ``out/state``, logs in ``out/logs``).
+        show_progress: Draw the progress bar on stderr.
+        resume: Keep the checkpoints and the saved record instead of starting afresh.
+        during: Called at every turn of the harness loop with the harness and the supervisor
+            (``cogmap bench chaos`` kills processes from here).
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        for stale in (out / "state").glob("*/*") if (out / "state").exists() else []:
+            stale.unlink()
+    compose = build_compose(args, out, name=f"explore-{os.getpid()}")
+    world = load_world(world_of(compose))
+    record_path = out / "state" / "harness.json"
+    saved = load_record(record_path) if resume else None
+    record = saved or RunRecord(world=world.name, parameters={
+        "seed": args.seed, "planner": args.planner, "start_index": args.start_index,
+        "start": list(args.start) if args.start else None,
+        "scenario": str(args.scenario.resolve()) if args.scenario else None,
+        "max_distance_m": args.max_distance, "max_steps": args.max_steps, "overrides": list(args.set),
+    })
+    limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
+    try:
+        with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus):
+            harness = Harness(bus, record, limits=limits, progress=progress_bar if show_progress else None,
+                              record_path=record_path,
+                              on_tick=(lambda h: during(h, supervisor)) if during is not None else None)
+            harness.run(MissionKind.EXPLORE)
+            harness.close()
+    finally:
+        if show_progress:
+            sys.stderr.write("\n")
+    return write_report(out, record, world)
+
+
+def _interrupt(*_: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``cogmap explore``."""
+    parser = argparse.ArgumentParser(prog="cogmap explore", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_run_args(parser)
+    parser.add_argument("--out", type=Path, default=Path("runs/explore"), help="report folder (default runs/explore)")
+    parser.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its checkpoints")
+    parser.add_argument("--json", action="store_true", help="print metrics.json to stdout")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s explore %(levelname)s %(message)s")
+    out = args.resume or args.out
+    if args.resume is not None and not (out / "state").is_dir():
+        parser.error(f"--resume {out}: no checkpoints in {out / 'state'}")
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None)
+    except ConfigError as exc:
+        log.error("%s", exc)
+        return 2
+    except KeyboardInterrupt:
+        log.error("interrupted: every process was stopped; checkpoints are in %s (cogmap explore --resume %s)",
+                  out / "state", out)
+        return 130
+    if args.json:
+        sys.stdout.write(json.dumps(metrics, indent=1) + "\n")
+    else:
+        sys.stderr.write(f"report written to {out}/ (coverage {metrics['coverage_fraction'] * 100:.1f}% in "
+                         f"{metrics['distance_m']:.1f} m, {metrics['interventions']} interventions)\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

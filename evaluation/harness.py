@@ -1,0 +1,275 @@
+"""The mission harness: sends a mission, watches the run on the bus, intervenes like a person would.
+
+It listens to everything (ground truth included: it is the evaluator, not an agent service), keeps
+a ``RunRecord`` for the report, and ends the run when the planner says exploration is complete or a
+limit is hit. Interventions follow the paper: when the robot makes no progress for
+``no_progress_s`` of simulated time, one intervention is counted and the robot is put back at the
+last place it reached. If the loop goes quiet for ``kick_after_s`` of wall time (a lost message), the
+mission is re-sent so perception looks again; those kicks are counted too.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from evaluation.report import BeliefSample, DecisionSample, RunRecord, TruthSample, save_record
+from runtime.bus import Bus
+from schemas.base import Message
+from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest
+from schemas.health import Health
+from schemas.mission import Mission, MissionKind
+from schemas.motion import MoveResult, MoveStatus
+from schemas.perception import Observation
+from schemas.planner import Decision
+from schemas.simulator import SimCommand, TruthState
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Limits:
+    """When a run ends if the planner does not say it is complete."""
+
+    max_steps: int = 1000
+    max_distance_m: float = 500.0
+    max_wall_s: float = 900.0
+    no_progress_s: float = 60.0
+    progress_m: float = 0.5
+    kick_after_s: float = 8.0
+
+
+class Harness:
+    """Runs one mission over ``bus`` and records it."""
+
+    def __init__(self, bus: Bus, record: RunRecord, *, limits: Limits,
+                 progress: Callable[[dict[str, Any]], None] | None = None, record_path: Path | None = None,
+                 on_tick: Callable[[Harness], None] | None = None):
+        self.bus = bus
+        self.record = record
+        self.record_path = record_path
+        self.on_tick = on_tick
+        self.resumed = bool(record.truth)
+        self.limits = limits
+        self.progress = progress
+        self.inbox: queue.Queue[Message] = queue.Queue()
+        self.health: dict[str, Health] = {}
+        self.truth: TruthState | None = None
+        self.belief: BeliefState | None = None
+        self.last_reached: tuple[float, float, float] | None = None
+        self.anchor: tuple[float, float, float] | None = None  # (x, y, sim time) of the last progress
+        self.mission_id = int(time.time()) % 1_000_000
+        self.command_id = 0
+        self.done_reason = ""
+        self._seen_events: set[tuple[str, int]] = set()
+        self._last_new = False
+        self._subs = [bus.subscribe(cls, self.inbox.put, self._reject) for cls in
+                      (TruthState, BeliefState, Decision, MoveResult, Observation)]
+        self._subs.append(bus.subscribe(Health, self.inbox.put, self._reject, service="*"))
+        self._lost: set[str] = set()
+        self._returned: queue.Queue[str] = queue.Queue()
+        self._subs.append(bus.watch_alive(self._on_alive))
+
+    def _on_alive(self, service: str, alive: bool) -> None:
+        """A service that comes back (a restart, or the router's) missed the mission: note it."""
+        if not alive:
+            self._lost.add(service)
+        elif service in self._lost:
+            self._lost.discard(service)
+            self._returned.put(service)
+
+    def _reject(self, key: str, exc: Exception) -> None:
+        log.debug("harness ignored a bad payload on %s: %s", key, exc)
+
+    def send_mission(self, kind: MissionKind, **fields: Any) -> None:
+        """Publish a mission with a new id."""
+        self.mission_id += 1
+        self.bus.publish(Mission(mission_id=self.mission_id, kind=kind, **fields))
+
+    def run(self, mission_kind: MissionKind = MissionKind.EXPLORE, **mission: Any) -> RunRecord:
+        """Send the mission and follow the run until it ends; returns the record."""
+        t0 = time.monotonic()
+        deadline_truth = time.monotonic() + 10
+        while self.truth is None and time.monotonic() < deadline_truth:
+            self._drain(0.1)
+        if self.truth is not None and not self.resumed:
+            self.record.start_pose = (self.truth.true_x_m, self.truth.true_y_m, self.truth.true_yaw_rad)
+        wall_before = self.record.wall_s
+        self.send_mission(mission_kind, **mission)
+        last_activity = time.monotonic()
+        next_progress = next_save = 0.0
+        while not self.done_reason:
+            if self._drain(0.1):
+                last_activity = time.monotonic()
+            now = time.monotonic()
+            returned = self._take_returned()
+            if returned:
+                log.info("%s came back: re-sending the mission", ", ".join(sorted(returned)))
+                self.record.recovery_missions += 1
+                self.send_mission(mission_kind, **mission)
+                last_activity = now
+            elif now - last_activity > self.limits.kick_after_s:
+                log.warning("no activity for %.0f s: re-sending the mission", self.limits.kick_after_s)
+                self.record.kicks += 1
+                self.send_mission(mission_kind, **mission)
+                last_activity = now
+            if now - t0 > self.limits.max_wall_s:
+                self.done_reason = "max_wall_s"
+            if self.progress is not None and now >= next_progress:
+                self.progress(self.status(now - t0))
+                next_progress = now + 0.5
+            if self.record_path is not None and now >= next_save:
+                self.record.wall_s = wall_before + now - t0
+                save_record(self.record_path, self.record)
+                next_save = now + 2.0
+            if self.on_tick is not None:
+                self.on_tick(self)
+        self.record.wall_s = wall_before + time.monotonic() - t0
+        self.record.finished = self.done_reason
+        if self.progress is not None:
+            self.progress(self.status(self.record.wall_s))
+        self.record.snapshot = self.bus.query(MapSnapshotRequest(), MapSnapshot, timeout_s=5.0)
+        if self.record.snapshot is not None:
+            self.record.places = len(self.record.snapshot.places)
+        self.send_mission(MissionKind.STOP)
+        self.record.rejected_messages = sum(h.rejected_total for h in self.health.values())
+        self.record.service_handle_ms = {name: {"p50": round(h.handle_ms_p50, 3), "max": round(h.handle_ms_max, 3)}
+                                         for name, h in sorted(self.health.items())}
+        if self.record_path is not None:
+            save_record(self.record_path, self.record)
+        return self.record
+
+    def _take_returned(self) -> set[str]:
+        names = set()
+        while True:
+            try:
+                names.add(self._returned.get_nowait())
+            except queue.Empty:
+                return names
+
+    def status(self, wall_s: float) -> dict[str, Any]:
+        """What the progress bar shows."""
+        t = self.truth
+        return {"coverage": t.coverage_fraction if t else 0.0, "distance_m": t.distance_m if t else 0.0,
+                "steps": self.record.steps, "places": self.record.places,
+                "decisions_per_s": self.record.steps / wall_s if wall_s > 0 else 0.0,
+                "interventions": self.record.interventions, "wall_s": wall_s}
+
+    def _drain(self, timeout_s: float) -> bool:
+        """Handle what arrived; True if the loop made progress (an observation, belief, decision or move).
+
+        Ground truth and health keep coming while the loop is stuck, so they are not progress.
+        """
+        progressed = False
+        try:
+            msg = self.inbox.get(timeout=timeout_s)
+        except queue.Empty:
+            return False
+        while True:
+            self._last_new = self._is_new_event(msg)
+            progressed |= self._last_new
+            self._on(msg)
+            try:
+                msg = self.inbox.get_nowait()
+            except queue.Empty:
+                return progressed
+
+    def _is_new_event(self, msg: Message) -> bool:
+        """Whether ``msg`` is loop progress not seen before (services re-publish their last event)."""
+        match msg:
+            case Observation() | BeliefState() | Decision():
+                ident: tuple[str, int] = (type(msg).__name__, msg.step)
+            case MoveResult():
+                ident = ("MoveResult", msg.goal_id)
+            case _:
+                return False
+        if ident in self._seen_events:
+            return False
+        self._seen_events.add(ident)
+        return True
+
+    def _on(self, msg: Message) -> None:
+        if isinstance(msg, Observation | BeliefState | Decision | MoveResult) and not self._last_new:
+            return
+        match msg:
+            case TruthState():
+                self._on_truth(msg)
+            case BeliefState():
+                self._on_belief(msg)
+            case Decision():
+                self.record.steps += 1
+                self.record.decision_ms.append(msg.latency_ms)
+                t = self.truth
+                self.record.decisions.append(DecisionSample(
+                    msg.step, t.sim_time_s if t else 0.0, t.distance_m if t else 0.0,
+                    t.coverage_fraction if t else 0.0, msg.mode.value, msg.action, msg.target_place_id,
+                    msg.latency_ms, msg.reason))
+                if msg.done:
+                    self.done_reason = "complete"
+                elif self.record.steps >= self.limits.max_steps:
+                    self.done_reason = "max_steps"
+            case MoveResult():
+                if msg.status == MoveStatus.REACHED and self.truth is not None:
+                    self.last_reached = (self.truth.true_x_m, self.truth.true_y_m, self.truth.true_yaw_rad)
+            case Observation():
+                if self.truth is not None:
+                    self.record.observation_points.append((self.truth.true_x_m, self.truth.true_y_m))
+            case Health():
+                self.health[msg.service] = msg
+
+    def _on_truth(self, t: TruthState) -> None:
+        if self.truth is not None and t.tick <= self.truth.tick and t.distance_m == self.truth.distance_m:
+            return
+        self.truth = t
+        self.record.truth.append(TruthSample(t.tick, t.sim_time_s, t.true_x_m, t.true_y_m, t.true_yaw_rad,
+                                             t.distance_m, t.coverage_fraction, t.covered_m2))
+        if t.distance_m >= self.limits.max_distance_m:
+            self.done_reason = "max_distance_m"
+        if self.anchor is None or math.hypot(t.true_x_m - self.anchor[0], t.true_y_m - self.anchor[1]) >= \
+                self.limits.progress_m:
+            self.anchor = (t.true_x_m, t.true_y_m, t.sim_time_s)
+        elif t.sim_time_s - self.anchor[2] >= self.limits.no_progress_s:
+            self._intervene(t)
+
+    def _intervene(self, t: TruthState) -> None:
+        target = self.last_reached or self.record.start_pose
+        self.record.interventions += 1
+        self.command_id += 1
+        log.warning("no progress for %.0f s of simulated time: intervention %d, robot put back at (%.2f, %.2f)",
+                    self.limits.no_progress_s, self.record.interventions, target[0], target[1])
+        self.bus.publish(SimCommand(command_id=self.command_id, kind="teleport", true_x_m=target[0],
+                                    true_y_m=target[1], true_yaw_rad=target[2]))
+        self.anchor = (target[0], target[1], t.sim_time_s)
+
+    def _on_belief(self, b: BeliefState) -> None:
+        self.belief = b
+        self.record.places = b.place_count
+        self.record.views = b.view_count
+        t = self.truth
+        if t is not None:
+            self.record.beliefs.append(BeliefSample(
+                b.step, t.tick, t.sim_time_s, t.true_x_m, t.true_y_m, t.true_yaw_rad, b.believed.x_m,
+                b.believed.y_m, b.believed.yaw_rad, b.current_place_id, b.localised, b.confidence))
+
+    def close(self) -> None:
+        """Undeclare the harness's subscriptions."""
+        for sub in self._subs:
+            sub.undeclare()
+
+
+def progress_bar(status: dict[str, Any]) -> None:
+    """One-line live progress on stderr."""
+    filled = int(30 * status["coverage"])
+    sys.stderr.write(
+        f"\r[{'#' * filled}{'.' * (30 - filled)}] {status['coverage'] * 100:5.1f}%  {status['distance_m']:6.1f} m  "
+        f"step {status['steps']:4d}  places {status['places']:4d}  {status['decisions_per_s']:4.1f} dec/s  "
+        f"interventions {status['interventions']}  {status['wall_s']:5.0f} s "
+    )
+    sys.stderr.flush()

@@ -1,0 +1,412 @@
+"""Run reports: metrics, the trajectory file and the pictures of an exploration.
+
+Pure functions of a ``RunRecord`` (what the harness heard on the bus) and the world map; the only
+I/O is ``write_report``. Pictures are drawn with OpenCV: the cognitive map over the world (the
+paper's Fig. 2), coverage against distance travelled (Fig. 6) and the true against the believed
+trajectory (Fig. 8).
+
+Frames: the believed frame equals the odometry frame at the first observation, and odometry starts
+at ``(0, 0, 0)`` where the robot starts, so ``world = start_pose ∘ believed``.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import csv
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from schemas.belief import MapSnapshot
+from worlds.maps import World
+from worlds.scenario import load_scenario
+
+BGR = tuple[int, int, int]
+
+
+@dataclass
+class TruthSample:
+    """One ground-truth sample."""
+
+    tick: int
+    sim_time_s: float
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    distance_m: float
+    coverage_fraction: float
+    covered_m2: float
+
+
+@dataclass
+class BeliefSample:
+    """The belief's pose at one step, with the truth at that moment."""
+
+    step: int
+    tick: int
+    sim_time_s: float
+    true_x_m: float
+    true_y_m: float
+    true_yaw_rad: float
+    believed_x_m: float
+    believed_y_m: float
+    believed_yaw_rad: float
+    place_id: int
+    localised: bool
+    confidence: float
+
+
+@dataclass
+class DecisionSample:
+    """One planner decision with the truth when it arrived."""
+
+    step: int
+    sim_time_s: float
+    distance_m: float
+    coverage_fraction: float
+    mode: str
+    action: int
+    target_place_id: int
+    latency_ms: float
+    reason: str
+
+
+@dataclass
+class RunRecord:
+    """Everything a run report is made of."""
+
+    world: str
+    start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    truth: list[TruthSample] = field(default_factory=list)
+    beliefs: list[BeliefSample] = field(default_factory=list)
+    observation_points: list[tuple[float, float]] = field(default_factory=list)
+    decision_ms: list[float] = field(default_factory=list)
+    decisions: list[DecisionSample] = field(default_factory=list)
+    steps: int = 0
+    places: int = 0
+    views: int = 0
+    interventions: int = 0
+    kicks: int = 0
+    recovery_missions: int = 0
+    service_handle_ms: dict[str, dict[str, float]] = field(default_factory=dict)
+    rejected_messages: int = 0
+    wall_s: float = 0.0
+    finished: str = ""
+    snapshot: MapSnapshot | None = None
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+
+def save_record(path: Path, record: RunRecord) -> None:
+    """Write ``record`` as JSON (atomically), so that ``--resume`` can go on with the same metrics."""
+    data = dataclasses.asdict(record)
+    data["snapshot"] = None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data))
+    os.replace(tmp, path)
+
+
+def load_record(path: Path) -> RunRecord | None:
+    """A record saved by ``save_record``, or None if there is none or it is unreadable."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    data["truth"] = [TruthSample(**t) for t in data.get("truth", [])]
+    data["beliefs"] = [BeliefSample(**b) for b in data.get("beliefs", [])]
+    data["decisions"] = [DecisionSample(**d) for d in data.get("decisions", [])]
+    data["observation_points"] = [tuple(p) for p in data.get("observation_points", [])]
+    data["start_pose"] = tuple(data.get("start_pose", (0.0, 0.0, 0.0)))
+    try:
+        return RunRecord(**data)
+    except TypeError:
+        return None
+
+
+def believed_to_world(start: tuple[float, float, float], x_m: float, y_m: float) -> tuple[float, float]:
+    """A believed-frame point in the world frame, given the robot's true start pose."""
+    sx, sy, syaw = start
+    c, s = math.cos(syaw), math.sin(syaw)
+    return sx + c * x_m - s * y_m, sy + s * x_m + c * y_m
+
+
+def distance_to_coverage(truth: list[TruthSample], fraction: float) -> float | None:
+    """Distance travelled when coverage first reached ``fraction`` (None if it never did)."""
+    for sample in truth:
+        if sample.coverage_fraction >= fraction:
+            return round(sample.distance_m, 3)
+    return None
+
+
+def view_coverage_fraction(free: np.ndarray, points: list[tuple[int, int]], *, radius_cells: float) -> float:
+    """Share of free cells within ``radius_cells`` of a cell where a panorama was taken.
+
+    Args:
+        free: Free cells, shape (rows, cols), bool.
+        points: ``(row, col)`` cells of the panoramas.
+        radius_cells: Radius in cells.
+    """
+    if not points or not free.any():
+        return 0.0
+    seeds = np.full(free.shape, 255, np.uint8)
+    for r, c in points:
+        if 0 <= r < free.shape[0] and 0 <= c < free.shape[1]:
+            seeds[r, c] = 0
+    dist = cv2.distanceTransform(seeds, cv2.DIST_L2, 5)
+    return float(np.count_nonzero((dist <= radius_cells) & free) / np.count_nonzero(free))
+
+
+def percentile(values: list[float], q: float) -> float | None:
+    """The ``q`` quantile (0-1) of ``values`` (None if empty)."""
+    if not values:
+        return None
+    return round(float(np.quantile(np.asarray(values), q)), 3)
+
+
+def compute_metrics(record: RunRecord, world: World) -> dict[str, Any]:
+    """The ``metrics.json`` of a run (see the README of ``cogmap explore``)."""
+    last = record.truth[-1] if record.truth else None
+    cells = [world.cell_of(x, y) for x, y in record.observation_points]
+    return {
+        "world": record.world,
+        "coverage_fraction": round(last.coverage_fraction, 4) if last else 0.0,
+        "covered_m2": round(last.covered_m2, 2) if last else 0.0,
+        "free_area_m2": round(world.free_area_m2, 2),
+        "distance_m": round(last.distance_m, 3) if last else 0.0,
+        "distance_to_90_m": distance_to_coverage(record.truth, 0.90),
+        "distance_to_95_m": distance_to_coverage(record.truth, 0.95),
+        "distance_to_99_m": distance_to_coverage(record.truth, 0.99),
+        "view_coverage_fraction": round(view_coverage_fraction(world.free, cells,
+                                                               radius_cells=2.0 / world.resolution_m), 4),
+        "sim_time_s": round(last.sim_time_s, 1) if last else 0.0,
+        "steps": record.steps,
+        "places": record.places,
+        "views": record.views,
+        "interventions": record.interventions,
+        "stall_kicks": record.kicks,
+        "recovery_missions": record.recovery_missions,
+        "wall_s": round(record.wall_s, 2),
+        "decision_ms_p50": percentile(record.decision_ms, 0.5),
+        "decision_ms_p99": percentile(record.decision_ms, 0.99),
+        "rejected_messages": record.rejected_messages,
+        "service_handle_ms": record.service_handle_ms,
+        "finished": record.finished,
+        **record.parameters,
+    }
+
+
+# -- pictures ------------------------------------------------------------------------------------
+
+def view_colour(view_id: int) -> BGR:
+    """A distinct colour per view id (grey for none)."""
+    if view_id < 0:
+        return (150, 150, 150)
+    h = (view_id * 0.61803398875) % 1.0
+    r, g, b = colorsys.hsv_to_rgb(h, 0.85, 0.9)
+    return int(b * 255), int(g * 255), int(r * 255)
+
+
+class Canvas:
+    """The world map at a scale that makes the long side about 1,000 px, under a caption band."""
+
+    HEADER_PX = 46
+
+    def __init__(self, world: World, *, target_px: int = 1000):
+        self.world = world
+        free = world.free
+        self.scale = max(2, int(math.ceil(target_px / max(free.shape))))
+        base = np.where(free, 255, 70).astype(np.uint8)
+        img = cv2.resize(base, (free.shape[1] * self.scale, free.shape[0] * self.scale),
+                         interpolation=cv2.INTER_NEAREST)
+        band = np.full((self.HEADER_PX, img.shape[1]), 255, np.uint8)
+        self.image = cv2.cvtColor(np.vstack([band, img]), cv2.COLOR_GRAY2BGR)
+
+    def px(self, x_m: float, y_m: float) -> tuple[int, int]:
+        """Pixel of a world point."""
+        w = self.world
+        col = (x_m - w.origin_x_m) / w.resolution_m * self.scale
+        row = (w.shape[0] - (y_m - w.origin_y_m) / w.resolution_m) * self.scale + self.HEADER_PX
+        return int(round(col)), int(round(row))
+
+    def polyline(self, points: list[tuple[float, float]], colour: BGR, thickness: int = 1) -> None:
+        """Draw a world-frame polyline."""
+        if len(points) >= 2:
+            pts = np.array([self.px(x, y) for x, y in points], np.int32).reshape(-1, 1, 2)
+            cv2.polylines(self.image, [pts], False, colour, thickness, cv2.LINE_AA)
+
+    def text(self, text: str, line: int, colour: BGR = (0, 0, 0)) -> None:
+        """Caption line ``line`` (0 or 1) in the band above the map."""
+        cv2.putText(self.image, text, (8, 18 + 20 * line), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
+
+
+def draw_obstacles(canvas: Canvas, scenario_path: str | None, end_s: float) -> None:
+    """Scenario obstacles: where they started (dashed outline) and where they are at the end (filled)."""
+    if not scenario_path:
+        return
+    scenario = load_scenario(scenario_path)
+    by_id = {o.id: o for o in scenario.obstacles}
+    for when, filled in ((0.0, False), (end_s, True)):
+        for obstacle_id, pose in scenario.obstacles_at(when).items():
+            spec = by_id[obstacle_id]
+            pts = np.array([canvas.px(x, y) for x, y in spec.polygon_at(pose)], np.int32).reshape(-1, 1, 2)
+            colour = (40, 110, 200) if spec.lidar_visible else (200, 60, 160)
+            if filled:
+                cv2.fillPoly(canvas.image, [pts], colour, cv2.LINE_AA)
+            else:
+                cv2.polylines(canvas.image, [pts], True, colour, 1, cv2.LINE_AA)
+
+
+def draw_map(record: RunRecord, world: World) -> np.ndarray:
+    """The cognitive map over the world: places coloured by view id, edges thicker when more probable."""
+    canvas = Canvas(world)
+    draw_obstacles(canvas, record.parameters.get("scenario"), record.truth[-1].sim_time_s if record.truth else 0.0)
+    canvas.polyline([(t.x_m, t.y_m) for t in record.truth], (230, 190, 120), 1)
+    snap = record.snapshot
+    if snap is not None:
+        where = {p.place_id: believed_to_world(record.start_pose, p.x_m, p.y_m) for p in snap.places}
+        best: dict[tuple[int, int], float] = {}
+        for e in snap.edges:
+            if e.to_place_id >= 0 and e.to_place_id != e.from_place_id:
+                pair = (min(e.from_place_id, e.to_place_id), max(e.from_place_id, e.to_place_id))
+                best[pair] = max(best.get(pair, 0.0), e.probability)
+        widest = max(1, canvas.scale // 2)
+        for (a, b), p in sorted(best.items(), key=lambda item: item[1]):
+            if a in where and b in where and p > 0.05:
+                shade = int(200 - 140 * p)
+                cv2.line(canvas.image, canvas.px(*where[a]), canvas.px(*where[b]), (shade, shade, shade),
+                         max(1, int(round(widest * p))), cv2.LINE_AA)
+        radius = max(3, canvas.scale + 1)
+        for place in snap.places:
+            centre = canvas.px(*where[place.place_id])
+            if place.visited:
+                cv2.circle(canvas.image, centre, radius, view_colour(place.view_id), -1, cv2.LINE_AA)
+                cv2.circle(canvas.image, centre, radius, (0, 0, 0), 1, cv2.LINE_AA)
+            else:
+                cv2.circle(canvas.image, centre, max(2, radius - 2), (110, 110, 110), 1, cv2.LINE_AA)
+    visited = sum(p.visited for p in snap.places) if snap else 0
+    canvas.text(f"{record.world}: {len(snap.places) if snap else 0} places ({visited} visited), {record.views} "
+                f"views, {record.truth[-1].coverage_fraction * 100 if record.truth else 0:.1f}% lidar coverage", 0)
+    canvas.text("filled: visited (colour = view id); hollow: hypothetical; lines: transitions (darker = more "
+                "probable); blue: true path", 1)
+    return canvas.image
+
+
+def draw_drift(record: RunRecord, world: World) -> np.ndarray:
+    """True trajectory (blue) against the believed one (red) in the world frame."""
+    canvas = Canvas(world)
+    canvas.polyline([(t.x_m, t.y_m) for t in record.truth], (220, 120, 30), 2)
+    believed = [believed_to_world(record.start_pose, b.believed_x_m, b.believed_y_m) for b in record.beliefs]
+    canvas.polyline(believed, (40, 40, 220), 2)
+    errors = [math.hypot(bx - b.true_x_m, by - b.true_y_m) for (bx, by), b in zip(believed, record.beliefs,
+                                                                                      strict=True)]
+    canvas.text("blue: true trajectory   red: believed trajectory (believed frame placed at the true start)", 0)
+    if errors:
+        canvas.text(f"believed-pose error: mean {np.mean(errors):.2f} m, max {np.max(errors):.2f} m, "
+                    f"final {errors[-1]:.2f} m", 1)
+    return canvas.image
+
+
+def draw_chart(series: list[tuple[list[float], list[float], BGR, str]], *, title: str, xlabel: str, ylabel: str,
+               y_max: float = 1.0, size: tuple[int, int] = (800, 500), hlines: tuple[float, ...] = (),
+               x_max: float | None = None) -> np.ndarray:
+    """A simple line chart: ``series`` of ``(xs, ys, colour, label)``, labels as a legend at the lower right.
+
+    ``x_max`` (default: the largest x) clips the series: points beyond it are not drawn.
+    """
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    left, right, top, bottom = 70, 20, 40, 50
+    if x_max is None:
+        x_max = max((max(xs) for xs, _, _, _ in series if xs), default=1.0) or 1.0
+    series = [([x for x in xs if x <= x_max], ys[: sum(1 for x in xs if x <= x_max)], c, lab)
+              for xs, ys, c, lab in series]
+
+    def px(x: float, y: float) -> tuple[int, int]:
+        return (int(left + (w - left - right) * x / x_max), int(h - bottom - (h - top - bottom) * y / y_max))
+
+    cv2.rectangle(img, (left, top), (w - right, h - bottom), (0, 0, 0), 1)
+    for i in range(6):
+        fx = x_max * i / 5
+        cv2.putText(img, f"{fx:.0f}", (px(fx, 0)[0] - 10, h - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0))
+        fy = y_max * i / 5
+        cv2.putText(img, f"{fy:.2f}", (10, px(0, fy)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0))
+    for hl in hlines:
+        cv2.line(img, px(0, hl), px(x_max, hl), (200, 200, 200), 1)
+    for xs, ys, colour, _label in series:
+        if len(xs) >= 2:
+            pts = np.array([px(x, y) for x, y in zip(xs, ys, strict=True)], np.int32).reshape(-1, 1, 2)
+            cv2.polylines(img, [pts], False, colour, 2, cv2.LINE_AA)
+    labels = [(label, colour) for _, _, colour, label in series if label]
+    for j, (label, colour) in enumerate(reversed(labels)):
+        cv2.putText(img, label, (w - right - 170, h - bottom - 12 - 18 * j), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1,
+                    cv2.LINE_AA)
+    cv2.putText(img, title, (left, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, xlabel, (w // 2 - 60, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, ylabel, (5, top - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def draw_coverage(record: RunRecord) -> np.ndarray:
+    """Lidar coverage against distance travelled."""
+    xs = [t.distance_m for t in record.truth]
+    ys = [t.coverage_fraction for t in record.truth]
+    return draw_chart([(xs, ys, (200, 90, 20), f"{record.parameters.get('planner', '')} coverage")],
+                      title=f"{record.world}: lidar coverage against distance", xlabel="distance travelled (m)",
+                      ylabel="covered fraction", hlines=(0.9, 0.95, 0.99))
+
+
+def write_image(path: Path, image: np.ndarray) -> None:
+    """Write a PNG atomically."""
+    tmp = path.with_name(path.stem + ".tmp.png")
+    if not cv2.imwrite(str(tmp), image):
+        raise OSError(f"could not write {tmp}")
+    os.replace(tmp, path)
+
+
+def write_decisions(path: Path, record: RunRecord) -> None:
+    """Every decision of ``record`` with the truth when it arrived and the planner's reason, as CSV."""
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["step", "sim_time_s", "distance_m", "coverage_fraction", "mode", "action",
+                         "target_place_id", "latency_ms", "reason"])
+        for d in record.decisions:
+            writer.writerow([d.step, f"{d.sim_time_s:.2f}", f"{d.distance_m:.3f}", f"{d.coverage_fraction:.5f}",
+                             d.mode, d.action, d.target_place_id, f"{d.latency_ms:.2f}", d.reason])
+
+
+def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, Any]:
+    """Write ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` and the pictures."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    metrics = compute_metrics(record, world)
+    tmp = out_dir / "metrics.json.tmp"
+    tmp.write_text(json.dumps(metrics, indent=1) + "\n")
+    os.replace(tmp, out_dir / "metrics.json")
+    with open(out_dir / "trajectory.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["step", "tick", "sim_time_s", "true_x_m", "true_y_m", "true_yaw_rad", "believed_x_m",
+                         "believed_y_m", "believed_yaw_rad", "believed_world_x_m", "believed_world_y_m",
+                         "place_id", "localised", "confidence"])
+        for b in record.beliefs:
+            wx, wy = believed_to_world(record.start_pose, b.believed_x_m, b.believed_y_m)
+            writer.writerow([b.step, b.tick, f"{b.sim_time_s:.2f}", f"{b.true_x_m:.4f}", f"{b.true_y_m:.4f}",
+                             f"{b.true_yaw_rad:.4f}", f"{b.believed_x_m:.4f}", f"{b.believed_y_m:.4f}",
+                             f"{b.believed_yaw_rad:.4f}", f"{wx:.4f}", f"{wy:.4f}", b.place_id, int(b.localised),
+                             f"{b.confidence:.3f}"])
+    with open(out_dir / "coverage.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["tick", "sim_time_s", "distance_m", "coverage_fraction", "covered_m2"])
+        for t in record.truth:
+            writer.writerow([t.tick, f"{t.sim_time_s:.2f}", f"{t.distance_m:.3f}", f"{t.coverage_fraction:.5f}",
+                             f"{t.covered_m2:.3f}"])
+    write_decisions(out_dir / "decisions.csv", record)
+    write_image(out_dir / "map.png", draw_map(record, world))
+    write_image(out_dir / "coverage.png", draw_coverage(record))
+    write_image(out_dir / "drift.png", draw_drift(record, world))
+    return metrics

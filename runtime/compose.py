@@ -1,0 +1,135 @@
+"""Compose files: which services a composition runs, with which parameters and restart policy.
+
+A compose file is TOML::
+
+    name = "sim"                      # composition name (``cogmap ps``/``down`` use it)
+    robot_id = "tb3"
+
+    [router]                          # omit or enabled = false to join a router elsewhere
+    listen = ["tcp/127.0.0.1:7447"]   # port 0 picks a free port
+
+    [restart]                         # defaults for every service
+    policy = "on-failure"             # "always" | "on-failure" | "never"
+    max_restarts = 5
+    backoff_initial_s = 0.5
+    backoff_max_s = 5.0
+
+    [security]                        # the secure profile (compose/secure.toml)
+    enabled = true                    # per-service passwords and the router's access control
+    tls = false                       # also a tls/ endpoint for remote modules
+
+    [services.simulator]              # module defaults to services.<name>
+    [services.simulator.params]       # the service's configuration (its pydantic model)
+    world = "warehouse_small"
+
+Compose files never name key expressions: services derive them from the message classes.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from schemas.errors import ConfigError, describe_validation_error
+
+COMPOSE_DIR = Path(__file__).resolve().parents[1] / "compose"
+
+
+class RestartPolicy(BaseModel):
+    """When and how fast a crashed child is restarted."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    policy: Literal["always", "on-failure", "never"] = "on-failure"
+    max_restarts: int = Field(default=5, ge=0)
+    backoff_initial_s: float = Field(default=0.5, ge=0)
+    backoff_max_s: float = Field(default=5.0, ge=0)
+    reset_after_s: float = Field(default=30.0, gt=0, description="Uptime after which the restart count resets.")
+
+
+class RouterSpec(BaseModel):
+    """The composition's own router process."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    enabled: bool = True
+    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    config: dict[str, Any] = Field(default_factory=dict, description="Raw zenoh config paths (auth, ACL, TLS).")
+
+
+class SecuritySpec(BaseModel):
+    """The secure profile: per-service credentials, the router's access control, optional TLS."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    enabled: bool = False
+    tls: bool = Field(default=False, description="Also listen on a tls/ endpoint for remote modules.")
+
+
+class ServiceEntry(BaseModel):
+    """One service of a composition."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    module: str = ""
+    enabled: bool = True
+    params: dict[str, Any] = Field(default_factory=dict)
+    restart: RestartPolicy | None = None
+    user: str | None = None
+    password: str | None = None
+    args: list[str] = Field(default_factory=list)
+    publishes: list[str] | None = Field(default=None, description="Secure profile: key prefixes (after "
+                                        "cogmap/<robot>/) it may publish on; default: its own service's.")
+
+
+class Compose(BaseModel):
+    """A whole composition."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(default="cogmap", pattern=r"^[a-z0-9][a-z0-9_\-]*$")
+    robot_id: str = Field(default="tb3", pattern=r"^[a-z0-9][a-z0-9_\-]*$")
+    router: RouterSpec = Field(default_factory=RouterSpec)
+    restart: RestartPolicy = Field(default_factory=RestartPolicy)
+    security: SecuritySpec = Field(default_factory=SecuritySpec)
+    services: dict[str, ServiceEntry] = Field(default_factory=dict)
+
+    def module_of(self, name: str) -> str:
+        """The Python module that runs service ``name``."""
+        return self.services[name].module or f"services.{name}"
+
+    def restart_of(self, name: str) -> RestartPolicy:
+        """The restart policy of service ``name``."""
+        return self.services[name].restart or self.restart
+
+
+def resolve_compose_path(path_or_name: str | Path) -> Path:
+    """A compose file by path, or by name in the repository's ``compose/`` folder."""
+    path = Path(path_or_name)
+    if path.is_file():
+        return path
+    candidate = COMPOSE_DIR / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
+    if candidate.is_file():
+        return candidate
+    known = ", ".join(sorted(p.stem for p in COMPOSE_DIR.glob("*.toml")))
+    raise ConfigError(f"no compose file {str(path_or_name)!r} (a path, or one of: {known})")
+
+
+def load_compose(path_or_name: str | Path) -> Compose:
+    """Read and validate a compose file.
+
+    Raises:
+        ConfigError: the file is missing, not TOML, or does not validate (the message names the key).
+    """
+    path = resolve_compose_path(path_or_name)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        return Compose.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{path}: {describe_validation_error(exc)}") from exc

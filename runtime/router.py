@@ -1,0 +1,89 @@
+"""The zenoh router: inside a process (tests, ``cogmap explore``) or as its own process.
+
+``python -m runtime.router --listen tcp/127.0.0.1:7447`` runs one until SIGTERM/SIGINT.
+Port 0 picks a free port; the real endpoint is read race-free from the router's admin space.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from typing import Any
+
+import zenoh
+
+from runtime.zconfig import ZenohSettings, zenoh_config
+
+log = logging.getLogger(__name__)
+
+
+class Router:
+    """A zenoh router session listening on loopback (or the endpoints given).
+
+    Args:
+        listen: Endpoints to listen on; ``tcp/127.0.0.1:0`` picks a free port.
+        extra: Raw zenoh config paths to values (auth, access control, TLS).
+
+    Attributes:
+        endpoint: The first real listening endpoint, e.g. ``tcp/127.0.0.1:37919``.
+        session: The router's own session (it can subscribe to the key space).
+    """
+
+    def __init__(self, listen: Sequence[str] = ("tcp/127.0.0.1:0",), *, extra: dict[str, Any] | None = None):
+        settings = ZenohSettings(
+            mode="router", connect=[], listen=list(listen), extra={"adminspace": {"enabled": True}, **(extra or {})}
+        )
+        self.session = zenoh.open(zenoh_config(settings))
+        self.endpoints = self._locators()
+        self.endpoint = self.endpoints[0]
+
+    def _locators(self) -> list[str]:
+        for reply in self.session.get(f"@/{self.session.zid()}/router", timeout=2.0):
+            if reply.ok is not None:
+                return list(json.loads(reply.ok.payload.to_string())["locators"])
+        raise RuntimeError("router admin space did not report its locators")
+
+    def close(self) -> None:
+        """Close the router session; connected clients lose their link."""
+        self.session.close()
+
+    def __enter__(self) -> Router:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run a router until SIGTERM or SIGINT; print its endpoint on stdout when ready."""
+    parser = argparse.ArgumentParser(prog="python -m runtime.router", description=__doc__)
+    parser.add_argument("--listen", action="append", default=None, help="endpoint, default tcp/127.0.0.1:7447")
+    parser.add_argument("--config-json", default="{}", help="raw zenoh config paths to values, as JSON")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(levelname)s %(message)s")
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    with Router(args.listen or ["tcp/127.0.0.1:7447"], extra=json.loads(args.config_json)) as router:
+        sys.stdout.write(router.endpoint + "\n")
+        sys.stdout.flush()
+        endpoint_file = os.environ.get("COGMAP_ROUTER_ENDPOINT_FILE")
+        if endpoint_file:
+            tmp = endpoint_file + ".tmp"
+            with open(tmp, "w") as f:
+                f.write("\n".join(router.endpoints) + "\n")
+            os.replace(tmp, endpoint_file)
+        log.info("router listening on %s", ", ".join(router.endpoints))
+        while not stop.wait(0.5):
+            pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

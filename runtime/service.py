@@ -1,0 +1,293 @@
+"""The one service loop every cogmap service runs.
+
+``run_service`` declares the service's liveliness token ``cogmap/<robot>/alive/<name>``, subscribes
+to what it consumes, and runs a single-threaded loop: zenoh callbacks only decode and push onto one
+inbox, the main thread pops, calls the adapter, and publishes what it returns. Health counters go
+out every ``health_period_s``. A malformed or wrong-schema payload is counted and logged once per
+(key, error kind) and never stops the service. SIGTERM and SIGINT end the loop cleanly.
+
+Adapters implement ``Handler``: ``handle(msg)`` returns the messages to publish. Optional hooks:
+``serve(request) -> reply`` for queryables, ``on_idle(now_s)`` called at least every
+``idle_period_s`` (timers, realtime clocks), ``on_alive(service, alive)`` for liveliness changes,
+``on_start()`` and ``on_stop()``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import resource
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from runtime.bus import Bus, Closeable, Responder
+from schemas.base import Message
+from schemas.codec import CodecError
+from schemas.health import Health
+
+log = logging.getLogger(__name__)
+
+INBOX_SIZE = 4096
+
+
+class Handler(Protocol):
+    """The adapter of a service: messages in, messages out."""
+
+    def handle(self, msg: Message) -> Iterable[Message]:
+        """Handle one message; return what to publish."""
+        ...
+
+
+@dataclass(frozen=True)
+class ServiceSpec:
+    """What a service speaks; read by the loop, the conformance tests and ``ARCHITECTURE.md``.
+
+    Attributes:
+        name: Service name, one key segment (``"belief"``).
+        subscribes: Message classes delivered to ``handle`` in arrival order.
+        publishes: Message classes the service publishes (documentation and conformance).
+        serves: ``(request, reply)`` classes of the queryables answered by ``serve``.
+        latest_only: Subset of ``subscribes`` where only the newest message matters (sensor streams).
+        watch_alive: Whether ``on_alive`` should hear liveliness changes.
+        idle_period_s: Longest wait before ``on_idle`` runs.
+        republish: Event classes whose last message is published again after ``republish_period_s``
+            without a newer one, so that a message lost with a crashed consumer or router is delivered
+            once it is back. Their consumers must be idempotent (they skip a goal id or step they handled).
+        republish_period_s: Quiet time before a republish.
+    """
+
+    name: str
+    subscribes: tuple[type[Message], ...] = ()
+    publishes: tuple[type[Message], ...] = ()
+    serves: tuple[tuple[type[Message], type[Message]], ...] = ()
+    latest_only: tuple[type[Message], ...] = ()
+    watch_alive: bool = False
+    idle_period_s: float = 0.1
+    republish: tuple[type[Message], ...] = ()
+    republish_period_s: float = 2.0
+
+
+@dataclass
+class Counters:
+    """Health counters of a running service."""
+
+    started_s: float = field(default_factory=time.monotonic)
+    handled: int = 0
+    published: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)
+    dropped: int = 0
+    handler_errors: int = 0
+    latencies_ms: deque[float] = field(default_factory=lambda: deque(maxlen=256))
+
+    def health(self, spec: ServiceSpec, *, inbox_depth: int, connected: bool) -> Health:
+        """A ``Health`` message of these counters, with what ``spec`` declares."""
+        lat = sorted(self.latencies_ms)
+        return Health(
+            service=spec.name,
+            pid=os.getpid(),
+            uptime_s=time.monotonic() - self.started_s,
+            handled=self.handled,
+            published=self.published,
+            rejected_total=sum(self.rejected.values()),
+            rejected=dict(self.rejected),
+            dropped=self.dropped,
+            handler_errors=self.handler_errors,
+            inbox_depth=inbox_depth,
+            handle_ms_p50=lat[len(lat) // 2] if lat else 0.0,
+            handle_ms_max=lat[-1] if lat else 0.0,
+            handle_ms_p99=lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else 0.0,
+            rss_peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,  # KiB on Linux
+            connected=connected,
+            subscribes=[c.SCHEMA for c in spec.subscribes],
+            publishes=[c.SCHEMA for c in spec.publishes],
+            serves=[req.SCHEMA for req, _ in spec.serves],
+        )
+
+
+class _Inbox:
+    """One queue for events plus keep-latest slots for sensor streams."""
+
+    def __init__(self, latest_only: Sequence[type[Message]], counters: Counters):
+        self.queue: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=INBOX_SIZE)
+        self.latest_types = set(latest_only)
+        self.latest: dict[type[Message], Message] = {}
+        self.pending: set[type[Message]] = set()
+        self.lock = threading.Lock()
+        self.counters = counters
+        self._overflow_logged = False
+
+    def put(self, kind: str, item: Any) -> None:
+        try:
+            self.queue.put_nowait((kind, item))
+        except queue.Full:
+            self.counters.dropped += 1
+            if not self._overflow_logged:
+                log.error("inbox full (%d): dropping %s; data is being lost", INBOX_SIZE, kind)
+                self._overflow_logged = True
+
+    def put_message(self, msg: Message) -> None:
+        cls = type(msg)
+        if cls in self.latest_types:
+            with self.lock:
+                self.latest[cls] = msg
+                if cls in self.pending:
+                    return
+                self.pending.add(cls)
+            self.put("latest", cls)
+        else:
+            self.put("msg", msg)
+
+    def take_latest(self, cls: type[Message]) -> Message:
+        with self.lock:
+            self.pending.discard(cls)
+            return self.latest[cls]
+
+
+class _QueryItem:
+    def __init__(self, request: Message, responder: Responder):
+        self.request = request
+        self.responder = responder
+
+
+def install_stop_signals(stop: threading.Event) -> None:
+    """Set ``stop`` on SIGTERM and SIGINT (main thread only; ignored elsewhere)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+
+
+def run_service(
+    bus: Bus,
+    spec: ServiceSpec,
+    handler: Handler,
+    *,
+    stop: threading.Event | None = None,
+    health_period_s: float = 1.0,
+    ready: Callable[[], None] | None = None,
+) -> Counters:
+    """Run ``handler`` on ``bus`` until ``stop`` is set (or SIGTERM/SIGINT in the main thread).
+
+    Args:
+        bus: The bus to use (a ``ZenohBus`` in processes, a ``FakeBus`` in unit tests).
+        spec: What the service speaks.
+        handler: The adapter.
+        stop: Event that ends the loop; a new one bound to SIGTERM/SIGINT if None.
+        health_period_s: Period of ``Health`` messages.
+        ready: Called once everything is declared (tests use it as a barrier).
+
+    Returns:
+        The final counters.
+    """
+    if stop is None:
+        stop = threading.Event()
+        install_stop_signals(stop)
+    counters = Counters()
+    inbox = _Inbox(spec.latest_only, counters)
+    logged: set[tuple[str, str]] = set()
+
+    def on_reject(key: str, exc: CodecError) -> None:
+        label = f"{key}|{exc.kind}"
+        counters.rejected[label] = counters.rejected.get(label, 0) + 1
+        if (key, exc.kind) not in logged:
+            logged.add((key, exc.kind))
+            log.warning("%s: rejected a payload on %s (%s): %s; counting further ones", spec.name, key, exc.kind, exc)
+
+    declared: list[Closeable] = []
+    for cls in spec.subscribes:
+        declared.append(bus.subscribe(cls, inbox.put_message, on_reject))
+    serve = getattr(handler, "serve", None)
+    for request_cls, _reply_cls in spec.serves:
+        if serve is None:
+            raise TypeError(f"{spec.name}: spec serves {request_cls.__name__} but the handler has no serve()")
+        declared.append(bus.serve(request_cls, lambda req, resp: inbox.put("query", _QueryItem(req, resp)), on_reject))
+    on_alive = getattr(handler, "on_alive", None)
+    if spec.watch_alive and on_alive is not None:
+        declared.append(bus.watch_alive(lambda name, alive: inbox.put("alive", (name, alive))))
+    token = bus.declare_alive(spec.name)
+    log.info("%s: up (robot %s, pid %d)", spec.name, bus.robot_id, os.getpid())
+
+    last_events: dict[type[Message], tuple[Message, float]] = {}
+    republished = set(spec.republish)
+
+    def publish_all(messages: Iterable[Message] | None) -> None:
+        for out in messages or ():
+            bus.publish(out)
+            counters.published += 1
+            if type(out) in republished:
+                last_events[type(out)] = (out, time.monotonic())
+
+    def guarded(what: str, fn: Callable[[], Iterable[Message] | None]) -> None:
+        t0 = time.perf_counter()
+        try:
+            publish_all(fn())
+        except Exception:
+            counters.handler_errors += 1
+            log.exception("%s: %s failed; the service goes on", spec.name, what)
+        counters.latencies_ms.append((time.perf_counter() - t0) * 1000.0)
+
+    on_start = getattr(handler, "on_start", None)
+    if on_start is not None:
+        guarded("on_start", on_start)
+    if ready is not None:
+        ready()
+    on_idle = getattr(handler, "on_idle", None)
+    next_health = 0.0
+    next_idle = time.monotonic() + spec.idle_period_s
+    try:
+        while not stop.is_set():
+            now = time.monotonic()
+            if now >= next_health:
+                bus.publish(
+                    counters.health(spec, inbox_depth=inbox.queue.qsize(), connected=bus.is_connected()),
+                    service=spec.name,
+                )
+                next_health = now + health_period_s
+            if on_idle is not None and now >= next_idle:
+                guarded("on_idle", lambda now=now: on_idle(now))
+                next_idle = now + spec.idle_period_s
+            for cls, (event, sent_s) in list(last_events.items()):
+                if now - sent_s >= spec.republish_period_s:
+                    bus.publish(event)
+                    last_events[cls] = (event, now)
+            timeout = max(0.0, min(next_health, next_idle if on_idle else next_health) - time.monotonic())
+            try:
+                kind, item = inbox.queue.get(timeout=min(timeout, 0.1))
+            except queue.Empty:
+                continue
+            counters.handled += 1
+            if kind == "msg":
+                guarded(f"handle({type(item).__name__})", lambda item=item: handler.handle(item))
+            elif kind == "latest":
+                msg = inbox.take_latest(item)
+                guarded(f"handle({item.__name__})", lambda msg=msg: handler.handle(msg))
+            elif kind == "query":
+                _answer(spec.name, serve, item, counters)
+            elif kind == "alive" and on_alive is not None:
+                guarded("on_alive", lambda item=item: on_alive(*item))
+    finally:
+        on_stop = getattr(handler, "on_stop", None)
+        if on_stop is not None:
+            guarded("on_stop", on_stop)
+        token.undeclare()
+        for d in declared:
+            d.undeclare()
+        log.info("%s: stopped after %d messages", spec.name, counters.handled)
+    return counters
+
+
+def _answer(name: str, serve: Any, item: _QueryItem, counters: Counters) -> None:
+    try:
+        reply = serve(item.request)
+    except Exception as exc:
+        counters.handler_errors += 1
+        log.exception("%s: serve(%s) failed", name, type(item.request).__name__)
+        item.responder.reply_error(f"{type(exc).__name__}: {exc}")
+        return
+    item.responder.reply(reply)

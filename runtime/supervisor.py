@@ -1,0 +1,528 @@
+"""The supervisor: start a composition's router and services as OS processes, keep them alive, stop them.
+
+``cogmap up compose/sim.toml`` runs one in the foreground until Ctrl-C or SIGTERM; ``cogmap ps``
+reads the state files of running supervisors; ``cogmap down [NAME]`` asks one to stop.
+
+Each child gets its own session (Ctrl-C reaches only the supervisor, which stops children in order)
+and ``PR_SET_PDEATHSIG`` so that it dies with a killed supervisor: no orphan processes. A crashed
+child is restarted with exponential back-off up to ``max_restarts``; its count resets after
+``reset_after_s`` of healthy uptime. State is written atomically to
+``$COGMAP_STATE_DIR/<name>.json`` (default ``~/.local/state/cogmap``) on every change.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from runtime.compose import Compose, RestartPolicy, load_compose
+from runtime.security import (
+    OPERATOR,
+    Credentials,
+    make_certificates,
+    make_credentials,
+    router_security_config,
+)
+from runtime.settings import parse_value, set_dotted
+from runtime.zconfig import ZenohSettings
+from schemas.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parents[1]
+STOP_GRACE_S = 2.0
+PR_SET_PDEATHSIG = 1
+
+
+def state_dir() -> Path:
+    """Where supervisors write their state files."""
+    env = os.environ.get("COGMAP_STATE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "cogmap"
+
+
+def _die_with_parent() -> None:
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write ``data`` as JSON to ``path`` via a temporary file and ``os.replace``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def pid_alive(pid: int) -> bool:
+    """True if process ``pid`` exists (and is not a zombie we can see)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return True
+
+
+@dataclass
+class Child:
+    """One supervised process."""
+
+    name: str
+    argv: list[str]
+    policy: RestartPolicy
+    log_path: Path
+    env: dict[str, str] = field(default_factory=dict)
+    proc: subprocess.Popen[bytes] | None = None
+    state: str = "stopped"
+    restarts: int = 0
+    started_at: float = 0.0
+    next_start_at: float = 0.0
+    exit_code: int | None = None
+    failures: int = 0
+
+    def start(self) -> None:
+        """Spawn the process (logs appended to ``log_path``)."""
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.log_path, "ab") as out:
+            self.proc = subprocess.Popen(
+                self.argv, cwd=REPO, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                start_new_session=True, preexec_fn=_die_with_parent, env={**os.environ, **self.env},
+            )
+        self.state = "running"
+        self.started_at = time.time()
+        self.exit_code = None
+
+    @property
+    def pid(self) -> int | None:
+        """The pid of the running process, if any."""
+        return self.proc.pid if self.proc is not None and self.state == "running" else None
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able summary for ``cogmap ps``."""
+        return {
+            "name": self.name, "pid": self.pid, "state": self.state, "restarts": self.restarts,
+            "started_at": self.started_at, "exit_code": self.exit_code, "log": str(self.log_path),
+        }
+
+
+class Supervisor:
+    """Runs a composition: the router (optional) and each enabled service as its own process.
+
+    Args:
+        compose: The composition.
+        connect: Join a router that runs elsewhere instead of starting one.
+        run_dir: Folder for logs (default ``<state dir>/<name>/``).
+        extra_args: Extra command-line arguments per service name (e.g. ``--set`` overrides).
+    """
+
+    def __init__(self, compose: Compose, *, connect: str | None = None, run_dir: Path | None = None,
+                 extra_args: dict[str, list[str]] | None = None, python: str = sys.executable):
+        self.compose = compose
+        self.connect = connect
+        self.run_dir = run_dir or state_dir() / compose.name
+        self.state_path = state_dir() / f"{compose.name}.json"
+        self.request_path = state_dir() / f"{compose.name}.request.json"
+        self.extra_args = extra_args or {}
+        self.python = python
+        self.endpoint: str | None = connect
+        self.tls_endpoint: str | None = None
+        self.credentials: Credentials | None = None
+        self.certificates: dict[str, str] | None = None
+        self.router: Child | None = None
+        self.children: dict[str, Child] = {}
+        self.stop_event = threading.Event()
+        self._lock = threading.Lock()
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def start(self, *, router_timeout_s: float = 10.0) -> None:
+        """Start the router (unless connecting elsewhere), then every enabled service."""
+        if self.state_path.exists():
+            old = json.loads(self.state_path.read_text() or "{}")
+            if old.get("supervisor_pid") and old["supervisor_pid"] != os.getpid() and pid_alive(old["supervisor_pid"]):
+                raise ConfigError(
+                    f"composition {self.compose.name!r} is already running (supervisor pid {old['supervisor_pid']}); "
+                    f"'cogmap down {self.compose.name}' first or choose another name"
+                )
+        security = self.compose.security
+        if security.enabled:
+            names = [n for n, e in self.compose.services.items() if e.enabled]
+            self.credentials = make_credentials(names, self.run_dir / "secrets")
+            if security.tls:
+                self.certificates = make_certificates(self.run_dir / "tls")
+        if self.connect is None and self.compose.router.enabled:
+            self._start_router(router_timeout_s)
+        elif self.endpoint is None:
+            raise ConfigError("the composition has no router: pass --connect ENDPOINT")
+        for name, entry in self.compose.services.items():
+            if not entry.enabled:
+                continue
+            env = {"COGMAP_ZENOH_PASSWORD": self.credentials.password(name)} if self.credentials else {}
+            child = Child(name=name, argv=self._service_argv(name), policy=self.compose.restart_of(name),
+                          log_path=self.run_dir / "logs" / f"{name}.log", env=env)
+            self.children[name] = child
+            child.start()
+            log.info("started %s (pid %s)", name, child.pid)
+        self.write_state()
+
+    def _start_router(self, timeout_s: float) -> None:
+        spec = self.compose.router
+        out_path = self.run_dir / "logs" / "router.endpoint"
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        out_path.unlink(missing_ok=True)
+        config = dict(spec.config)
+        listen = list(spec.listen)
+        if self.credentials is not None:
+            names = [n for n, e in self.compose.services.items() if e.enabled]
+            publishes = {n: e.publishes for n, e in self.compose.services.items() if e.publishes}
+            config.update(router_security_config(self.compose.robot_id, names, self.credentials,
+                                                 tls=self.certificates, publishes=publishes))
+        if self.certificates is not None:
+            listen.append("tls/127.0.0.1:0")
+        argv = [self.python, "-m", "runtime.router", "--config-json", json.dumps(config)]
+        for ep in listen:
+            argv += ["--listen", ep]
+        self.router = Child(name="router", argv=argv, policy=self.compose.restart,
+                            log_path=self.run_dir / "logs" / "router.log",
+                            env={"COGMAP_ROUTER_ENDPOINT_FILE": str(out_path)})
+        self.router.start()
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if out_path.exists() and out_path.read_text().strip():
+                endpoints = out_path.read_text().split()
+                self.endpoint = next((e for e in endpoints if e.startswith("tcp/")), endpoints[0])
+                self.tls_endpoint = next((e for e in endpoints if e.startswith("tls/")), None)
+                break
+            if self.router.proc is not None and self.router.proc.poll() is not None:
+                raise ConfigError(f"the router exited at start (see {self.router.log_path})")
+            time.sleep(0.02)
+        else:
+            raise ConfigError(f"the router did not report its endpoint within {timeout_s} s")
+        # A restarted router must come back on the same ports, even when the file said port 0.
+        self.router.argv = argv[:5] + ["--listen", self.endpoint]
+        if self.tls_endpoint:
+            self.router.argv += ["--listen", self.tls_endpoint]
+        log.info("router listening on %s (pid %s)", self.endpoint, self.router.pid)
+
+    def _service_argv(self, name: str) -> list[str]:
+        entry = self.compose.services[name]
+        assert self.endpoint is not None
+        argv = [self.python, "-m", self.compose.module_of(name), "--connect", self.endpoint,
+                "--robot-id", self.compose.robot_id, "--params-json", json.dumps(entry.params)]
+        if self.credentials is not None:
+            argv += ["--user", name]
+        elif entry.user:
+            argv += ["--user", entry.user, "--password", entry.password or ""]
+        return argv + entry.args + self.extra_args.get(name, [])
+
+    def client_settings(self) -> ZenohSettings:
+        """How a tool of this composition (harness, monitor) connects: as the operator when secure."""
+        assert self.endpoint is not None
+        if self.credentials is None:
+            return ZenohSettings(mode="client", connect=[self.endpoint])
+        return ZenohSettings(mode="client", connect=[self.endpoint], user=OPERATOR,
+                             password=self.credentials.password(OPERATOR))
+
+    def poll(self) -> None:
+        """Reap exited children and restart them per policy (call regularly); serve hand-over requests."""
+        changed = self._serve_requests()
+        now = time.time()
+        for child in ([self.router] if self.router else []) + list(self.children.values()):
+            with self._lock:
+                changed |= self._poll_child(child, now)
+        if changed:
+            self.write_state()
+
+    def _serve_requests(self) -> bool:
+        """Stop the services named in the request file (``cogmap down NAME --service S``) for good.
+
+        A service stopped this way is not restarted: another process (a remote module) takes over.
+        """
+        if not self.request_path.exists():
+            return False
+        try:
+            request = json.loads(self.request_path.read_text())
+        except (OSError, json.JSONDecodeError):
+            return False
+        finally:
+            self.request_path.unlink(missing_ok=True)
+        changed = False
+        for name in request.get("stop_services", []):
+            child = self.children.get(name)
+            if child is None or child.proc is None:
+                log.warning("hand-over request for unknown service %r ignored", name)
+                continue
+            with self._lock:
+                proc = child.proc
+                child.policy = child.policy.model_copy(update={"policy": "never"})
+                if proc.poll() is None:
+                    proc.terminate()
+                    try:
+                        proc.wait(STOP_GRACE_S)
+                    except subprocess.TimeoutExpired:
+                        proc.kill()
+                        proc.wait(1.0)
+                child.state = "handed-over"
+                child.exit_code = proc.returncode
+            log.info("stopped %s on request: another process may take over", name)
+            changed = True
+        return changed
+
+    def _poll_child(self, child: Child, now: float) -> bool:
+        if child.state == "running" and child.proc is not None:
+            code = child.proc.poll()
+            if code is None:
+                if child.failures and now - child.started_at > child.policy.reset_after_s:
+                    child.failures = 0
+                return False
+            child.exit_code = code
+            wants = child.policy.policy == "always" or (child.policy.policy == "on-failure" and code != 0)
+            if not wants or self.stop_event.is_set():
+                child.state = "exited"
+                log.info("%s exited with %s", child.name, code)
+                return True
+            if child.failures >= child.policy.max_restarts:
+                child.state = "failed"
+                log.error("%s exited with %s and has failed %d times: giving up", child.name, code, child.failures)
+                return True
+            delay = min(child.policy.backoff_initial_s * (2 ** child.failures), child.policy.backoff_max_s)
+            child.failures += 1
+            child.state = "backoff"
+            child.next_start_at = now + delay
+            log.warning("%s exited with %s; restarting in %.1f s", child.name, code, delay)
+            return True
+        if child.state == "backoff" and now >= child.next_start_at and not self.stop_event.is_set():
+            child.restarts += 1
+            child.start()
+            log.info("restarted %s (pid %s, restart %d)", child.name, child.pid, child.restarts)
+            return True
+        return False
+
+    def stop(self) -> None:
+        """SIGTERM every service, then the router; SIGKILL what is left after the grace time."""
+        self.stop_event.set()
+        groups = [list(self.children.values())] + ([[self.router]] if self.router else [])
+        for group in groups:
+            procs = [(c.name, c.proc) for c in group if c.proc is not None and c.proc.poll() is None]
+            for _name, proc in procs:
+                proc.terminate()
+            deadline = time.monotonic() + STOP_GRACE_S / len(groups)
+            for name, proc in procs:
+                try:
+                    proc.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    log.warning("%s did not stop on SIGTERM: killing it", name)
+                    proc.kill()
+                    proc.wait(1.0)
+            for c in group:
+                c.state = "stopped"
+        self.write_state(final=True)
+
+    def run_forever(self, stop: threading.Event, *, period_s: float = 0.1) -> None:
+        """Supervise until ``stop`` is set, then stop everything."""
+        try:
+            while not stop.wait(period_s):
+                self.poll()
+        finally:
+            self.stop()
+
+    # -- state -----------------------------------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        """The composition's state, as ``cogmap ps --json`` shows it."""
+        children = ([self.router] if self.router else []) + list(self.children.values())
+        return {
+            "name": self.compose.name, "robot_id": self.compose.robot_id, "supervisor_pid": os.getpid(),
+            "endpoint": self.endpoint, "tls_endpoint": self.tls_endpoint, "run_dir": str(self.run_dir),
+            "secure": self.credentials is not None,
+            "users_file": str(self.credentials.users_file) if self.credentials else None,
+            "ca_certificate": self.certificates["ca_cert"] if self.certificates else None,
+            "services": [c.describe() for c in children], "updated_at": time.time(),
+        }
+
+    def write_state(self, *, final: bool = False) -> None:
+        """Write the state file (removed when the composition has stopped)."""
+        if final:
+            self.state_path.unlink(missing_ok=True)
+            return
+        write_json_atomic(self.state_path, self.status())
+
+    def __enter__(self) -> Supervisor:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def running_compositions() -> list[dict[str, Any]]:
+    """States of the compositions whose supervisor is alive; stale files are removed."""
+    out = []
+    directory = state_dir()
+    for path in sorted(directory.glob("*.json")) if directory.is_dir() else []:
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if not pid_alive(int(data.get("supervisor_pid", 0) or 0)):
+            path.unlink(missing_ok=True)
+            continue
+        now = time.time()
+        for svc in data.get("services", []):
+            svc["uptime_s"] = round(now - svc["started_at"], 1) if svc.get("state") == "running" else 0.0
+        out.append(data)
+    return out
+
+
+def parse_service_sets(items: Sequence[str]) -> dict[str, list[str]]:
+    extra: dict[str, list[str]] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        service, dot, rest = key.partition(".")
+        if not sep or not dot:
+            raise ConfigError(f"--set expects SERVICE.KEY=VALUE, got {item!r}")
+        extra.setdefault(service, []).extend(["--set", f"{rest}={value}"])
+    return extra
+
+
+def main_up(argv: Sequence[str]) -> int:
+    """``cogmap up``: run a composition in the foreground until Ctrl-C or SIGTERM."""
+    parser = argparse.ArgumentParser(
+        prog="cogmap up", description="Start the router and every service of a compose file as OS processes, "
+        "restart crashed ones with back-off, and stop everything on Ctrl-C or SIGTERM.")
+    parser.add_argument("compose", help="compose TOML file, or the name of one in compose/ (e.g. sim)")
+    parser.add_argument("--connect", metavar="ENDPOINT",
+                        help="join the services to a router that runs elsewhere instead of starting one")
+    parser.add_argument("--name", help="composition name (default: the file's name field)")
+    parser.add_argument("--only", action="append", metavar="SERVICE", help="start only these services")
+    parser.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE",
+                        help="override a service parameter, e.g. --set simulator.world=warehouse_mini")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s supervisor %(levelname)s %(message)s")
+    try:
+        compose = load_compose(args.compose)
+        if args.name:
+            compose = compose.model_copy(update={"name": args.name})
+        if args.only:
+            unknown = set(args.only) - set(compose.services)
+            if unknown:
+                raise ConfigError(f"--only: unknown service(s) {sorted(unknown)}; have {sorted(compose.services)}")
+            for name, entry in compose.services.items():
+                compose.services[name] = entry.model_copy(update={"enabled": name in args.only})
+        sup = Supervisor(compose, connect=args.connect, extra_args=parse_service_sets(args.set))
+        stop = threading.Event()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, lambda *_: stop.set())
+        sup.start()
+    except ConfigError as exc:
+        log.error("%s", exc)
+        return 2
+    log.info("composition %r up on %s; Ctrl-C to stop", compose.name, sup.endpoint)
+    sup.run_forever(stop)
+    log.info("composition %r stopped", compose.name)
+    return 0
+
+
+def main_ps(argv: Sequence[str]) -> int:
+    """``cogmap ps``: list the services of running compositions."""
+    parser = argparse.ArgumentParser(prog="cogmap ps", description="List each service of the running "
+                                     "compositions (cogmap up and cogmap explore) with pid, state, restarts, uptime.")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    args = parser.parse_args(argv)
+    comps = running_compositions()
+    if args.json:
+        sys.stdout.write(json.dumps(comps, indent=1) + "\n")
+        return 0
+    if not comps:
+        sys.stdout.write("no running composition\n")
+        return 0
+    for comp in comps:
+        sys.stdout.write(f"{comp['name']}  robot={comp['robot_id']}  router={comp['endpoint']}  "
+                         f"supervisor pid={comp['supervisor_pid']}\n")
+        sys.stdout.write(f"  {'SERVICE':<12} {'PID':>7} {'STATE':<8} {'RESTARTS':>8} {'UPTIME':>9}\n")
+        for svc in comp["services"]:
+            sys.stdout.write(f"  {svc['name']:<12} {svc['pid'] or '-':>7} {svc['state']:<8} "
+                             f"{svc['restarts']:>8} {svc['uptime_s']:>8.1f}s\n")
+    return 0
+
+
+def main_down(argv: Sequence[str]) -> int:
+    """``cogmap down``: ask a running composition's supervisor to stop, and wait for it."""
+    parser = argparse.ArgumentParser(prog="cogmap down", description="Stop a running composition "
+                                     "(all of them if there is only one and no NAME is given).")
+    parser.add_argument("name", nargs="?", help="composition name (see cogmap ps)")
+    parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait before giving up")
+    parser.add_argument("--service", action="append", metavar="SERVICE",
+                        help="stop only this service, for good (a remote module takes over); repeatable")
+    args = parser.parse_args(argv)
+    comps = running_compositions()
+    if args.name:
+        comps = [c for c in comps if c["name"] == args.name]
+    if not comps:
+        sys.stderr.write(f"cogmap down: no running composition{' named ' + args.name if args.name else ''}\n")
+        return 1
+    if args.service:
+        if len(comps) > 1:
+            sys.stderr.write("cogmap down: several compositions are running; name one\n")
+            return 2
+        return _hand_over(comps[0], args.service, timeout_s=args.timeout)
+    if len(comps) > 1 and not args.name:
+        sys.stderr.write(f"cogmap down: several are running ({', '.join(c['name'] for c in comps)}); name one\n")
+        return 2
+    for comp in comps:
+        os.kill(comp["supervisor_pid"], signal.SIGTERM)
+        deadline = time.monotonic() + args.timeout
+        while pid_alive(comp["supervisor_pid"]) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if pid_alive(comp["supervisor_pid"]):
+            sys.stderr.write(f"cogmap down: {comp['name']} did not stop within {args.timeout} s\n")
+            return 1
+        sys.stdout.write(f"stopped {comp['name']}\n")
+    return 0
+
+
+def _hand_over(comp: dict[str, Any], services: list[str], *, timeout_s: float) -> int:
+    known = {s["name"] for s in comp["services"]} - {"router"}
+    unknown = set(services) - known
+    if unknown:
+        sys.stderr.write(f"cogmap down: {comp['name']} has no service {sorted(unknown)}; it has {sorted(known)}\n")
+        return 2
+    write_json_atomic(state_dir() / f"{comp['name']}.request.json", {"stop_services": services})
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        states = _service_states(comp["name"])
+        if all(states.get(s) == "handed-over" for s in services):
+            sys.stdout.write(f"stopped {', '.join(services)} of {comp['name']}; it will not be restarted\n")
+            return 0
+        time.sleep(0.05)
+    sys.stderr.write(f"cogmap down: {comp['name']} did not stop {services} within {timeout_s} s\n")
+    return 1
+
+
+def _service_states(name: str) -> dict[str, str]:
+    for comp in running_compositions():
+        if comp["name"] == name:
+            return {s["name"]: s["state"] for s in comp["services"]}
+    return {}
+
+
+main = main_up
+__all__ = ["Supervisor", "main_down", "main_ps", "main_up", "parse_value", "running_compositions", "set_dotted"]

@@ -1,0 +1,140 @@
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from worlds.errors import WorldError
+from worlds.maps import (
+    WORLD_NAMES,
+    WORLDS_DIR,
+    boundary_segments,
+    default_start,
+    load_world,
+    start_poses,
+    world_from_grid,
+)
+
+# Free areas of SOURCES.md (low band), m².
+SOURCES_FREE_M2 = {
+    "warehouse_mini": 22.6,
+    "warehouse_small": 71.9,
+    "warehouse_large": 237.5,
+    "aws_small_warehouse_slam": 234.3,
+}
+
+
+@pytest.mark.parametrize("name", WORLD_NAMES)
+def test_free_area_matches_sources(name: str) -> None:
+    world = load_world(name)
+    assert world.free_area_m2 == pytest.approx(SOURCES_FREE_M2[name], rel=0.02)
+
+
+@pytest.mark.parametrize("name", WORLD_NAMES)
+def test_tall_band_contains_low_band_and_every_tall_cell_is_labelled(name: str) -> None:
+    world = load_world(name)
+    assert np.all(world.tall_solid[world.solid])
+    assert np.all(world.labels[world.tall_solid] > 0)
+    assert np.all(world.labels[~world.tall_solid] == 0)
+    assert world.labels.max() < len(world.appearances)
+
+
+def test_large_warehouse_objects_get_their_own_look() -> None:
+    world = load_world("warehouse_large")
+    names = [a.name for a in world.appearances]
+    assert sum(n.startswith("aws_robomaker_warehouse") for n in names) >= 20
+    colours = {a.colour_bgr for a in world.appearances[1:]}
+    assert len(colours) >= 15
+    # The bin at (-1.6, 7.7) is labelled as the trash can model.
+    row, col = world.cell_of(-1.6, 7.7)
+    assert "TrashCan" in world.appearances[world.labels[row, col]].name
+
+
+def test_load_by_path_equals_load_by_name() -> None:
+    a = load_world("warehouse_mini")
+    b = load_world(str(WORLDS_DIR / "warehouse_mini.yaml"))
+    assert np.array_equal(a.solid, b.solid) and a.origin_x_m == b.origin_x_m
+
+
+def test_minimal_yaml_and_png_image(tmp_path) -> None:
+    img = np.full((20, 30), 254, np.uint8)
+    img[:, :2] = 0
+    img[5, 10] = 205
+    cv2.imwrite(str(tmp_path / "tiny.png"), img)
+    (tmp_path / "tiny.yaml").write_text("image: tiny.png\nresolution: 0.1\n")
+    world = load_world(str(tmp_path / "tiny.yaml"))
+    assert world.origin_x_m == 0.0 and world.origin_y_m == 0.0 and world.starts == ()
+    assert world.free_area_m2 == pytest.approx((20 * 28 - 1) * 0.01)
+    # Row 5 from the top is y in [1.4, 1.5]: unknown (205) is solid.
+    assert not world.is_free(1.05, 1.45) and world.is_free(1.05, 1.55)
+    x, y, _ = default_start(world)
+    assert world.is_free(x, y) and world.clearance_m(x, y) >= 0.5
+
+
+def test_slam_png_thresholds() -> None:
+    world = load_world("aws_small_warehouse_slam")
+    x, y, _ = default_start(world)
+    assert world.clearance_m(x, y) >= 0.5
+    assert abs(x) < 3 and abs(y) < 3
+
+
+@pytest.mark.parametrize("text", ["resolution: 0.05\n", "image: x.pgm\n", "image: x.pgm\nresolution: abc\n",
+                                  "image: x.pgm\nresolution: 0.05\norigin: [0, 0, 0.5]\n"])
+def test_bad_yaml_is_a_world_error(tmp_path, text: str) -> None:
+    (tmp_path / "bad.yaml").write_text(text)
+    with pytest.raises(WorldError):
+        load_world(str(tmp_path / "bad.yaml"))
+
+
+def test_unknown_world_is_a_world_error() -> None:
+    with pytest.raises(WorldError, match="unknown world"):
+        load_world("atlantis")
+
+
+def test_start_poses_are_free_with_clearance() -> None:
+    for name in ("warehouse_mini", "warehouse_small", "warehouse_large"):
+        world = load_world(name)
+        starts = start_poses(name)
+        assert len(starts) == 5 and world.starts == tuple(starts)
+        for x, y, _ in starts:
+            assert world.clearance_m(x, y) >= 0.45
+    assert start_poses("aws_small_warehouse_slam") == []
+
+
+def test_cell_of_and_cell_center_round_trip() -> None:
+    world = world_from_grid(np.zeros((10, 20), bool), resolution_m=0.1, origin=(-1.0, 2.0))
+    assert world.cell_of(-0.95, 2.95) == (0, 0)
+    assert world.cell_center(9, 19) == pytest.approx((0.95, 2.05))
+    assert world.is_free(0.0, 2.5) and not world.is_free(1.5, 2.5)
+
+
+def test_boundary_segments_are_exact_cell_edges() -> None:
+    solid = np.zeros((5, 5), bool)
+    solid[2, 3] = True
+    segs, _ = boundary_segments(solid, res=1.0, origin=(0.0, 0.0))
+    # The outer frame (4 runs) plus the 4 sides of the single solid cell.
+    assert len(segs) == 8
+    cell = {tuple(np.round(s, 9)) for s in segs if max(s[0], s[2]) <= 4.0 and min(s[0], s[2]) >= 3.0
+            and 2.0 <= min(s[1], s[3]) and max(s[1], s[3]) <= 3.0}
+    assert cell == {(3.0, 2.0, 3.0, 3.0), (4.0, 2.0, 4.0, 3.0), (3.0, 3.0, 4.0, 3.0), (3.0, 2.0, 4.0, 2.0)}
+    lengths = sorted(math.hypot(s[2] - s[0], s[3] - s[1]) for s in segs)
+    assert lengths == [1.0, 1.0, 1.0, 1.0, 5.0, 5.0, 5.0, 5.0]
+
+
+@pytest.mark.parametrize("name", WORLD_NAMES)
+def test_shipped_worlds_have_few_shapes(name: str) -> None:
+    world = load_world(name)
+    segs, _ = boundary_segments(world.solid, res=world.resolution_m, origin=(world.origin_x_m, world.origin_y_m))
+    assert 4 <= len(segs) <= 3000
+
+
+def test_slam_map_is_aligned_with_the_geometry_maps() -> None:
+    slam = load_world("aws_small_warehouse_slam")
+    assert (slam.origin_x_m, slam.origin_y_m) == (-6.90, -10.35)
+    large = load_world("warehouse_large")
+    # Most free cells of the SLAM map are free in the geometry map at the same world point.
+    rows, cols = np.nonzero(slam.free)
+    pts = [slam.cell_center(int(r), int(c)) for r, c in zip(rows[::50], cols[::50], strict=True)]
+    assert np.mean([large.is_free(x, y) for x, y in pts]) > 0.9
