@@ -29,6 +29,7 @@ from typing import Any, Protocol
 from runtime.bus import Bus, Closeable, Responder
 from schemas.base import Message
 from schemas.codec import CodecError
+from schemas.errors import CogmapError
 from schemas.health import Health
 
 log = logging.getLogger(__name__)
@@ -285,6 +286,10 @@ def run_service(
 def _answer(name: str, serve: Any, item: _QueryItem, counters: Counters) -> None:
     try:
         reply = serve(item.request)
+    except CogmapError as exc:  # a request the service cannot answer now: the asker is told why
+        log.debug("%s: serve(%s): %s", name, type(item.request).__name__, exc)
+        item.responder.reply_error(f"{type(exc).__name__}: {exc}")
+        return
     except Exception as exc:
         counters.handler_errors += 1
         log.exception("%s: serve(%s) failed", name, type(item.request).__name__)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from schemas.base import Frozen, Message, Pose2D
 
@@ -94,3 +94,36 @@ class BeliefState(Message):
     place_count: int = Field(ge=0)
     view_count: int = Field(ge=0)
     learning_frozen: bool = False
+
+
+class GridRequest(Message):
+    """Ask the belief (queryable ``belief/grid_request``) for its occupancy grid now."""
+
+    SERVICE = "belief"
+    TOPIC = "grid_request"
+
+
+class OccupancyGrid(Message):
+    """What the belief's lidar has seen (believed frame), cropped to the seen cells.
+
+    ``data`` holds one int8 per cell, row-major starting at the cell whose lower-left corner is
+    ``(origin_x_m, origin_y_m)``, lowest y first (as ROS ``nav_msgs/OccupancyGrid``): -1 unknown,
+    0 free, 100 occupied. Published every few steps (throttled) and served on ``grid_request``.
+    """
+
+    SERVICE = "belief"
+    TOPIC = "grid"
+
+    step: int = Field(ge=0)
+    origin_x_m: float
+    origin_y_m: float
+    cell_m: float = Field(gt=0)
+    width_cells: int = Field(ge=0, le=20_000)
+    height_cells: int = Field(ge=0, le=20_000)
+    data: bytes = Field(max_length=64_000_000)
+
+    @model_validator(mode="after")
+    def _size(self) -> OccupancyGrid:
+        if len(self.data) != self.width_cells * self.height_cells:
+            raise ValueError(f"data has {len(self.data)} bytes, expected {self.width_cells} x {self.height_cells}")
+        return self

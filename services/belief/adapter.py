@@ -13,7 +13,7 @@ from pathlib import Path
 from runtime.bus import Bus
 from runtime.service import ServiceSpec
 from schemas.base import Message
-from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
+from schemas.belief import BeliefState, GridRequest, MapSnapshot, MapSnapshotRequest, MapUpdate, OccupancyGrid
 from schemas.mission import Mission
 from schemas.perception import Observation
 from services.belief import checkpoint, core, messages
@@ -22,8 +22,9 @@ from services.belief.errors import BeliefError
 
 log = logging.getLogger(__name__)
 
-SPEC = ServiceSpec(name="belief", subscribes=(Observation, Mission), publishes=(MapUpdate, BeliefState),
-                   serves=((MapSnapshotRequest, MapSnapshot),), republish=(BeliefState,))
+SPEC = ServiceSpec(name="belief", subscribes=(Observation, Mission), publishes=(MapUpdate, BeliefState, OccupancyGrid),
+                   serves=((MapSnapshotRequest, MapSnapshot), (GridRequest, OccupancyGrid)),
+                   republish=(BeliefState,))
 
 
 class BeliefHandler:
@@ -88,10 +89,25 @@ class BeliefHandler:
                               self._dir, msg.step)
         log.debug("belief: step %d place %d conf %.2f places %d", msg.step, state.current_place_id,
                   state.confidence, state.place_count)
-        return [update, state]
+        out: list[Message] = [update, state]
+        every = self.config.grid_publish_every
+        if every > 0 and self.belief.observations % every == 1 % every:
+            grid = messages.occupancy_grid(self.belief)
+            if grid is not None:
+                out.append(grid.model_copy(update={"stamp_ns": msg.stamp_ns}))
+        return out
 
     def serve(self, request: Message) -> Message:
-        """Answer ``MapSnapshotRequest`` with the whole map."""
+        """Answer ``MapSnapshotRequest`` with the whole map, ``GridRequest`` with the occupancy grid.
+
+        Raises:
+            BeliefError: a grid was asked for before any lidar sweep.
+        """
+        if isinstance(request, GridRequest):
+            grid = messages.occupancy_grid(self.belief)
+            if grid is None:
+                raise BeliefError("no occupancy grid yet: no lidar sweep was integrated")
+            return grid
         return messages.map_snapshot(self.belief, seq=self.map_seq, config=self.config)
 
 

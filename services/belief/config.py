@@ -198,7 +198,10 @@ class BeliefServiceConfig(BeliefConfig):
     Attributes:
         checkpoint_dir: Directory of the per-step checkpoint; None disables checkpoints.
         top_places: Posterior entries published in ``BeliefState.top_places``.
+        grid_publish_every: Publish the ``OccupancyGrid`` every this many observations (0: never;
+            it is always served on ``grid_request``).
     """
 
     checkpoint_dir: str | None = None
     top_places: int = Field(default=8, ge=1, le=32)
+    grid_publish_every: int = Field(default=5, ge=0)

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+import numpy as np
+
 from schemas.base import Pose2D
-from schemas.belief import BeliefState, EdgeInfo, MapSnapshot, MapUpdate, PlaceInfo, PlaceProbability
+from schemas.belief import BeliefState, EdgeInfo, MapSnapshot, MapUpdate, OccupancyGrid, PlaceInfo, PlaceProbability
 from services.belief.config import BeliefConfig
 from services.belief.core import Belief, StepReport
 from services.belief.graph import PlaceMap, row_probabilities
@@ -62,3 +64,25 @@ def belief_state(belief: Belief, *, seq: int, map_seq: int, top: int, stamp_ns: 
                                        yaw_rad=belief.believed_yaw_rad),
                        localised=belief.localised, place_count=belief.places.place_count,
                        view_count=belief.view_count, learning_frozen=not belief.localised)
+
+
+def occupancy_grid(belief: Belief) -> OccupancyGrid | None:
+    """The visibility grid as an ``OccupancyGrid`` cropped to its seen cells (None before any sweep).
+
+    Cells: -1 unknown, 0 seen free, 100 seen occupied (occupancy evidence > 0); row 0 is the lowest y.
+    """
+    grid = belief.grid
+    if grid is None:
+        return None
+    rows = np.flatnonzero(grid.seen.any(axis=1))
+    step = max(0, belief.last_step)
+    if rows.size == 0:
+        return OccupancyGrid(step=step, origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m,
+                             width_cells=0, height_cells=0, data=b"")
+    cols = np.flatnonzero(grid.seen.any(axis=0))
+    r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    seen = grid.seen[r0:r1, c0:c1]
+    cells = np.where(seen, np.where(grid.occ[r0:r1, c0:c1] > 0, 100, 0), -1).astype(np.int8)
+    return OccupancyGrid(step=step, origin_x_m=grid.origin_x_m + c0 * grid.cell_m,
+                         origin_y_m=grid.origin_y_m + r0 * grid.cell_m, cell_m=grid.cell_m,
+                         width_cells=c1 - c0, height_cells=r1 - r0, data=cells.tobytes())

@@ -15,9 +15,11 @@ from schemas.base import Image, Message, Point2D, Pose2D
 from schemas.belief import (
     BeliefState,
     EdgeInfo,
+    GridRequest,
     MapSnapshot,
     MapSnapshotRequest,
     MapUpdate,
+    OccupancyGrid,
     PlaceInfo,
     PlaceProbability,
 )
@@ -82,6 +84,9 @@ EXAMPLES: dict[type[Message], Message] = {
     ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3),
     MapUpdate: MapUpdate(seq=9, places=_PLACES, edges=_EDGES, action_count=13),
     MapSnapshotRequest: MapSnapshotRequest(),
+    GridRequest: GridRequest(),
+    OccupancyGrid: OccupancyGrid(step=7, origin_x_m=-1.0, origin_y_m=-0.6, cell_m=0.2, width_cells=3,
+                                 height_cells=2, data=bytes([255, 0, 100, 0, 0, 255])),
     MapSnapshot: MapSnapshot(seq=9, places=_PLACES, edges=_EDGES, action_count=13, influence_radius_m=0.5,
                              step_m=0.65),
     BeliefState: BeliefState(seq=9, step=4, map_seq=9, current_place_id=0,

@@ -112,3 +112,35 @@ def test_runs_under_run_service_with_a_fake_bus():
     assert state.current_place_id == 0 and state.localised
     assert isinstance(reply.message, MapSnapshot) and reply.message.places
     assert [type(m) for m in bus.published if isinstance(m, (MapUpdate, BeliefState))] == [MapUpdate, BeliefState]
+
+
+def _observation_with_scan(step: int = 0):
+    from schemas.base import Pose2D
+    from schemas.perception import Observation
+    from services.perception.config import SectorConfig
+    from services.perception.sectors import scan_sector_distances
+    from services.simulator.core import Simulator
+
+    sim = Simulator.from_world("warehouse_mini", seed=1)
+    scan = sim.scan_message()
+    x, y, yaw = sim.odom_pose
+    sectors = scan_sector_distances(scan, odom_yaw_rad=yaw, config=SectorConfig())
+    return Observation(step=step, view_id=0, match_score=1.0, is_new_view=True, view_count=1,
+                       sector_free_m=[float(d) for d in sectors], odom=Pose2D(x_m=x, y_m=y, yaw_rad=yaw),
+                       tick=sim.tick, scan=scan)
+
+
+def test_the_occupancy_grid_is_served_and_published_throttled():
+    from schemas.belief import GridRequest, OccupancyGrid
+
+    h = BeliefHandler(BeliefServiceConfig(grid_publish_every=5))
+    first = h.handle(_observation_with_scan())
+    grids = [m for m in first if isinstance(m, OccupancyGrid)]
+    assert len(grids) == 1
+    grid = h.serve(GridRequest())
+    assert isinstance(grid, OccupancyGrid) and grid == grids[0]
+    cells = np.frombuffer(grid.data, dtype=np.int8).reshape(grid.height_cells, grid.width_cells)
+    assert (cells == 0).sum() * grid.cell_m**2 > 5.0   # the mini warehouse's free space around the start
+    assert (cells == 100).any() and (cells == -1).any()
+    quiet = BeliefHandler(BeliefServiceConfig(grid_publish_every=0)).handle(_observation_with_scan())
+    assert not [m for m in quiet if isinstance(m, OccupancyGrid)]
