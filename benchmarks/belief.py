@@ -20,13 +20,15 @@ from collections.abc import Sequence
 import numpy as np
 
 from schemas.base import Pose2D
+from schemas.geometry import sector_of
 from schemas.motion import MoveResult, MoveStatus
 from schemas.perception import Observation
+from schemas.robot import RobotBody
 from services.belief import core
 from services.belief.config import BeliefConfig
-from services.belief.graph import MapEditor, PlaceMap, sector_of
+from services.belief.graph import MapEditor, PlaceMap
 
-SPACING_M = 0.65
+SPACING_M = RobotBody().step_m
 
 
 def lattice_belief(places: int, config: BeliefConfig) -> tuple[core.Belief, int]:
@@ -43,7 +45,7 @@ def lattice_belief(places: int, config: BeliefConfig) -> tuple[core.Belief, int]
             p = i * side + j
             for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1), (1, -1), (-1, 1)):
                 if 0 <= i + di < side and 0 <= j + dj < side:
-                    a = sector_of(math.atan2(dj, di) + 1e-3, config.sector_count)
+                    a = sector_of(math.atan2(dj, di) + 1e-3, config.body.sector_count)
                     ed.update_row(p, a, (i + di) * side + j + dj, 7.0, **kw)
     middle = (side // 2) * side + side // 2
     x, y = ed.xy[middle]

@@ -24,6 +24,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from evaluation.explore import add_run_args, run_exploration
+from evaluation.paths import grid_distances, inflate
+from evaluation.reach import run_reach
+from evaluation.report import draw_chart, write_image
+from schemas.robot import RobotBody
+from worlds.maps import load_world
+
 METRICS = ("distance_to_90_m", "distance_to_95_m", "distance_to_99_m", "coverage_fraction", "distance_m",
            "interventions", "wall_s", "decision_ms_p50", "decision_ms_p99", "places", "steps",
            "view_coverage_fraction")
@@ -70,8 +77,6 @@ def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
     """All coverage-against-distance curves of one world (Fig. 6)."""
     import csv
 
-    from evaluation.report import draw_chart, write_image
-
     series = []
     settled = 0.0  # where the slowest run came within 0.5 % of its final coverage: the chart ends past it
     for planner, dirs in runs.items():
@@ -94,15 +99,12 @@ def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
 
 def pick_goals(run_dir: Path, *, near_m: float = 7.0, far_m: float = 20.0) -> list[tuple[float, float, float]]:
     """Two goals of an explored run: ``(x, y, shortest_m)`` near ``near_m`` and near ``far_m`` (> 14 m)."""
-    from evaluation.paths import grid_distances, inflate
     from evaluation.report import load_record
-    from worlds.maps import load_world
-
     record = load_record(run_dir / "state" / "harness.json")
     if record is None or not record.truth or not record.observation_points:
         return []
     world = load_world(record.world)
-    free = inflate(world.free, radius_cells=0.22 / world.resolution_m)
+    free = inflate(world.free, radius_cells=RobotBody().radius_m / world.resolution_m)
     last = record.truth[-1]
     dist = grid_distances(free, world.cell_of(last.x_m, last.y_m), resolution_m=world.resolution_m)
     options = []
@@ -122,7 +124,6 @@ def pick_goals(run_dir: Path, *, near_m: float = 7.0, far_m: float = 20.0) -> li
 
 def goal_runs(run_dir: Path, out: Path, *, max_wall_s: float) -> list[dict[str, Any]]:
     """``cogmap reach`` from the end of one exploration to its near and far goals."""
-    from evaluation.reach import run_reach
     from schemas.errors import ConfigError
 
     results = []
@@ -137,8 +138,6 @@ def goal_runs(run_dir: Path, out: Path, *, max_wall_s: float) -> list[dict[str, 
 
 def goal_chart(world: str, goals: list[dict[str, Any]], out: Path) -> None:
     """Path driven against the shortest path, one point per goal (Fig. 7); failures at the top."""
-    from evaluation.report import draw_chart, write_image
-
     ok = [g for g in goals if g.get("success") and g.get("shortest_m")]
     failed = [g for g in goals if not g.get("success") and g.get("shortest_m")]
     top = max([g["path_m"] for g in ok] + [g["shortest_m"] for g in goals if g.get("shortest_m")] + [1.0])
@@ -155,8 +154,6 @@ def goal_chart(world: str, goals: list[dict[str, Any]], out: Path) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the comparison and print the summary JSON."""
-    from evaluation.explore import add_run_args, run_exploration
-
     parser = argparse.ArgumentParser(prog="cogmap bench explore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_run_args(parser)

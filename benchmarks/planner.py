@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -24,18 +23,20 @@ import numpy as np
 
 from schemas.base import Pose2D
 from schemas.belief import BeliefState, EdgeInfo, MapUpdate, PlaceInfo
+from schemas.geometry import sector_toward
+from schemas.robot import RobotBody
 from services.planner.config import PlannerConfig
 from services.planner.core import decide
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
 
 SECTORS = 12
-STEP_M = 0.65
+STEP_M = RobotBody().step_m
 _DIRS = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]
 
 
 def _sector(dx: int, dy: int) -> int:
-    return int(((math.atan2(dy, dx) % (2 * math.pi)) + 1e-9) // (2 * math.pi / SECTORS)) % SECTORS
+    return sector_toward(dx, dy, SECTORS)
 
 
 def synthetic_map(side: int) -> tuple[MapUpdate, int]:

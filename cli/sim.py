@@ -76,9 +76,9 @@ def draw_map(sim: Simulator, scale: int) -> np.ndarray:
     for r, a in zip(ranges.tolist(), angles.tolist(), strict=True):
         if 0.0 < r < sim.config.lidar.range_max_m:
             cv2.circle(img, to_px(x + r * np.cos(a), y + r * np.sin(a)), max(1, scale // 2), _HIT_BGR, -1)
-    radius = int(round(sim.config.robot.radius_m / world.resolution_m * scale))
+    radius = int(round(sim.config.body.radius_m / world.resolution_m * scale))
     cv2.circle(img, centre, radius, _ROBOT_BGR, -1, cv2.LINE_AA)
-    nose = to_px(x + sim.config.robot.radius_m * 1.6 * np.cos(yaw), y + sim.config.robot.radius_m * 1.6 * np.sin(yaw))
+    nose = to_px(x + sim.config.body.radius_m * 1.6 * np.cos(yaw), y + sim.config.body.radius_m * 1.6 * np.sin(yaw))
     cv2.line(img, centre, nose, (0, 0, 0), 2, cv2.LINE_AA)
     return img
 

@@ -60,9 +60,13 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start-index", type=int, default=0, help="which start of starts.toml (0-4)")
     parser.add_argument("--planner", choices=["aif", "frontier"], default="aif", help="planning strategy")
     parser.add_argument("--scenario", type=Path, help="scenario TOML (moved obstacles, faults, drift)")
-    parser.add_argument("--max-distance", type=float, default=400.0, metavar="M", help="stop after M metres")
-    parser.add_argument("--max-steps", type=int, default=1500, metavar="N", help="stop after N decisions")
-    parser.add_argument("--max-wall-s", type=float, default=900.0, help="stop after this many wall seconds")
+    limits = Limits()
+    parser.add_argument("--max-distance", type=float, default=limits.max_distance_m, metavar="M",
+                        help=f"stop after M metres (default {limits.max_distance_m:g})")
+    parser.add_argument("--max-steps", type=int, default=limits.max_steps, metavar="N",
+                        help=f"stop after N decisions (default {limits.max_steps})")
+    parser.add_argument("--max-wall-s", type=float, default=limits.max_wall_s,
+                        help=f"stop after this many wall seconds (default {limits.max_wall_s:g})")
     parser.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE",
                         help="override a service parameter, e.g. --set planner.mcts.num_simulations=60")
     parser.add_argument("--compose", default="sim",

@@ -38,8 +38,8 @@ log = logging.getLogger(__name__)
 class Limits:
     """When a run ends if the planner does not say it is complete."""
 
-    max_steps: int = 1000
-    max_distance_m: float = 500.0
+    max_steps: int = 1500
+    max_distance_m: float = 400.0
     max_wall_s: float = 900.0
     no_progress_s: float = 60.0
     progress_m: float = 0.5

@@ -13,6 +13,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from schemas.robot import RobotBody
 from worlds.maps import World
 
 BoolArray = npt.NDArray[np.bool_]
@@ -56,7 +57,7 @@ def grid_distances(free: BoolArray, source: tuple[int, int], *, resolution_m: fl
 
 
 def shortest_path_m(world: World, start_xy: tuple[float, float], goal_xy: tuple[float, float], *,
-                    robot_radius_m: float = 0.22) -> float:
+                    robot_radius_m: float = RobotBody().radius_m) -> float:
     """Length of the shortest collision-free path between two world points (inf if none)."""
     res = world.resolution_m
     free = inflate(world.free, radius_cells=robot_radius_m / res)

@@ -25,6 +25,7 @@ from evaluation.explore import build_compose, composition, parse_pose, world_of
 from evaluation.harness import Harness, Limits, progress_bar
 from evaluation.paths import shortest_path_m
 from evaluation.report import RunRecord, load_record, write_decisions
+from runtime.files import write_json_atomic
 from schemas.base import Image, Point2D
 from schemas.errors import ConfigError
 from schemas.mission import MissionKind
@@ -134,7 +135,7 @@ def run_reach(source: Path, out: Path, *, goal_pose: tuple[float, float] | None 
     else:
         result["success"] = record.finished == "complete"
     write_decisions(out / "decisions.csv", record)
-    (out / "reach.json").write_text(json.dumps(result, indent=1) + "\n")
+    write_json_atomic(out / "reach.json", result)
     return result
 
 

@@ -14,9 +14,10 @@ from __future__ import annotations
 import colorsys
 import csv
 import dataclasses
+import io
 import json
 import math
-import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from runtime.files import write_atomic, write_json_atomic, write_text_atomic
 from schemas.belief import MapSnapshot
 from worlds.maps import World
 from worlds.scenario import load_scenario
@@ -107,10 +109,7 @@ def save_record(path: Path, record: RunRecord) -> None:
     """Write ``record`` as JSON (atomically), so that ``--resume`` can go on with the same metrics."""
     data = dataclasses.asdict(record)
     data["snapshot"] = None
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data))
-    os.replace(tmp, path)
+    write_json_atomic(path, data, indent=None)
 
 
 def load_record(path: Path) -> RunRecord | None:
@@ -364,47 +363,49 @@ def draw_coverage(record: RunRecord) -> np.ndarray:
 
 def write_image(path: Path, image: np.ndarray) -> None:
     """Write a PNG atomically."""
-    tmp = path.with_name(path.stem + ".tmp.png")
-    if not cv2.imwrite(str(tmp), image):
-        raise OSError(f"could not write {tmp}")
-    os.replace(tmp, path)
+    ok, png = cv2.imencode(".png", image)
+    if not ok:
+        raise OSError(f"could not encode {path} as PNG")
+    write_atomic(path, png.tobytes())
+
+
+def write_csv(path: Path, header: list[str], rows: Iterable[list[Any]]) -> None:
+    """Write a CSV file atomically (``runtime.files``)."""
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(header)
+    writer.writerows(rows)
+    write_text_atomic(path, text.getvalue())
 
 
 def write_decisions(path: Path, record: RunRecord) -> None:
     """Every decision of ``record`` with the truth when it arrived and the planner's reason, as CSV."""
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["step", "sim_time_s", "distance_m", "coverage_fraction", "mode", "action",
-                         "target_place_id", "latency_ms", "reason"])
-        for d in record.decisions:
-            writer.writerow([d.step, f"{d.sim_time_s:.2f}", f"{d.distance_m:.3f}", f"{d.coverage_fraction:.5f}",
-                             d.mode, d.action, d.target_place_id, f"{d.latency_ms:.2f}", d.reason])
+    write_csv(path, ["step", "sim_time_s", "distance_m", "coverage_fraction", "mode", "action", "target_place_id",
+                     "latency_ms", "reason"],
+              ([d.step, f"{d.sim_time_s:.2f}", f"{d.distance_m:.3f}", f"{d.coverage_fraction:.5f}", d.mode, d.action,
+                d.target_place_id, f"{d.latency_ms:.2f}", d.reason] for d in record.decisions))
+
+
+def _trajectory_rows(record: RunRecord) -> Iterator[list[Any]]:
+    for b in record.beliefs:
+        wx, wy = believed_to_world(record.start_pose, b.believed_x_m, b.believed_y_m)
+        yield [b.step, b.tick, f"{b.sim_time_s:.2f}", f"{b.true_x_m:.4f}", f"{b.true_y_m:.4f}", f"{b.true_yaw_rad:.4f}",
+               f"{b.believed_x_m:.4f}", f"{b.believed_y_m:.4f}", f"{b.believed_yaw_rad:.4f}", f"{wx:.4f}", f"{wy:.4f}",
+               b.place_id, int(b.localised), f"{b.confidence:.3f}"]
 
 
 def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, Any]:
     """Write ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` and the pictures."""
     out_dir.mkdir(parents=True, exist_ok=True)
     metrics = compute_metrics(record, world)
-    tmp = out_dir / "metrics.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=1) + "\n")
-    os.replace(tmp, out_dir / "metrics.json")
-    with open(out_dir / "trajectory.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["step", "tick", "sim_time_s", "true_x_m", "true_y_m", "true_yaw_rad", "believed_x_m",
-                         "believed_y_m", "believed_yaw_rad", "believed_world_x_m", "believed_world_y_m",
-                         "place_id", "localised", "confidence"])
-        for b in record.beliefs:
-            wx, wy = believed_to_world(record.start_pose, b.believed_x_m, b.believed_y_m)
-            writer.writerow([b.step, b.tick, f"{b.sim_time_s:.2f}", f"{b.true_x_m:.4f}", f"{b.true_y_m:.4f}",
-                             f"{b.true_yaw_rad:.4f}", f"{b.believed_x_m:.4f}", f"{b.believed_y_m:.4f}",
-                             f"{b.believed_yaw_rad:.4f}", f"{wx:.4f}", f"{wy:.4f}", b.place_id, int(b.localised),
-                             f"{b.confidence:.3f}"])
-    with open(out_dir / "coverage.csv", "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["tick", "sim_time_s", "distance_m", "coverage_fraction", "covered_m2"])
-        for t in record.truth:
-            writer.writerow([t.tick, f"{t.sim_time_s:.2f}", f"{t.distance_m:.3f}", f"{t.coverage_fraction:.5f}",
-                             f"{t.covered_m2:.3f}"])
+    write_json_atomic(out_dir / "metrics.json", metrics)
+    write_csv(out_dir / "trajectory.csv",
+              ["step", "tick", "sim_time_s", "true_x_m", "true_y_m", "true_yaw_rad", "believed_x_m", "believed_y_m",
+               "believed_yaw_rad", "believed_world_x_m", "believed_world_y_m", "place_id", "localised", "confidence"],
+              _trajectory_rows(record))
+    write_csv(out_dir / "coverage.csv", ["tick", "sim_time_s", "distance_m", "coverage_fraction", "covered_m2"],
+              ([t.tick, f"{t.sim_time_s:.2f}", f"{t.distance_m:.3f}", f"{t.coverage_fraction:.5f}",
+                f"{t.covered_m2:.3f}"] for t in record.truth))
     write_decisions(out_dir / "decisions.csv", record)
     write_image(out_dir / "map.png", draw_map(record, world))
     write_image(out_dir / "coverage.png", draw_coverage(record))

@@ -18,6 +18,7 @@ A compose file is TOML::
     enabled = true                    # per-service passwords and the router's access control
     tls = false                       # also a tls/ endpoint for remote modules
 
+    [robot]                           # optional: radius_m, step_m, sector_count for every service
     [services.simulator]              # module defaults to services.<name>
     [services.simulator.params]       # the service's configuration (its pydantic model)
     world = "warehouse_small"
@@ -34,6 +35,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from schemas.errors import ConfigError, describe_validation_error
+from schemas.robot import RobotBody
 
 COMPOSE_DIR = Path(__file__).resolve().parents[1] / "compose"
 
@@ -95,11 +97,20 @@ class Compose(BaseModel):
     router: RouterSpec = Field(default_factory=RouterSpec)
     restart: RestartPolicy = Field(default_factory=RestartPolicy)
     security: SecuritySpec = Field(default_factory=SecuritySpec)
+    robot: RobotBody | None = Field(default=None, description="The robot's size and action model, given to "
+                                    "every service as its 'body' parameter (a service's own 'body' wins).")
     services: dict[str, ServiceEntry] = Field(default_factory=dict)
 
     def module_of(self, name: str) -> str:
         """The Python module that runs service ``name``."""
         return self.services[name].module or f"services.{name}"
+
+    def params_of(self, name: str) -> dict[str, Any]:
+        """The parameters service ``name`` starts with: its own, plus the composition's ``robot`` as ``body``."""
+        params = dict(self.services[name].params)
+        if self.robot is not None:
+            params.setdefault("body", self.robot.model_dump())
+        return params
 
     def restart_of(self, name: str) -> RestartPolicy:
         """The restart policy of service ``name``."""

@@ -18,6 +18,7 @@ from typing import Any
 
 import zenoh
 
+from runtime.files import write_text_atomic
 from runtime.zconfig import ZenohSettings, zenoh_config
 
 log = logging.getLogger(__name__)
@@ -75,10 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()
         endpoint_file = os.environ.get("COGMAP_ROUTER_ENDPOINT_FILE")
         if endpoint_file:
-            tmp = endpoint_file + ".tmp"
-            with open(tmp, "w") as f:
-                f.write("\n".join(router.endpoints) + "\n")
-            os.replace(tmp, endpoint_file)
+            write_text_atomic(endpoint_file, "\n".join(router.endpoints) + "\n")
         log.info("router listening on %s", ", ".join(router.endpoints))
         while not stop.wait(0.5):
             pass

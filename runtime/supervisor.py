@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from runtime.compose import Compose, RestartPolicy, load_compose
+from runtime.files import write_json_atomic
 from runtime.security import (
     OPERATOR,
     Credentials,
@@ -58,14 +59,6 @@ def state_dir() -> Path:
 def _die_with_parent() -> None:
     libc = ctypes.CDLL("libc.so.6", use_errno=True)
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write ``data`` as JSON to ``path`` via a temporary file and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
 
 
 def pid_alive(pid: int) -> bool:
@@ -227,7 +220,7 @@ class Supervisor:
         entry = self.compose.services[name]
         assert self.endpoint is not None
         argv = [self.python, "-m", self.compose.module_of(name), "--connect", self.endpoint,
-                "--robot-id", self.compose.robot_id, "--params-json", json.dumps(entry.params)]
+                "--robot-id", self.compose.robot_id, "--params-json", json.dumps(self.compose.params_of(name))]
         if self.credentials is not None:
             argv += ["--user", name]
         elif entry.user:

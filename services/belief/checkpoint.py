@@ -12,12 +12,11 @@ new checkpoint, never half of one.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from runtime.files import write_atomic
 from services.belief.config import BeliefConfig
 from services.belief.core import Belief
 from services.belief.errors import CheckpointError
@@ -64,16 +63,7 @@ def save(directory: Path, belief: Belief, *, map_seq: int, state_seq: int) -> Pa
     if belief.novelty_m2 is not None:
         arrays["novelty_m2"] = np.asarray(belief.novelty_m2, dtype=np.float64)
     path = directory / FILE_NAME
-    fd, tmp = tempfile.mkstemp(prefix=".belief-", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda f: np.savez(f, **arrays))
     return path
 
 

@@ -11,6 +11,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from schemas.robot import RobotBody
+
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -46,11 +48,10 @@ class BeliefConfig(_Model):
     """Parameters of the belief model. Distances in metres, angles in radians.
 
     Attributes:
-        sector_count: Yaw sectors n; actions are 0..n-1 plus STAY = n.
+        body: The robot's radius (half-width of the corridor a move needs), step length and sector
+            count (actions 0..n-1 plus STAY = n): ``schemas.robot.RobotBody``, shared by every service.
         influence_radius_m: Minimum distance between two places.
-        step_m: Length of one action in free space.
         sector_reach_m: An existing place closer than this in a sector is that action's target.
-        robot_radius_m: Half-width of the corridor a move needs.
         expansion_depth: Hypothetical places per free sector (chain length along the sector).
         max_targets: Place outcomes kept per (place, action) row, besides BLOCKED.
         count_cap: A row whose total count exceeds this is scaled down to it (keeps it adaptable).
@@ -108,11 +109,9 @@ class BeliefConfig(_Model):
         frontier_depth_m: A frontier place's novelty is at least its cluster's length times this, m².
     """
 
-    sector_count: int = Field(default=12, ge=3, le=63)
+    body: RobotBody = Field(default_factory=RobotBody)
     influence_radius_m: float = Field(default=0.5, gt=0.05, le=10.0)
-    step_m: float = Field(default=0.65, gt=0.05, le=10.0)
     sector_reach_m: float = Field(default=1.0, gt=0.05, le=20.0)
-    robot_radius_m: float = Field(default=0.22, ge=0.0, le=2.0)
     expansion_depth: int = Field(default=10, ge=0, le=32)
     max_targets: int = Field(default=4, ge=1, le=16)
     count_cap: float = Field(default=60.0, gt=0)
@@ -180,16 +179,6 @@ class BeliefConfig(_Model):
             raise ValueError(f"sector_reach_m {self.sector_reach_m} must be >= influence_radius_m "
                              f"{self.influence_radius_m}")
         return self
-
-    @property
-    def action_count(self) -> int:
-        """Number of actions: the sectors plus STAY."""
-        return self.sector_count + 1
-
-    @property
-    def stay_action(self) -> int:
-        """Index of STAY."""
-        return self.sector_count
 
 
 class BeliefServiceConfig(BeliefConfig):

@@ -47,6 +47,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from schemas.geometry import reverse_action, sector_mid, sector_of, wrap_angle
 from schemas.motion import MoveStatus
 from schemas.perception import Observation
 from services.belief.config import BeliefConfig
@@ -59,11 +60,8 @@ from services.belief.graph import (
     PlaceMap,
     corridor_clear,
     corridor_clear_many,
-    reverse_action,
     rotate_sectors,
     row_total,
-    sector_mid,
-    sector_of,
 )
 from services.belief.visibility import (
     RayFan,
@@ -185,7 +183,7 @@ def step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple[Belief
 
     Args:
         belief: The belief after the previous observation (not modified).
-        obs: The new observation; ``sector_free_m`` must have ``config.sector_count`` entries.
+        obs: The new observation; ``sector_free_m`` must have ``config.body.sector_count`` entries.
         config: Model parameters.
 
     Returns:
@@ -204,7 +202,7 @@ def step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple[Belief
         >>> b.current_place_id, b.localised, b.places.place_count > 1
         (0, True, True)
     """
-    n = config.sector_count
+    n = config.body.sector_count
     if len(obs.sector_free_m) != n:
         raise ObservationError(f"observation has {len(obs.sector_free_m)} sectors, expected {n}")
     if belief.places.place_count == 0:
@@ -240,7 +238,7 @@ def _first_step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple
 def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
           allow_new_place: bool) -> tuple[Belief, StepReport] | None:
     """One step; None when a place was created for the prediction but the result is not localised."""
-    n = config.sector_count
+    n = config.body.sector_count
     editor = MapEditor(belief.places)
     move = obs.move
     action: int | None = None
@@ -248,7 +246,7 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
         action = move.action
     (dx, dy, dyaw), disagreed = measured_motion(belief, obs, config)
     px, py = belief.believed_x_m + dx, belief.believed_y_m + dy
-    pyaw = _wrap(belief.believed_yaw_rad + dyaw)
+    pyaw = wrap_angle(belief.believed_yaw_rad + dyaw)
     prev_place = belief.current_place_id
     off = np.array([belief.believed_x_m, belief.believed_y_m]) - belief.places.xy[prev_place]
     created = -1
@@ -274,7 +272,7 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
             bx, by = px + config.pose_pull_gain * gap_x, py + config.pose_pull_gain * gap_y
         if config.scan_match_enabled and obs.scan is not None and belief.grid is not None:
             cx, cy, cyaw = _scan_correction(belief.grid, obs, bx, by, pyaw, config)
-            bx, by, pyaw = bx + cx, by + cy, _wrap(pyaw + cyaw)
+            bx, by, pyaw = bx + cx, by + cy, wrap_angle(pyaw + cyaw)
     learned = localised and belief.localised
     if learned and move is not None and action is not None and move.status != MoveStatus.CANCELLED:
         learn_transitions(editor, belief.q_ids, belief.q_probs, ids, probs, action=action,
@@ -338,11 +336,11 @@ def measured_motion(belief: Belief, obs: Observation,
     ox, oy = obs.odom.x_m - ref[0], obs.odom.y_m - ref[1]
     rot = belief.believed_yaw_rad - ref[2]
     c, s = math.cos(rot), math.sin(rot)
-    measured = (c * ox - s * oy, s * ox + c * oy, _wrap(obs.odom.yaw_rad - ref[2]))
+    measured = (c * ox - s * oy, s * ox + c * oy, wrap_angle(obs.odom.yaw_rad - ref[2]))
     if reported is None:
         return measured, False
     gap_m = math.hypot(measured[0] - reported[0], measured[1] - reported[1])
-    gap_rad = abs(_wrap(measured[2] - reported[2]))
+    gap_rad = abs(wrap_angle(measured[2] - reported[2]))
     return measured, gap_m > config.move_check_m or gap_rad > config.move_check_rad
 
 
@@ -352,10 +350,6 @@ def _report(editor: MapEditor, *, learned: bool, relocalised: bool, created_from
                       changed_rows=tuple(sorted(editor.changed_rows)),
                       created_places=tuple(range(created_from, editor.place_count)),
                       learned=learned, relocalised=relocalised)
-
-
-def _wrap(angle_rad: float) -> float:
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _top(ids: IntArray, probs: FloatArray, floor: float, limit: int = 3) -> list[tuple[int, float]]:
@@ -500,14 +494,14 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         x_m: Robot x, believed frame, metres.
         y_m: Robot y, metres.
         linked: Pairs chained before.
-        config: ``frontier_*``, ``robot_radius_m``, ``step_m``, ``influence_radius_m``, ``learning``.
+        config: ``frontier_*``, ``body``, ``influence_radius_m``, ``learning``.
 
     Returns:
         ``linked`` plus the pairs chained now, and the novelty floor of the frontier places (m²).
     """
     if grid is None or not config.frontier_places or config.frontier_max == 0:
         return linked, {}
-    fr = frontier_regions(grid, x_m, y_m, clearance_m=config.robot_radius_m, min_cells=config.frontier_min_cells)
+    fr = frontier_regions(grid, x_m, y_m, clearance_m=config.body.radius_m, min_cells=config.frontier_min_cells)
     if len(fr.points) == 0:
         return linked, {}
     out = set(linked)
@@ -547,13 +541,13 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
 
 def _chain(editor: MapEditor, source: int, target: int, path: FloatArray, config: BeliefConfig) -> None:
     """Predicted transitions source -> target along a grid path (shape (k, 2), metres), a place every ``step_m``."""
-    n = config.sector_count
+    n = config.body.sector_count
     rates = config.learning
     kw = {"max_targets": config.max_targets, "count_cap": config.count_cap}
     seg = np.hypot(*np.diff(path, axis=0).T) if len(path) > 1 else np.zeros(0)
     along = np.concatenate([[0.0], np.cumsum(seg)])
     total = float(along[-1])
-    hops = max(1, int(math.ceil(total / config.step_m - 0.25)))
+    hops = max(1, int(math.ceil(total / config.body.step_m - 0.25)))
     nodes = [source]
     for j in range(1, hops):
         k = min(int(np.searchsorted(along, total * j / hops)), len(path) - 1)
@@ -747,7 +741,7 @@ def learn_transitions(editor: MapEditor, prev_ids: IntArray, prev_probs: FloatAr
         target_place_id: The place the planner aimed at, -1 if none.
         config: Model parameters.
     """
-    n = config.sector_count
+    n = config.body.sector_count
     rates = config.learning
     back = reverse_action(action, n)
     sources = _top(prev_ids, prev_probs, config.learn_min_probability)
@@ -810,10 +804,10 @@ def _expand(editor: MapEditor, place: int, bx: float, by: float, free: FloatArra
         weight: qs(place), scales every update.
         config: Model parameters.
     """
-    n = config.sector_count
+    n = config.body.sector_count
     rates = config.learning
     kw = {"max_targets": config.max_targets, "count_cap": config.count_cap}
-    radius = config.robot_radius_m
+    radius = config.body.radius_m
     nearest: dict[int, int] = {}
     for p in editor.near(bx, by, config.sector_reach_m):
         if p == place:
@@ -824,7 +818,7 @@ def _expand(editor: MapEditor, place: int, bx: float, by: float, free: FloatArra
         nearest.setdefault(sector_of(math.atan2(oy, ox), n), p)
     depth = max(1, config.expansion_depth)
     mids = np.array([sector_mid(k, n) for k in range(n)])
-    steps = np.arange(1, depth + 1) * config.step_m
+    steps = np.arange(1, depth + 1) * config.body.step_m
     points = np.stack([np.outer(steps, np.cos(mids)), np.outer(steps, np.sin(mids))], axis=-1)  # (depth, n, 2)
     clear = corridor_clear_many(points.reshape(-1, 2), free, radius_m=radius).reshape(depth, n)
     existing_ids = sorted(set(nearest.values()))
@@ -883,5 +877,5 @@ def _merge_or_create(editor: MapEditor, bx: float, by: float, offset: FloatArray
         if existing == place:
             return -1
         ox, oy = editor.xy[existing, 0] - bx, editor.xy[existing, 1] - by
-        return existing if corridor_clear(ox, oy, free, radius_m=config.robot_radius_m) else -1
+        return existing if corridor_clear(ox, oy, free, radius_m=config.body.radius_m) else -1
     return editor.add_place(x, y, visited=False)

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from schemas.geometry import TWO_PI, sector_width
+
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
@@ -315,24 +317,6 @@ class MapEditor:
 # --- sector geometry -------------------------------------------------------------------------------
 
 
-def sector_of(angle_rad: float, sector_count: int) -> int:
-    """The sector k with ``angle`` in ``[k, k+1) * 2*pi/n``."""
-    width = 2.0 * math.pi / sector_count
-    return int(math.floor((angle_rad % (2.0 * math.pi)) / width + 1e-12)) % sector_count
-
-
-def sector_mid(sector: int, sector_count: int) -> float:
-    """Mid-angle ``(k + 0.5) * 2*pi/n`` of sector k, radians."""
-    return (sector + 0.5) * 2.0 * math.pi / sector_count
-
-
-def reverse_action(action: int, sector_count: int) -> int:
-    """The sector containing the mid-angle of ``action`` plus pi (STAY maps to STAY)."""
-    if action >= sector_count:
-        return action
-    return int(math.floor(action + 0.5 + sector_count / 2.0)) % sector_count
-
-
 def rotate_sectors(free_m: Iterable[float], offset_rad: float) -> FloatArray:
     """Free distances of sectors re-expressed in a frame rotated by ``offset_rad`` (conservative).
 
@@ -348,7 +332,7 @@ def rotate_sectors(free_m: Iterable[float], offset_rad: float) -> FloatArray:
     """
     old = np.asarray(list(free_m), dtype=np.float64)
     n = len(old)
-    width = 2.0 * math.pi / n
+    width = sector_width(n)
     shift = -offset_rad / width
     whole = math.floor(shift + 1e-9)
     if abs(shift - round(shift)) < 1e-9:
@@ -391,11 +375,11 @@ def corridor_clear_many(targets: FloatArray, free_m: FloatArray, *, radius_m: fl
         Shape (M,): True where the corridor to the target is free.
     """
     n = len(free_m)
-    width = 2.0 * math.pi / n
+    width = sector_width(n)
     length = np.hypot(targets[:, 0], targets[:, 1])[:, None]
-    bearing = (np.arctan2(targets[:, 1], targets[:, 0]) % (2.0 * math.pi))[:, None]
-    rel = (bearing - np.arange(n)[None, :] * width) % (2.0 * math.pi)
-    delta = np.where(rel < width, 0.0, np.minimum(rel - width, 2.0 * math.pi - rel))
+    bearing = (np.arctan2(targets[:, 1], targets[:, 0]) % TWO_PI)[:, None]
+    rel = (bearing - np.arange(n)[None, :] * width) % TWO_PI
+    delta = np.where(rel < width, 0.0, np.minimum(rel - width, TWO_PI - rel))
     delta = np.minimum(delta, math.pi)
     free = np.asarray(free_m, dtype=np.float64)[None, :]
     along = free * np.cos(delta)

@@ -41,7 +41,7 @@ def map_update(belief: Belief, report: StepReport, *, seq: int, config: BeliefCo
     """The delta of one step: changed places and the complete rows of every changed (place, action)."""
     places = belief.places
     return MapUpdate(seq=seq, places=[place_info(places, p, belief.novelty_of(p)) for p in report.changed_places],
-                     edges=edge_infos(places, report.changed_rows), action_count=config.action_count)
+                     edges=edge_infos(places, report.changed_rows), action_count=config.body.action_count)
 
 
 def map_snapshot(belief: Belief, *, seq: int, config: BeliefConfig) -> MapSnapshot:
@@ -49,8 +49,8 @@ def map_snapshot(belief: Belief, *, seq: int, config: BeliefConfig) -> MapSnapsh
     places = belief.places
     rows = [(p, a) for p in range(places.place_count) for a in sorted(places.rows[p])]
     return MapSnapshot(seq=seq, places=[place_info(places, p, belief.novelty_of(p)) for p in range(places.place_count)],
-                       edges=edge_infos(places, rows), action_count=config.action_count,
-                       influence_radius_m=config.influence_radius_m, step_m=config.step_m)
+                       edges=edge_infos(places, rows), action_count=config.body.action_count,
+                       influence_radius_m=config.influence_radius_m, step_m=config.body.step_m)
 
 
 def belief_state(belief: Belief, *, seq: int, map_seq: int, top: int, stamp_ns: int = 0) -> BeliefState:

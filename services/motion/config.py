@@ -7,9 +7,11 @@ Waffle: a 0.22 m disc, 0.26 m/s and 1.82 rad/s, controlled at 10 Hz of simulated
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from schemas.robot import RobotBody, share_body
 
 
 class _Model(BaseModel):
@@ -28,7 +30,7 @@ class ControllerConfig(_Model):
     max_w_radps: float = Field(default=1.82, gt=0, le=10.0)
     max_accel_mps2: float = Field(default=0.8, gt=0, description="Linear acceleration (and braking) limit.")
     max_alpha_radps2: float = Field(default=5.0, gt=0, description="Angular acceleration limit.")
-    robot_radius_m: float = Field(default=0.22, gt=0, le=2.0)
+    body: RobotBody = Field(default_factory=RobotBody, description="The robot's radius (schemas.robot).")
     safety_margin_m: float = Field(
         default=0.05, gt=0, le=1.0,
         description="Safety distance = robot radius + this: no motion toward a lidar point nearer than it.")
@@ -70,7 +72,7 @@ class ControllerConfig(_Model):
     @property
     def safety_distance_m(self) -> float:
         """Robot radius plus safety margin, m."""
-        return self.robot_radius_m + self.safety_margin_m
+        return self.body.radius_m + self.safety_margin_m
 
     @model_validator(mode="after")
     def _check(self) -> ControllerConfig:
@@ -88,10 +90,17 @@ class MotionConfig(_Model):
             simulator steps on the wall clock; send a Twist, zero when idle, on every new tick).
         resend_period_s: Wall-clock silence after which the last Twist is sent again, s.
         planner_service: Liveliness name whose loss cancels the active goal.
+        body: The robot's size and action model (``schemas.robot``); copied into ``controller``.
         controller: The controller's gains and limits.
     """
 
+    body: RobotBody = Field(default_factory=RobotBody)
     clock: Literal["lockstep", "realtime"] = "lockstep"
     resend_period_s: float = Field(default=0.5, gt=0)
     planner_service: str = Field(default="planner", min_length=1)
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _share_body(cls, data: Any) -> Any:
+        return share_body(data, "controller")

@@ -43,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from schemas.base import Pose2D
+from schemas.geometry import wrap_angle
 from schemas.motion import MoveResult, MoveStatus, Twist
 from schemas.planner import MoveTo
 from schemas.simulator import LaserScan, Odometry
@@ -57,22 +58,6 @@ MODE_BLOCKED = "blocked"
 MODE_TURN = "turn"
 MODE_DONE = "done"
 MAX_ESCAPE_FLIPS = 1
-
-
-def wrap_angle(angle_rad: float) -> float:
-    """Wrap an angle to ``(-pi, pi]``.
-
-    Args:
-        angle_rad: Any angle, rad.
-
-    Returns:
-        The same direction in ``(-pi, pi]``, rad.
-
-    Examples:
-        >>> round(wrap_angle(3 * math.pi / 2), 6)
-        -1.570796
-    """
-    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
 
 
 @dataclass(frozen=True, slots=True)
@@ -228,7 +213,7 @@ def free_travel(points: FloatArray, headings_rad: FloatArray, *, config: Control
     A point at least the safety distance away limits the travel to where the safety disc (radius
     ``safety_distance_m``) touches it. A point already inside the safety distance blocks every heading
     within ``approach_veto_rad`` of its direction (travel 0) and otherwise limits the travel to where
-    a disc of ``robot_radius_m + contact_margin_m`` touches it, so the robot can slide away but never in.
+    a disc of ``body.radius_m + contact_margin_m`` touches it, so the robot can slide away but never in.
 
     Args:
         points: Lidar points in the robot frame, shape ``(n, 2)``, m.
@@ -249,7 +234,7 @@ def free_travel(points: FloatArray, headings_rad: FloatArray, *, config: Control
     if points.size == 0 or headings.size == 0:
         return out
     outer_r = config.safety_distance_m
-    inner_r = config.robot_radius_m + config.contact_margin_m
+    inner_r = config.body.radius_m + config.contact_margin_m
     px = points[:, 0:1]
     py = points[:, 1:2]
     ux = np.cos(headings)[None, :]
@@ -292,7 +277,7 @@ def field_direction(points: FloatArray, goal_xy: tuple[float, float], *, beam_sp
     fy = config.attraction_gain * gy / dist_goal
     if points.size and config.repulsion_gain > 0:
         dist = np.hypot(points[:, 0], points[:, 1])
-        clearance = np.maximum(dist - config.robot_radius_m, 0.02)
+        clearance = np.maximum(dist - config.body.radius_m, 0.02)
         angle = np.arctan2(points[:, 1], points[:, 0])
         near = (clearance < config.influence_m) & (np.abs(angle) <= config.repulsion_half_fov_rad) & (dist > 0)
         if np.any(near):

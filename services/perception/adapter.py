@@ -208,7 +208,7 @@ class PerceptionHandler:
     def _observe(self, item: _Pending) -> Observation:
         pose = self._pose(item)
         view = self._view(item.frames, pose.yaw_rad, self._profile(item, pose.yaw_rad))
-        n = self.config.sectors.sector_count
+        n = self.config.body.sector_count
         if self.scan is not None:
             sectors = scan_sector_distances(self.scan, odom_yaw_rad=pose.yaw_rad, config=self.config.sectors)
             sector_list = [float(d) for d in sectors]

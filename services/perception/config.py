@@ -7,9 +7,11 @@ Override on the command line with e.g. ``--set views.new_view_threshold=0.75``.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from schemas.robot import RobotBody, share_body
 
 
 class _Model(BaseModel):
@@ -70,13 +72,12 @@ class ViewMemoryConfig(_Model):
 class SectorConfig(_Model):
     """Free distance per action sector from the lidar.
 
-    Sector ``k`` of ``sector_count`` covers yaw ``[k, k+1) * 2*pi/n`` in the odometry frame; its
-    free distance is a low ``percentile`` of the distances, along the sector's centre line, of the
-    lidar points inside a corridor as wide as the robot (``robot_radius_m`` either side).
+    Sector ``k`` of ``body.sector_count`` covers yaw ``[k, k+1) * 2*pi/n`` in the odometry frame;
+    its free distance is a low ``percentile`` of the distances, along the sector's centre line, of
+    the lidar points inside a corridor as wide as the robot (``body.radius_m`` either side).
     """
 
-    sector_count: int = Field(default=12, ge=1, le=360)
-    robot_radius_m: float = Field(default=0.22, ge=0, le=5)
+    body: RobotBody = Field(default_factory=RobotBody)
     percentile: float = Field(default=5.0, ge=0, le=50)
 
 
@@ -90,6 +91,7 @@ class PerceptionConfig(_Model):
     of view assumed for a single-camera ``ViewQuery`` image whose size matches no rig camera.
     """
 
+    body: RobotBody = Field(default_factory=RobotBody)
     panorama: PanoramaConfig = PanoramaConfig()
     views: ViewMemoryConfig = ViewMemoryConfig()
     sectors: SectorConfig = SectorConfig()
@@ -97,6 +99,11 @@ class PerceptionConfig(_Model):
     camera_timeout_s: float = Field(default=2.0, gt=0, le=60)
     scan_wait_s: float = Field(default=2.0, gt=0, le=60)
     query_camera_hfov_rad: float = Field(default=2.0, gt=0.05, lt=3.1)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _share_body(cls, data: Any) -> Any:
+        return share_body(data, "sectors")
 
     @model_validator(mode="after")
     def _check(self) -> PerceptionConfig:

@@ -17,24 +17,21 @@ the robot plan through poles and door frames.
 
 Beam rules: a beam reading 0.0 or below ``range_min`` is dropped (ignored); NaN is dropped;
 infinity or anything at or above ``range_max`` is a no-return: it blocks nothing. A sector whose
-corridor holds no obstacle point is free to ``range_max``. With ``robot_radius_m`` 0 there is no
-corridor: the same percentile of the ranges of the beams pointing into the sector is used.
+corridor holds no obstacle point is free to ``range_max``.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import numpy.typing as npt
 
+from schemas.geometry import sector_width
 from schemas.simulator import LaserScan
 from services.perception.config import SectorConfig
 from services.perception.errors import ScanError
 
 F64Array = npt.NDArray[np.float64]
 
-TWO_PI = 2.0 * math.pi
 
 
 def scan_ranges(scan: LaserScan) -> F64Array:
@@ -64,10 +61,11 @@ def sector_free_distances(ranges_m: npt.ArrayLike, *, angle_min_rad: float, angl
 
     Examples:
         >>> import numpy as np
+        >>> from schemas.robot import RobotBody
         >>> from services.perception.config import SectorConfig
         >>> d = sector_free_distances(np.full(360, 2.0), angle_min_rad=0.0, angle_increment_rad=np.pi / 180,
         ...                           range_min_m=0.1, range_max_m=12.0, odom_yaw_rad=0.0,
-        ...                           config=SectorConfig(sector_count=4))
+        ...                           config=SectorConfig(body=RobotBody(sector_count=4)))
         >>> bool(np.all((d > 1.9) & (d <= 2.0)))
         True
     """
@@ -80,22 +78,18 @@ def sector_free_distances(ranges_m: npt.ArrayLike, *, angle_min_rad: float, angl
     keep = ~np.isnan(r) & (r > 0.0) & (r >= range_min_m)
     r = np.minimum(r[keep], range_max_m)
     angles = angles[keep]
-    n = config.sector_count
+    n = config.body.sector_count
     out = np.full(n, range_max_m, dtype=np.float64)
     if r.size == 0:
         return out
     obstacle = r < range_max_m
     px, py = r[obstacle] * np.cos(angles[obstacle]), r[obstacle] * np.sin(angles[obstacle])
-    centres = (np.arange(n) + 0.5) * TWO_PI / n
+    centres = (np.arange(n) + 0.5) * sector_width(n)
     along = np.outer(px, np.cos(centres)) + np.outer(py, np.sin(centres))
     lateral = np.outer(py, np.cos(centres)) - np.outer(px, np.sin(centres))
-    in_corridor = (along > 0.0) & (np.abs(lateral) < config.robot_radius_m)
-    sector_of_beam = np.floor((angles % TWO_PI) / (TWO_PI / n)).astype(np.int64) % n
+    in_corridor = (along > 0.0) & (np.abs(lateral) < config.body.radius_m)
     for k in range(n):
-        if config.robot_radius_m > 0:
-            hits = along[in_corridor[:, k], k]
-        else:
-            hits = r[sector_of_beam == k]
+        hits = along[in_corridor[:, k], k]
         if hits.size:
             out[k] = float(np.percentile(hits, config.percentile, method="lower"))
     return np.clip(out, 0.0, range_max_m)

@@ -16,16 +16,13 @@ of one.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
 
 import numpy as np
 
+from runtime.files import write_atomic
 from services.perception.config import ViewMemoryConfig
 from services.perception.errors import StorageError
 from services.perception.views import ViewMemory
@@ -49,26 +46,12 @@ class Progress:
     last_goal_id: int = -1
 
 
-def _atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_views(memory: ViewMemory, state_dir: str | Path) -> Path:
     """Write ``memory`` to ``state_dir/views.npz`` atomically; returns the path."""
     path = Path(state_dir) / VIEWS_FILE
     panoramas = np.ascontiguousarray(memory.panoramas())
     profiles = np.ascontiguousarray(memory.profiles())
-    _atomic_write(path, lambda f: np.savez(f, panoramas=panoramas, range_profiles=profiles,
+    write_atomic(path, lambda f: np.savez(f, panoramas=panoramas, range_profiles=profiles,
                                            format_version=np.int64(FORMAT_VERSION)))
     return path
 
@@ -117,7 +100,7 @@ def save_progress(progress: Progress, state_dir: str | Path) -> Path:
     path = Path(state_dir) / PROGRESS_FILE
     text = json.dumps({"step": progress.step, "mission_id": progress.mission_id,
                        "last_goal_id": progress.last_goal_id}).encode()
-    _atomic_write(path, lambda f: f.write(text))
+    write_atomic(path, text)
     return path
 
 

@@ -97,7 +97,7 @@ class PlannerHandler:
             if update.seq != 0:
                 self.map_gap = True
                 return
-            self.graph = PlaceGraph(update.action_count, step_m=self.config.step_m)
+            self.graph = PlaceGraph(update.action_count, step_m=self.config.body.step_m)
         if update.seq <= self.graph.seq:
             return
         if self.map_gap or not self.graph.accepts(update):
@@ -178,7 +178,7 @@ class PlannerHandler:
         self._sync_map(belief.map_seq)
         if self.goal.kind == "reach" and not self.goal.is_specified:
             self._resolve_goal_image()
-        graph = self.graph or PlaceGraph(DEFAULT_ACTION_COUNT, step_m=self.config.step_m)
+        graph = self.graph or PlaceGraph(DEFAULT_ACTION_COUNT, step_m=self.config.body.step_m)
         plan = decide(PlanContext(graph, belief, self.goal, self.frontier, self._goal_place), self.config)
         self._goal_place = plan.goal_place_id
         latency_ms = (time.perf_counter() - t0) * 1000.0

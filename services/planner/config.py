@@ -6,9 +6,11 @@ weight 0 in goal runs, a look-ahead of about 14 m (``mcts.max_depth`` 22 steps o
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from schemas.robot import RobotBody, share_body
 
 
 class _Section(BaseModel):
@@ -128,8 +130,8 @@ class FrontierConfig(_Section):
         resolution_m: Cell size.
         extent_m: Side of the square grid, centred on the first odometry pose.
         planning_resolution_m: Cell size of the planning grid (blocks of mapping cells) on which
-            paths are searched, obstacles inflated by ``robot_radius_m``.
-        robot_radius_m: Inflation radius of obstacles for path search.
+            paths are searched, obstacles inflated by ``body.radius_m``.
+        body: The robot (``schemas.robot``): obstacles are inflated by its radius for path search.
         clearance_m: Paths pay extra within this distance of obstacles (a costmap's inflation decay).
         clearance_weight: Extra cost per metre at the inscribed radius (0 at ``clearance_m``).
         approach_m: A frontier counts as reachable when a reachable planning cell lies this close to
@@ -153,7 +155,7 @@ class FrontierConfig(_Section):
     resolution_m: float = Field(default=0.05, gt=0)
     extent_m: float = Field(default=60.0, gt=1)
     planning_resolution_m: float = Field(default=0.1, gt=0)
-    robot_radius_m: float = Field(default=0.22, ge=0)
+    body: RobotBody = Field(default_factory=RobotBody)
     clearance_m: float = Field(default=0.6, ge=0)
     clearance_weight: float = Field(default=3.0, ge=0)
     approach_m: float = Field(default=0.6, ge=0)
@@ -178,7 +180,8 @@ class PlannerConfig(_Section):
     Attributes:
         strategy: ``"aif"`` (expected free energy + MCTS) or ``"frontier"`` (baseline).
         seed: Seed of the per-step generator ``np.random.default_rng((seed, step))``.
-        step_m: Length of one action when the map gives no target (replaced by the snapshot's).
+        body: The robot's size and action model (``schemas.robot``; its step is replaced by the
+            snapshot's); copied into ``frontier``.
         move_tolerance_m: ``MoveTo.tolerance_m``.
         move_timeout_s: ``MoveTo.timeout_s`` of a one-step move.
         view_query_timeout_s: Timeout of the perception query for a goal given as an image.
@@ -194,7 +197,7 @@ class PlannerConfig(_Section):
 
     strategy: Literal["aif", "frontier"] = "aif"
     seed: int = Field(default=0, ge=0)
-    step_m: float = Field(default=0.65, gt=0)
+    body: RobotBody = Field(default_factory=RobotBody)
     move_tolerance_m: float = Field(default=0.15, gt=0, le=5)
     move_timeout_s: float = Field(default=60.0, gt=0, le=3600)
     view_query_timeout_s: float = Field(default=2.0, gt=0)
@@ -205,3 +208,8 @@ class PlannerConfig(_Section):
     mcts: MctsConfig = MctsConfig()
     relocalise: RelocaliseConfig = RelocaliseConfig()
     frontier: FrontierConfig = FrontierConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _share_body(cls, data: Any) -> Any:
+        return share_body(data, "frontier")

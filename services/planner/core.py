@@ -17,6 +17,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from schemas.base import Point2D
 from schemas.belief import BeliefState
+from schemas.geometry import sector_toward
 from schemas.planner import CandidateTerms, PlannerMode
 from services.planner import efe, goal_field
 from services.planner.config import PlannerConfig
@@ -211,8 +212,7 @@ def _direct_move(graph: PlaceGraph, belief: BeliefState, xy: tuple[float, float]
                  reason: str) -> Plan:
     """A goal-mode move straight to ``xy`` as the sector action pointing there (its only candidate)."""
     sectors = graph.action_count - 1
-    yaw = math.atan2(xy[1] - belief.believed.y_m, xy[0] - belief.believed.x_m) % (2.0 * math.pi)
-    action = int(yaw / (2.0 * math.pi / sectors)) % sectors
+    action = sector_toward(xy[0] - belief.believed.x_m, xy[1] - belief.believed.y_m, sectors)
     only = CandidateTerms(action=action, target_place_id=target_place_id, info_gain=0.0, utility=0.0,
                           collision_cost=0.0, visits=0, value=0.0, probability=1.0)
     return Plan(PlannerMode.GOAL, action, target_place_id, [only], [_pt(*xy)], reason=reason)
@@ -627,6 +627,7 @@ def decide(ctx: PlanContext, config: PlannerConfig) -> Plan:
 
     Examples:
         >>> from schemas.belief import BeliefState
+    from schemas.geometry import sector_toward
         >>> from schemas.base import Pose2D
         >>> g = PlaceGraph(3)
         >>> b = BeliefState(seq=0, step=1, map_seq=0, current_place_id=0, confidence=1.0, entropy_nats=0.0,

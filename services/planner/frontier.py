@@ -38,6 +38,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from schemas.base import Point2D, Pose2D
+from schemas.geometry import sector_toward
 from schemas.planner import CandidateTerms, PlannerMode
 from services.planner.config import FrontierConfig, PlannerConfig
 from services.planner.errors import NoPathFound
@@ -251,7 +252,7 @@ def clearance_penalty(clearance: np.ndarray, config: FrontierConfig, resolution_
     Like a costmap's inflation decay: 0 at ``clearance_m``, ``clearance_weight`` at the inscribed
     radius. It keeps paths off walls, where the motion service's obstacle repulsion would slow or stall.
     """
-    hard = config.robot_radius_m + resolution_m / 2
+    hard = config.body.radius_m + resolution_m / 2
     soft = max(config.clearance_m, hard + 1e-6)
     return config.clearance_weight * np.clip((soft - clearance) / (soft - hard), 0.0, 1.0)
 
@@ -437,7 +438,7 @@ def rank_frontiers(state: FrontierState, config: FrontierConfig) -> tuple[list[F
     res = config.resolution_m
     factor = max(1, int(round(config.planning_resolution_m / res)))
     pres = factor * res
-    rs, cs = grid.window(margin=max(3, int(math.ceil(config.robot_radius_m / res)) + 2))
+    rs, cs = grid.window(margin=max(3, int(math.ceil(config.body.radius_m / res)) + 2))
     robot_f = grid.cell_of(pose.x_m, pose.y_m)
     # keep the robot inside the window (it may stand on cells no scan touched)
     rows, cols = grid.shape
@@ -449,8 +450,8 @@ def rank_frontiers(state: FrontierState, config: FrontierConfig) -> tuple[list[F
     cfree, cocc = coarsen(free, occupied, factor)
     robot = ((rr_ - r0) // factor, (rc_ - c0) // factor)
     clearance = clearance_map(cocc, pres)
-    passable = passable_mask(cfree, cocc, pres, config.robot_radius_m, clearance)
-    passable = _escape(passable, cocc, robot, int(math.ceil(config.robot_radius_m / pres)) + 1)
+    passable = passable_mask(cfree, cocc, pres, config.body.radius_m, clearance)
+    passable = _escape(passable, cocc, robot, int(math.ceil(config.body.radius_m / pres)) + 1)
     distance, predecessor = path_costs(passable, robot, pres, clearance_penalty(clearance, config, pres))
     search = Search(passable, distance, predecessor, (r0, c0), factor, robot)
     # every planning cell's nearest reachable cell: a frontier is approached from there if it is
@@ -480,10 +481,6 @@ def rank_frontiers(state: FrontierState, config: FrontierConfig) -> tuple[list[F
                                config.distance_weight * dmin - config.size_weight * size))
     ranked.sort(key=lambda f: (f.cost, f.target))
     return ranked, search
-
-
-def _sector(dx: float, dy: float, sectors: int) -> int:
-    return int((math.atan2(dy, dx) % (2 * math.pi)) // (2 * math.pi / sectors)) % sectors
 
 
 def _waypoints(path: list[tuple[int, int]], grid: OccupancyGrid, search: Search,
@@ -560,7 +557,7 @@ def plan_frontier(ctx: PlanContext, config: PlannerConfig) -> Plan:
                     reason=f"exploration complete: no reachable frontier of {fcfg.min_frontier_size_m:.2f} m "
                            f"or more left ({len(state.blacklist)} blacklisted)")
     candidates = [CandidateTerms(
-        action=_sector(f.target_xy_m[0] - pose.x_m, f.target_xy_m[1] - pose.y_m, sectors),
+        action=sector_toward(f.target_xy_m[0] - pose.x_m, f.target_xy_m[1] - pose.y_m, sectors),
         target_place_id=-1, info_gain=fcfg.size_weight * f.size_m, utility=0.0,
         collision_cost=fcfg.distance_weight * f.distance_m, visits=0, value=-f.cost,
         probability=1.0 if f is chosen else 0.0) for f in ranked if not blacklisted(f)][:config.max_candidates]

@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from schemas.belief import EdgeInfo, MapSnapshot, MapUpdate, PlaceInfo
+from schemas.geometry import sector_step
 from services.planner.errors import UnknownPlace
 
 BLOCKED = -1
@@ -241,8 +242,4 @@ class PlaceGraph:
 
     def sector_point(self, x_m: float, y_m: float, action: int) -> tuple[float, float]:
         """The point ``step_m`` along the centre of sector ``action`` from ``(x_m, y_m)``."""
-        sectors = self.action_count - 1
-        if action >= sectors:
-            return x_m, y_m
-        yaw = (action + 0.5) * 2.0 * math.pi / sectors
-        return x_m + self.step_m * math.cos(yaw), y_m + self.step_m * math.sin(yaw)
+        return sector_step(x_m, y_m, action, self.action_count - 1, self.step_m)

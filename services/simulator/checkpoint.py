@@ -9,22 +9,16 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
+
+from runtime.files import write_atomic
 
 log = logging.getLogger(__name__)
 
 STATE_FILE = "simulator.json"
 COVERAGE_FILE = "coverage.npy"
-
-
-def _replace(path: Path, write: object) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        write(f)  # type: ignore[operator]
-    os.replace(tmp, path)
 
 
 def save(state: dict[str, object], directory: Path, *, with_coverage: bool) -> None:
@@ -33,14 +27,14 @@ def save(state: dict[str, object], directory: Path, *, with_coverage: bool) -> N
     scalars = {k: v for k, v in state.items() if k != "coverage_seen"}
     seen = state.get("coverage_seen")
     if with_coverage and isinstance(seen, np.ndarray):
-        _replace(directory / COVERAGE_FILE, lambda f: np.save(f, np.packbits(seen != 0)))
+        write_atomic(directory / COVERAGE_FILE, lambda f: np.save(f, np.packbits(seen != 0)))
         scalars["coverage_shape"] = list(seen.shape)
     elif (directory / STATE_FILE).exists():
         try:
             scalars["coverage_shape"] = json.loads((directory / STATE_FILE).read_text()).get("coverage_shape")
         except (OSError, json.JSONDecodeError):
             pass
-    _replace(directory / STATE_FILE, lambda f: f.write(json.dumps(scalars).encode()))
+    write_atomic(directory / STATE_FILE, json.dumps(scalars).encode())
 
 
 def load(directory: Path) -> dict[str, object] | None:

@@ -12,15 +12,16 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from schemas.robot import RobotBody
+
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RobotConfig(_Model):
-    """The robot body and its velocity and acceleration limits."""
+    """The robot's velocity and acceleration limits (its size is ``SimulatorConfig.body``)."""
 
-    radius_m: float = Field(default=0.22, gt=0.01, le=2.0)
     max_v_mps: float = Field(default=0.26, gt=0)
     max_w_radps: float = Field(default=1.82, gt=0)
     max_accel_mps2: float = Field(default=1.0, gt=0, description="Linear acceleration limit.")
@@ -116,6 +117,7 @@ class SimulatorConfig(_Model):
                                   "from the saved tick, poses and coverage (None: start afresh).")
     checkpoint_every_ticks: int = Field(default=5, ge=1, description="Pose checkpoint period; coverage is "
                                         "saved ten times less often, and both on teleports and on stop.")
+    body: RobotBody = Field(default_factory=RobotBody, description="The robot's size (schemas.robot).")
     robot: RobotConfig = RobotConfig()
     lidar: LidarConfig = LidarConfig()
     camera: CameraRigConfig = CameraRigConfig()

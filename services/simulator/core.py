@@ -35,13 +35,14 @@ import math
 
 import numpy as np
 
+from schemas.geometry import wrap_angle
 from schemas.simulator import CameraFrames, LaserScan, Odometry, TruthState
 from services.simulator.camera import CameraRig
 from services.simulator.config import OdometryConfig, SimulatorConfig
 from services.simulator.coverage import Coverage
 from services.simulator.errors import PoseError
 from services.simulator.lidar import Lidar
-from services.simulator.odometry import WheelOdometry, wrap_angle
+from services.simulator.odometry import WheelOdometry
 from services.simulator.physics import Physics
 from worlds.maps import FloatArray, Pose, World, default_start, load_world
 from worlds.scenario import Scenario, load_scenario
@@ -90,7 +91,7 @@ class Simulator:
             start = starts[config.start_index % len(starts)] if starts else default_start(world)
         start = (float(start[0]), float(start[1]), float(start[2]))
         self._check_pose(start)
-        self.physics = Physics(world, config.robot, start)
+        self.physics = Physics(world, config.robot, start, radius_m=config.body.radius_m)
         self.lidar = Lidar(config.lidar)
         self.cameras = CameraRig(world, config.camera)
         self.odometry = WheelOdometry(config.odometry)

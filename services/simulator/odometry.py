@@ -12,13 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from schemas.geometry import wrap_angle
 from schemas.simulator import Odometry
 from services.simulator.config import OdometryConfig
-
-
-def wrap_angle(a: float) -> float:
-    """``a`` wrapped to (-pi, pi]."""
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 @dataclass

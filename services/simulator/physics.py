@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import pymunk
 
+from schemas.geometry import wrap_angle
+from schemas.robot import RobotBody
 from services.simulator.config import RobotConfig
 from worlds.maps import FloatArray, World, boundary_segments
 
@@ -60,11 +62,13 @@ class Physics:
 
     Args:
         world: The world whose low band becomes static segments (radius 0).
-        robot: Body size and limits.
+        robot: Velocity and acceleration limits.
         start: Initial true pose ``(x_m, y_m, yaw_rad)``.
+        radius_m: Radius of the robot disc, metres.
     """
 
-    def __init__(self, world: World, robot: RobotConfig, start: tuple[float, float, float]):
+    def __init__(self, world: World, robot: RobotConfig, start: tuple[float, float, float], *,
+                 radius_m: float = RobotBody().radius_m):
         self.robot_config = robot
         self.space = pymunk.Space()
         segments, _ = boundary_segments(world.solid, res=world.resolution_m,
@@ -79,7 +83,7 @@ class Physics:
             statics.append(seg)
         self.space.add(*statics)
         self.body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        self.shape = pymunk.Circle(self.body, robot.radius_m)
+        self.shape = pymunk.Circle(self.body, radius_m)
         self.shape.filter = _ROBOT_FILTER
         self.shape.friction = 0.0
         self.space.add(self.body, self.shape)
@@ -93,7 +97,7 @@ class Physics:
     def pose(self) -> tuple[float, float, float]:
         """True pose ``(x_m, y_m, yaw_rad)``, yaw wrapped to (-pi, pi]."""
         x, y = self.body.position
-        return (float(x), float(y), math.atan2(math.sin(self.yaw_rad), math.cos(self.yaw_rad)))
+        return (float(x), float(y), wrap_angle(self.yaw_rad))
 
     def set_pose(self, x_m: float, y_m: float, yaw_rad: float) -> None:
         """Put the robot at a pose, at rest."""

@@ -148,7 +148,7 @@ def explore(world, belief, waypoints, steps, cfg=CFG, log=None):
         gx, gy = waypoints[wp % len(waypoints)]
         best, best_d = -1, math.inf
         here = belief.current_place_id
-        for a in range(cfg.sector_count):
+        for a in range(cfg.body.sector_count):
             for t, p, _c in row_probabilities(belief.places.row(here, a)):
                 if t < 0 or p < 0.3:
                     continue

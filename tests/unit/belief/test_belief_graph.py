@@ -3,15 +3,14 @@ import math
 import numpy as np
 import pytest
 
+from schemas.geometry import reverse_action, sector_of
 from services.belief.graph import (
     BLOCKED,
     MapEditor,
     PlaceMap,
     add_to_row,
     corridor_clear,
-    reverse_action,
     rotate_sectors,
-    sector_of,
 )
 
 

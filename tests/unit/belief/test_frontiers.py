@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 
+from schemas.geometry import sector_of
 from services.belief.config import BeliefConfig
 from services.belief.core import link_frontiers
-from services.belief.graph import BLOCKED, MapEditor, PlaceMap, row_probabilities, sector_of
+from services.belief.graph import BLOCKED, MapEditor, PlaceMap, row_probabilities
 from services.belief.visibility import VisibilityGrid, frontier_regions, geodesic_paths
 
 CELL = 0.2
@@ -66,7 +67,7 @@ def test_a_chain_behind_a_blocked_visited_neighbour_gets_linked():
     editor = MapEditor(PlaceMap.empty(0.5))
     here = editor.add_place(1.0, 1.2, visited=True)
     orphan = editor.add_place(3.7, 1.2, visited=False)  # the end of a hypothetical chain, at the mouth
-    east = sector_of(0.0, cfg.sector_count)
+    east = sector_of(0.0, cfg.body.sector_count)
     kw = {"max_targets": cfg.max_targets, "count_cap": cfg.count_cap}
     editor.update_row(here, east, BLOCKED, 30.0, **kw)  # the coarse sectors said: blocked
     links, floors = link_frontiers(editor, g, 1.0, 1.2, frozenset(), cfg)
@@ -76,7 +77,7 @@ def test_a_chain_behind_a_blocked_visited_neighbour_gets_linked():
     place, hops = here, 0
     while place != orphan and hops < 10:
         best = None
-        for action in range(cfg.sector_count):
+        for action in range(cfg.body.sector_count):
             for target, p, _ in row_probabilities(editor.row(place, action)):
                 if target not in (BLOCKED, place) and editor.xy[target, 0] > editor.xy[place, 0] + 0.1:
                     if best is None or p > best[1]:
@@ -84,7 +85,7 @@ def test_a_chain_behind_a_blocked_visited_neighbour_gets_linked():
         assert best is not None and best[1] >= 0.5
         place, hops = best[0], hops + 1
     assert place == orphan
-    assert hops == math.ceil(2.7 / cfg.step_m - 0.25)
+    assert hops == math.ceil(2.7 / cfg.body.step_m - 0.25)
     again, _ = link_frontiers(editor, g, 1.0, 1.2, links, cfg)
     assert again == links  # each pair once
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from schemas.geometry import wrap_angle
 from schemas.planner import MoveTo
 from schemas.simulator import LaserScan, Odometry
 from services.motion import controller
@@ -100,7 +101,7 @@ class KinematicSim:
         dx, dy = self.x - sx, self.y - sy
         return Odometry(stamp_ns=self.tick * 100_000_000, tick=self.tick, odom_x_m=c * dx - s * dy,
                         odom_y_m=s * dx + c * dy,
-                        odom_yaw_rad=controller.wrap_angle(self.yaw + self.odom_yaw_offset_rad),
+                        odom_yaw_rad=wrap_angle(self.yaw + self.odom_yaw_offset_rad),
                         v_mps=self.v, w_radps=self.w)
 
     def step(self, v: float, w: float, dt: float = 0.1, substeps: int = 10) -> None:

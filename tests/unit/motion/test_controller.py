@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from schemas.base import Point2D, Pose2D
+from schemas.geometry import wrap_angle
 from schemas.motion import MoveStatus
 from schemas.planner import MoveTo
 from schemas.simulator import LaserScan, Odometry
@@ -82,7 +83,7 @@ def test_wall_ahead_slows_stops_before_the_safety_distance_and_reports_blocked()
     assert "no open heading" in run.result.failure_reason
     assert sim.contacts == 0
     front = controller.scan_points(sim.scan())
-    ahead = front[(front[:, 0] > 0) & (np.abs(front[:, 1]) < CFG.robot_radius_m)]
+    ahead = front[(front[:, 0] > 0) & (np.abs(front[:, 1]) < CFG.body.radius_m)]
     assert np.min(np.hypot(ahead[:, 0], ahead[:, 1])) > CFG.safety_distance_m
     speeds = [t.v_mps for t in run.twists]
     assert max(speeds) == pytest.approx(CFG.max_v_mps)
@@ -98,7 +99,7 @@ def test_obstacle_beside_the_path_is_driven_around():
     sim = KinematicSim(world, 1.0, 3.0, 0.0)
     run = drive(sim, move_to((3.0, 0.0)))
     assert run.result.status is MoveStatus.REACHED
-    assert sim.contacts == 0 and run.min_clearance > CFG.robot_radius_m
+    assert sim.contacts == 0 and run.min_clearance > CFG.body.radius_m
     assert math.hypot(sim.x - 4.0, sim.y - 3.0) < 0.2
 
 
@@ -166,8 +167,8 @@ def test_drift_in_odometry_yaw_drives_the_believed_displacement(odom_offset):
     assert run.result.believed_dx_m == pytest.approx(0.5, abs=0.15)
     assert run.result.believed_dy_m == pytest.approx(1.5, abs=0.15)
     assert run.result.believed_dyaw_rad == pytest.approx(
-        controller.wrap_angle(run.result.final_odom.yaw_rad - run.result.start_odom.yaw_rad))
-    assert run.result.start_odom.yaw_rad == pytest.approx(controller.wrap_angle(odom_offset))
+        wrap_angle(run.result.final_odom.yaw_rad - run.result.start_odom.yaw_rad))
+    assert run.result.start_odom.yaw_rad == pytest.approx(wrap_angle(odom_offset))
 
 
 # --- statuses -------------------------------------------------------------------------------------

@@ -3,6 +3,7 @@ import math
 import numpy as np
 import pytest
 
+from schemas.robot import RobotBody
 from services.perception.config import SectorConfig
 from services.perception.errors import ScanError
 from services.perception.sectors import scan_sector_distances, sector_free_distances
@@ -10,10 +11,14 @@ from services.perception.sectors import scan_sector_distances, sector_free_dista
 from .conftest import make_scan
 
 
+def _config(*, sector_count=12, robot_radius_m=0.22, **rest):
+    return SectorConfig(body=RobotBody(sector_count=sector_count, radius_m=robot_radius_m), **rest)
+
+
 def _free(ranges, *, yaw=0.0, **cfg):
     r = np.asarray(ranges, float)
     return sector_free_distances(r, angle_min_rad=0.0, angle_increment_rad=2 * math.pi / r.size, range_min_m=0.12,
-                                 range_max_m=12.0, odom_yaw_rad=yaw, config=SectorConfig(**cfg))
+                                 range_max_m=12.0, odom_yaw_rad=yaw, config=_config(**cfg))
 
 
 def _wall_x(x_wall: float, n: int = 3600) -> np.ndarray:
@@ -75,15 +80,15 @@ def test_dropped_beams_are_ignored_and_no_return_is_range_max():
 def test_sectors_are_in_the_odometry_frame():
     r = np.full(360, 6.0)
     r[0:4] = 1.0  # obstacle straight ahead of the robot (robot frame)
-    base = _free(r, robot_radius_m=0.0)
-    turned = _free(r, yaw=math.pi / 2, robot_radius_m=0.0)  # robot faces odom +y: sector 3
+    base = _free(r)
+    turned = _free(r, yaw=math.pi / 2)  # robot faces odom +y: sector 3
     assert base[0] < 1.5 and turned[3] < 1.5 and turned[0] > 5
 
 
 def test_scan_message_and_errors():
     scan = make_scan(np.full(360, 2.0))
     assert scan.beam_count == 360
-    d = scan_sector_distances(scan, odom_yaw_rad=0.0, config=SectorConfig(sector_count=8))
+    d = scan_sector_distances(scan, odom_yaw_rad=0.0, config=_config(sector_count=8))
     assert d.shape == (8,)
     with pytest.raises(ScanError):
         sector_free_distances(np.zeros(0), angle_min_rad=0.0, angle_increment_rad=0.1, range_min_m=0.1,

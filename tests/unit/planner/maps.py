@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import math
-
 from schemas.base import Pose2D
 from schemas.belief import BeliefState, EdgeInfo, MapUpdate, PlaceInfo, PlaceProbability
+from schemas.geometry import sector_toward
 
 SECTORS = 12
 ACTIONS = SECTORS + 1
@@ -13,8 +12,7 @@ STEP_M = 0.65
 
 
 def sector_of(dx: float, dy: float, sectors: int = SECTORS) -> int:
-    angle = math.atan2(dy, dx) % (2 * math.pi)
-    return int((angle + 1e-9) // (2 * math.pi / sectors)) % sectors
+    return sector_toward(dx, dy, sectors)
 
 
 def lattice_map(cells: dict[tuple[int, int], tuple[bool, int]], *, seq: int = 0, p_move: float = 0.9,

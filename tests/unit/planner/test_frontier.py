@@ -6,6 +6,7 @@ import pytest
 from schemas.base import Pose2D
 from schemas.belief import BeliefState
 from schemas.planner import PlannerMode
+from schemas.robot import RobotBody
 from services.planner.config import FrontierConfig, PlannerConfig
 from services.planner.core import decide
 from services.planner.errors import NoPathFound
@@ -21,8 +22,8 @@ from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
 
 FREE, OCC = -2.0, 2.0
-CFG = PlannerConfig(strategy="frontier", frontier=FrontierConfig(extent_m=6.0, robot_radius_m=0.1,
-                                                                  min_frontier_size_m=0.3, clearance_weight=0.0))
+CFG = PlannerConfig(strategy="frontier", body=RobotBody(radius_m=0.1),
+                    frontier=FrontierConfig(extent_m=6.0, min_frontier_size_m=0.3, clearance_weight=0.0))
 
 
 def _belief() -> BeliefState:
@@ -149,7 +150,7 @@ def test_stop_rule_fires_when_only_small_frontiers_remain():
 
 def test_a_frontier_near_but_not_on_reachable_space_is_approached():
     # a 0.5 m robot radius keeps the robot 0.55 m off the walls and gap edges the frontier cells lie along
-    wide = CFG.frontier.model_copy(update={"robot_radius_m": 0.5, "approach_m": 0.0})
+    wide = CFG.frontier.model_copy(update={"body": RobotBody(radius_m=0.5), "approach_m": 0.0})
     state = _state(left_gap=0, right_gap=20)
     done = decide(PlanContext(PlaceGraph(13), _belief(), Goal("explore"), state),
                   CFG.model_copy(update={"frontier": wide}))

@@ -1,0 +1,38 @@
+"""Compose files: the composition's ``[robot]`` reaches every service's configuration, nested sections too."""
+
+from pathlib import Path
+
+from runtime.compose import load_compose
+from schemas.robot import RobotBody
+from services.belief.config import BeliefServiceConfig
+from services.motion.config import MotionConfig
+from services.perception.config import PerceptionConfig
+from services.planner.config import PlannerConfig
+from services.simulator.config import SimulatorConfig
+from tests.conftest import REPO
+
+CONFIGS = {"simulator": SimulatorConfig, "perception": PerceptionConfig, "belief": BeliefServiceConfig,
+           "planner": PlannerConfig, "motion": MotionConfig}
+
+
+def test_the_robot_table_is_every_services_body(tmp_path: Path) -> None:
+    text = (REPO / "compose" / "sim.toml").read_text()
+    text = text.replace("radius_m = 0.22", "radius_m = 0.3").replace("sector_count = 12", "sector_count = 8")
+    path = tmp_path / "big.toml"
+    path.write_text(text)
+    compose = load_compose(path)
+    want = RobotBody(radius_m=0.3, step_m=0.65, sector_count=8)
+    for name, cls in CONFIGS.items():
+        config = cls.model_validate(compose.params_of(name))
+        assert config.body == want, name
+    assert MotionConfig.model_validate(compose.params_of("motion")).controller.body == want
+    assert PlannerConfig.model_validate(compose.params_of("planner")).frontier.body == want
+    assert PerceptionConfig.model_validate(compose.params_of("perception")).sectors.body == want
+
+
+def test_a_service_of_its_own_keeps_its_body(tmp_path: Path) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text('[robot]\nradius_m = 0.3\n[services.belief.params]\nbody = {radius_m = 0.25}\n[services.motion]\n')
+    compose = load_compose(path)
+    assert compose.params_of("belief")["body"] == {"radius_m": 0.25}
+    assert compose.params_of("motion")["body"]["radius_m"] == 0.3
