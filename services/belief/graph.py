@@ -12,13 +12,11 @@ where it is". Counts are never negative.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-
-from schemas.geometry import TWO_PI, sector_width
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -36,7 +34,8 @@ _EMPTY_ROWS: Mapping[int, Row] = {}
 _EMPTY_VIEWS: Mapping[int, float] = {}
 
 
-def _readonly(arr: np.ndarray) -> np.ndarray:
+def readonly(arr: np.ndarray) -> np.ndarray:
+    """``arr`` made read-only (state arrays are never mutated), returned for chaining."""
     arr.setflags(write=False)
     return arr
 
@@ -66,7 +65,7 @@ class PlaceMap:
     @staticmethod
     def empty(cell_m: float) -> PlaceMap:
         """A map without places, hashed on cells of ``cell_m`` metres."""
-        return PlaceMap(xy=_readonly(np.zeros((0, 2))), visited=_readonly(np.zeros(0, dtype=bool)),
+        return PlaceMap(xy=readonly(np.zeros((0, 2))), visited=readonly(np.zeros(0, dtype=bool)),
                         view_counts=(), rows=(), cells={}, view_index={}, cell_m=cell_m)
 
     @property
@@ -288,8 +287,8 @@ class MapEditor:
         if n == self._base.place_count and not self.changed_places and not self.changed_rows:
             return self._base
         return PlaceMap(
-            xy=_readonly(self._xy[:n].copy()),
-            visited=_readonly(np.array(self._visited, dtype=bool)),
+            xy=readonly(self._xy[:n].copy()),
+            visited=readonly(np.array(self._visited, dtype=bool)),
             view_counts=tuple(self._views),
             rows=tuple(self._rows),
             cells=self._cells,
@@ -312,78 +311,3 @@ class MapEditor:
         d2 = np.sum((self._xy[arr] - (x_m, y_m)) ** 2, axis=1)
         keep = d2 <= radius_m * radius_m
         return [int(i) for i in arr[keep][np.argsort(d2[keep], kind="stable")]]
-
-
-# --- sector geometry -------------------------------------------------------------------------------
-
-
-def rotate_sectors(free_m: Iterable[float], offset_rad: float) -> FloatArray:
-    """Free distances of sectors re-expressed in a frame rotated by ``offset_rad`` (conservative).
-
-    Sector k of the new frame covers new-frame yaw ``[k, k+1) * w``, i.e. old-frame yaw shifted by
-    ``-offset_rad``; it gets the minimum of the old sectors it overlaps.
-
-    Args:
-        free_m: Free distance per sector in the old frame, shape (n,), metres.
-        offset_rad: New-frame yaw minus old-frame yaw of the same direction.
-
-    Returns:
-        Free distance per sector in the new frame, shape (n,).
-    """
-    old = np.asarray(list(free_m), dtype=np.float64)
-    n = len(old)
-    width = sector_width(n)
-    shift = -offset_rad / width
-    whole = math.floor(shift + 1e-9)
-    if abs(shift - round(shift)) < 1e-9:
-        return np.roll(old, -round(shift))
-    first = np.roll(old, -whole)
-    second = np.roll(old, -(whole + 1))
-    return np.minimum(first, second)
-
-
-def corridor_clear(target_dx: float, target_dy: float, free_m: FloatArray, *, radius_m: float) -> bool:
-    """Whether a disc of ``radius_m`` can slide from the origin to (dx, dy) given sector free distances.
-
-    Sector k says there is no obstacle closer than ``free_m[k]`` within its yaw range
-    ``[k, k+1) * 2*pi/n``. The nearest point of that obstacle region to the segment is on the arc of
-    radius ``free_m[k]``, at the sector angle closest to the segment's bearing, so the test is exact
-    for that model: every such point must be at least ``radius_m`` from the segment. In the
-    segment's own sector this is ``distance <= free - radius``: never beyond the measured free space.
-
-    Args:
-        target_dx: Target x relative to the robot, metres (same frame as the sectors).
-        target_dy: Target y relative to the robot, metres.
-        free_m: Free distance per sector, shape (n,), metres.
-        radius_m: Robot radius, metres.
-
-    Returns:
-        True when the corridor is free.
-    """
-    return bool(corridor_clear_many(np.array([[target_dx, target_dy]]), free_m, radius_m=radius_m)[0])
-
-
-def corridor_clear_many(targets: FloatArray, free_m: FloatArray, *, radius_m: float) -> BoolArray:
-    """``corridor_clear`` for many targets at once.
-
-    Args:
-        targets: Target offsets from the robot, shape (M, 2), metres.
-        free_m: Free distance per sector, shape (n,), metres.
-        radius_m: Robot radius, metres.
-
-    Returns:
-        Shape (M,): True where the corridor to the target is free.
-    """
-    n = len(free_m)
-    width = sector_width(n)
-    length = np.hypot(targets[:, 0], targets[:, 1])[:, None]
-    bearing = (np.arctan2(targets[:, 1], targets[:, 0]) % TWO_PI)[:, None]
-    rel = (bearing - np.arange(n)[None, :] * width) % TWO_PI
-    delta = np.where(rel < width, 0.0, np.minimum(rel - width, TWO_PI - rel))
-    delta = np.minimum(delta, math.pi)
-    free = np.asarray(free_m, dtype=np.float64)[None, :]
-    along = free * np.cos(delta)
-    perp = free * np.sin(delta)
-    dist = np.where(along < 0, free, np.where(along > length, np.hypot(along - length, perp), perp))
-    ok = np.all(dist >= radius_m - 1e-9, axis=1)
-    return ok | (length[:, 0] < 1e-9)

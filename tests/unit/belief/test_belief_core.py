@@ -6,7 +6,7 @@ import pytest
 from schemas.base import Pose2D
 from schemas.motion import MoveResult, MoveStatus
 from schemas.perception import Observation
-from services.belief import core
+from services.belief import core, expansion, learning
 from services.belief.config import BeliefConfig, LearningRates
 from services.belief.errors import ObservationError
 from services.belief.graph import BLOCKED, MapEditor, PlaceMap, row_probabilities
@@ -27,7 +27,7 @@ def two_places():
 
 
 def learn(ed, status, cfg=CFG, *, to=1, target=1):
-    core.learn_transitions(ed, *one_hot(0), *one_hot(to), action=0, status=status, target_place_id=target,
+    learning.learn_transitions(ed, *one_hot(0), *one_hot(to), action=0, status=status, target_place_id=target,
                            config=cfg)
 
 
@@ -58,7 +58,7 @@ def test_failed_move_weakens_the_transition_strengthens_blocked_and_never_goes_n
 
 def test_posterior_weights_scale_the_update():
     ed = two_places()
-    core.learn_transitions(ed, np.array([0]), np.array([1.0]), np.array([1, 0]), np.array([0.6, 0.4]),
+    learning.learn_transitions(ed, np.array([0]), np.array([1.0]), np.array([1, 0]), np.array([0.6, 0.4]),
                            action=0, status=MoveStatus.REACHED, target_place_id=1, config=CFG)
     assert dict(ed.row(0, 0)) == {1: pytest.approx(7 * 0.6)}
 
@@ -66,7 +66,7 @@ def test_posterior_weights_scale_the_update():
 def test_b_factor_multiplies_the_update_by_the_current_transition_probability():
     cfg = BeliefConfig(apply_b_factor=True)
     ed = two_places()
-    b = core.transition_probability((), 1, cfg)
+    b = learning.transition_probability((), 1, cfg)
     learn(ed, MoveStatus.REACHED, cfg)
     assert dict(ed.row(0, 0))[1] == pytest.approx(7 * b)
     assert b < 1
@@ -80,12 +80,12 @@ def test_cancelled_and_unknown_targets_do_not_fabricate_failures():
 
 def test_predicted_rates_from_lidar():
     ed = two_places()
-    core._expand(ed, 0, 0.0, 0.0, np.full(12, 5.0), 1.0, BeliefConfig(expansion_depth=0))
+    expansion.expand_sectors(ed, 0, 0.0, 0.0, np.full(12, 5.0), 1.0, BeliefConfig(expansion_depth=0))
     assert dict(ed.row(0, 0)) == {1: 5.0} and dict(ed.row(1, 6)) == {0: 3.0}
     blocked = np.full(12, 5.0)
     blocked[0] = 0.3
     ed.update_row(0, 0, 1, 1.0, max_targets=4, count_cap=60)  # now 6
-    core._expand(ed, 0, 0.0, 0.0, blocked, 1.0, BeliefConfig(expansion_depth=0))
+    expansion.expand_sectors(ed, 0, 0.0, 0.0, blocked, 1.0, BeliefConfig(expansion_depth=0))
     assert dict(ed.row(0, 0)) == {1: pytest.approx(1.0), BLOCKED: pytest.approx(5.0)}
     assert dict(ed.row(1, 6)) == {BLOCKED: pytest.approx(3.0)}
 

@@ -4,13 +4,12 @@ import numpy as np
 import pytest
 
 from schemas.geometry import reverse_action, sector_of
+from services.belief.expansion import corridor_clear, rotate_sectors
 from services.belief.graph import (
     BLOCKED,
     MapEditor,
     PlaceMap,
     add_to_row,
-    corridor_clear,
-    rotate_sectors,
 )
 
 

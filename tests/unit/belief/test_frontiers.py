@@ -6,9 +6,9 @@ import numpy as np
 
 from schemas.geometry import sector_of
 from services.belief.config import BeliefConfig
-from services.belief.core import link_frontiers
+from services.belief.frontiers import frontier_regions, geodesic_paths, link_frontiers
 from services.belief.graph import BLOCKED, MapEditor, PlaceMap, row_probabilities
-from services.belief.visibility import VisibilityGrid, frontier_regions, geodesic_paths
+from services.belief.visibility import VisibilityGrid
 
 CELL = 0.2
 

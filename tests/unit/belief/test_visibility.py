@@ -4,7 +4,8 @@ import math
 
 import numpy as np
 
-from services.belief.visibility import VisibilityGrid, expected_novelty, integrate_scan, match_scan, ray_fan
+from services.belief.novelty import expected_novelty, ray_fan
+from services.belief.visibility import VisibilityGrid, integrate_scan, match_scan
 
 ANGLES = np.linspace(-math.pi, math.pi, 360, endpoint=False)
 

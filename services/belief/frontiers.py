@@ -1,0 +1,305 @@
+"""Frontiers: where seen free space meets unseen space, made into places the planner can reach.
+
+Pure: no I/O. ``frontier_regions`` finds the reachable frontier clusters of the visibility grid,
+``geodesic_paths`` the grid paths to them, and ``link_frontiers`` chains them into the place graph
+(a frontier is where the novelty behind it lives).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from schemas.geometry import reverse_action, sector_of
+from services.belief.config import BeliefConfig
+from services.belief.graph import BLOCKED, BoolArray, FloatArray, MapEditor
+from services.belief.visibility import VisibilityGrid
+
+
+@dataclass(frozen=True, slots=True)
+class Frontiers:
+    """Frontier regions of the grid reachable by the robot (``frontier_regions``).
+
+    Attributes:
+        points: Shape (K, 2), believed frame, metres: one point per frontier cluster (its cell
+            nearest the cluster's centroid), largest cluster first.
+        sizes: Shape (K,), cells per cluster.
+        reachable: Shape (rows, cols) of the window, True for the seen-free cells at least the
+            clearance from seen-occupied ones that the robot can reach through such cells.
+        row0: Grid row of the window's first row.
+        col0: Grid column of the window's first column.
+    """
+
+    points: FloatArray
+    sizes: npt.NDArray[np.int64]
+    reachable: BoolArray
+    row0: int
+    col0: int
+
+    def passable(self, grid: VisibilityGrid, a_xy: tuple[float, float], b_xy: tuple[float, float]) -> bool:
+        """Whether every cell of the segment a-b (sampled every half cell) is in ``reachable``."""
+        length = math.hypot(b_xy[0] - a_xy[0], b_xy[1] - a_xy[1])
+        t = np.linspace(0.0, 1.0, max(2, int(math.ceil(2.0 * length / grid.cell_m)) + 1))
+        rows, cols, inside = grid.cells(a_xy[0] + t * (b_xy[0] - a_xy[0]), a_xy[1] + t * (b_xy[1] - a_xy[1]))
+        rows, cols = rows - self.row0, cols - self.col0
+        h, w = self.reachable.shape
+        ok = inside & (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        if not ok.all():
+            return False
+        return bool(self.reachable[rows, cols].all())
+
+
+def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
+                     min_cells: int) -> Frontiers:
+    """Clusters of reachable free cells that border unseen space (where a new view would reveal most).
+
+    A cell is *passable* when it is seen, not occupied and farther than ``clearance_m`` from every
+    occupied cell (occupied cells dilated by a disc of that radius); the robot reaches the passable
+    cells 8-connected to its own (or to the nearest passable cell within two clearances of it), so a
+    frontier is never behind a wall. A *frontier* cell is a reachable cell with an unseen
+    cell within ``2 ceil(clearance / cell) + 2`` 4-connected steps over seen-free cells (a narrow
+    sight line into unseen space ends there, walls do not let it through); frontier cells are
+    clustered 8-connected and clusters of fewer than ``min_cells``
+    are dropped. Computed on the bounding box of the seen cells only.
+
+    Args:
+        grid: The visibility grid.
+        x_m: Robot x, believed frame, metres.
+        y_m: Robot y, metres.
+        clearance_m: Distance to keep from occupied cells, metres (the robot radius).
+        min_cells: Smallest cluster kept, cells.
+
+    Returns:
+        The frontiers (no points when nothing is seen or the robot is not on a passable cell).
+    """
+    empty = Frontiers(np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros((0, 0), dtype=bool), 0, 0)
+    seen_rows = np.flatnonzero(grid.seen.any(axis=1))
+    if seen_rows.size == 0:
+        return empty
+    seen_cols = np.flatnonzero(grid.seen.any(axis=0))
+    h, w = grid.shape
+    r0, r1 = max(0, int(seen_rows[0]) - 1), min(h, int(seen_rows[-1]) + 2)
+    c0, c1 = max(0, int(seen_cols[0]) - 1), min(w, int(seen_cols[-1]) + 2)
+    seen = grid.seen[r0:r1, c0:c1]
+    occupied = grid.occ[r0:r1, c0:c1] > 0
+    k = int(math.ceil(clearance_m / grid.cell_m))
+    if k > 0 and occupied.any():
+        yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+        disc = (xx * xx + yy * yy) * grid.cell_m**2 <= clearance_m**2 + 1e-9
+        blocked = ndimage.binary_dilation(occupied, structure=disc)
+    else:
+        blocked = occupied
+    passable = seen & ~blocked
+    labels, _count = ndimage.label(passable, structure=np.ones((3, 3), dtype=bool))
+    rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
+    if not inside[0]:
+        return empty
+    rr0, cc0 = int(rr[0]) - r0, int(cc[0]) - c0
+    reach = int(math.ceil(2.0 * max(clearance_m, grid.cell_m) / grid.cell_m))
+    lo_r, lo_c = max(0, rr0 - reach), max(0, cc0 - reach)
+    patch = labels[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1]
+    hits = np.argwhere(patch > 0)
+    if hits.size == 0:
+        return empty
+    d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
+    own = int(patch[tuple(hits[int(np.argmin(d2))])])
+    reachable = labels == own
+    unseen = ~seen
+    grown = ndimage.binary_dilation(unseen, structure=ndimage.generate_binary_structure(2, 1), iterations=2 * k + 2,
+                                    mask=unseen | ~occupied)
+    frontier = reachable & grown
+    flabels, fcount = ndimage.label(frontier, structure=np.ones((3, 3), dtype=bool))
+    if fcount == 0:
+        return Frontiers(empty.points, empty.sizes, reachable, r0, c0)
+    sizes = np.bincount(flabels.reshape(-1), minlength=fcount + 1)
+    fr, fc = np.nonzero(flabels)
+    lab = flabels[fr, fc]
+    cy = np.bincount(lab, weights=fr, minlength=fcount + 1)
+    cx = np.bincount(lab, weights=fc, minlength=fcount + 1)
+    points, kept = [], []
+    for j in np.argsort(-sizes[1:], kind="stable") + 1:
+        if sizes[j] < min_cells:
+            break
+        members = lab == j
+        mr, mc = fr[members], fc[members]
+        best = int(np.argmin((mr - cy[j] / sizes[j]) ** 2 + (mc - cx[j] / sizes[j]) ** 2))
+        points.append((grid.origin_x_m + (mc[best] + c0 + 0.5) * grid.cell_m,
+                       grid.origin_y_m + (mr[best] + r0 + 0.5) * grid.cell_m))
+        kept.append(int(sizes[j]))
+    pts = np.array(points, dtype=np.float64).reshape(-1, 2)
+    return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)
+
+
+def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, targets_xy: FloatArray, *,
+                   limit_m: float) -> list[tuple[int, FloatArray] | None]:
+    """Shortest paths over ``fr.reachable`` cells (8-connected) from the nearest source to each target.
+
+    Args:
+        fr: The frontiers (their ``reachable`` window).
+        grid: The grid they were computed on.
+        sources_xy: Shape (S, 2), believed frame, metres (e.g. visited places).
+        targets_xy: Shape (T, 2), metres.
+        limit_m: Paths longer than this are not searched, metres.
+
+    Returns:
+        Per target, ``(source index, waypoints)`` with waypoints of shape (k, 2), metres, from the
+        source's cell centre to the target's, every cell on the way; None when no source is within
+        ``limit_m`` or the target's (or every source's) cell is not reachable.
+    """
+    h, w = fr.reachable.shape
+    out: list[tuple[int, FloatArray] | None] = [None] * len(targets_xy)
+    if h == 0 or len(sources_xy) == 0 or len(targets_xy) == 0:
+        return out
+    idx = np.full(h * w, -1, dtype=np.int64)
+    flat = np.flatnonzero(fr.reachable.reshape(-1))
+    idx[flat] = np.arange(flat.size)
+    rr, cc = np.divmod(flat, w)
+    src, dst, wt = [], [], []
+    for dr, dc, length in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0))):
+        r2, c2 = rr + dr, cc + dc
+        ok = (r2 < h) & (c2 >= 0) & (c2 < w)
+        j = np.full(flat.size, -1, dtype=np.int64)
+        j[ok] = idx[r2[ok] * w + c2[ok]]
+        ok = j >= 0
+        src.append(np.arange(flat.size)[ok])
+        dst.append(j[ok])
+        wt.append(np.full(int(ok.sum()), length * grid.cell_m))
+    s, d, wgt = np.concatenate(src), np.concatenate(dst), np.concatenate(wt)
+    graph = coo_matrix((wgt, (s, d)), shape=(flat.size, flat.size)).tocsr()
+
+    def node(xy: FloatArray) -> npt.NDArray[np.int64]:
+        r, c, inside = grid.cells(xy[:, 0], xy[:, 1])
+        r, c = r - fr.row0, c - fr.col0
+        ok = inside & (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        n = np.full(len(xy), -1, dtype=np.int64)
+        n[ok] = idx[r[ok] * w + c[ok]]
+        return n
+
+    src_nodes = node(np.asarray(sources_xy, dtype=np.float64).reshape(-1, 2))
+    usable = np.flatnonzero(src_nodes >= 0)
+    if usable.size == 0:
+        return out
+    dist, pred, origin = dijkstra(graph, directed=False, indices=src_nodes[usable], return_predecessors=True,
+                                  min_only=True, limit=limit_m)
+    first_source = {int(n): int(i) for i, n in zip(usable[::-1], src_nodes[usable][::-1], strict=True)}
+    for t, tn in enumerate(node(np.asarray(targets_xy, dtype=np.float64).reshape(-1, 2))):
+        if tn < 0 or not np.isfinite(dist[tn]):
+            continue
+        chain = [int(tn)]
+        while pred[chain[-1]] >= 0:
+            chain.append(int(pred[chain[-1]]))
+        cells = flat[np.array(chain[::-1])]
+        pr, pc = np.divmod(cells, w)
+        pts = np.stack([grid.origin_x_m + (pc + fr.col0 + 0.5) * grid.cell_m,
+                        grid.origin_y_m + (pr + fr.row0 + 0.5) * grid.cell_m], axis=1)
+        out[t] = (first_source[int(origin[tn])], pts)
+    return out
+
+
+def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y_m: float,
+                   linked: frozenset[tuple[int, int]],
+                   config: BeliefConfig) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
+    """Make the grid's reachable frontier regions places the planner can reach, in place on ``editor``.
+
+    The place graph only grows along free sectors from where the robot stood, so unseen space can
+    sit behind a *hole*: a chain of hypothetical places no reachable place has a transition into
+    (its visited neighbour only has BLOCKED counts that way, from the coarse sector distances). The
+    grid knows better. For each frontier cluster (``visibility.frontier_regions``: seen-free cells
+    with the robot's clearance, connected to the robot, next to unseen cells), largest first:
+
+    - its place is the nearest place within the influence radius of the cluster's point that was a
+      frontier place before, else the nearest place, else a new hypothetical place there (a visited
+      one: nothing to do);
+    - the nearest visited place within ``frontier_link_m`` along reachable cells
+      (``visibility.geodesic_paths``) is chained to it: places every ``step_m`` along the path (merged with a
+      place within the influence radius: this re-links an orphaned chain), each consecutive pair
+      getting the predicted rates, the forward count raised to at least the row's BLOCKED count so
+      the link is not below the planner's reachability cut-off;
+    - each (visited, frontier) pair once (``linked``): a move that failed there is not re-predicted;
+    - the frontier place's novelty is at least ``frontier_depth_m`` times the cluster's length
+      (cells times ``cell_m``), m², while the cluster exists and the place is unvisited (once
+      visited, the frontier is the ray casting's alone: every frontier is worth one visit at most).
+
+    Args:
+        editor: The map being edited.
+        grid: The grid after this step's sweep (None: nothing happens).
+        x_m: Robot x, believed frame, metres.
+        y_m: Robot y, metres.
+        linked: Pairs chained before.
+        config: ``frontier_*``, ``body``, ``influence_radius_m``, ``learning``.
+
+    Returns:
+        ``linked`` plus the pairs chained now, and the novelty floor of the frontier places (m²).
+    """
+    if grid is None or not config.frontier_places or config.frontier_max == 0:
+        return linked, {}
+    fr = frontier_regions(grid, x_m, y_m, clearance_m=config.body.radius_m, min_cells=config.frontier_min_cells)
+    if len(fr.points) == 0:
+        return linked, {}
+    out = set(linked)
+    floors: dict[int, float] = {}
+    visited = np.flatnonzero(np.array([editor.visited(p) for p in range(editor.place_count)], dtype=bool))
+    targets = {t for _, t in out}
+    todo: list[tuple[int, float, float, int]] = []
+    for (px, py), size in zip(fr.points[: config.frontier_max], fr.sizes[: config.frontier_max], strict=True):
+        close = editor.near(float(px), float(py), config.influence_radius_m)
+        before = [c for c in close if c in targets]
+        target = before[0] if before else (close[0] if close else -1)
+        if target >= 0 and editor.visited(target):
+            continue
+        if target in targets:  # chained before: no new path search (the costly part) while still reachable
+            if not fr.passable(grid, (float(editor.xy[target, 0]), float(editor.xy[target, 1])),
+                               (float(editor.xy[target, 0]), float(editor.xy[target, 1]))):
+                continue
+            floors[target] = max(floors.get(target, 0.0), config.frontier_depth_m * int(size) * grid.cell_m)
+            continue
+        todo.append((target, float(px), float(py), int(size)))
+    if not todo or visited.size == 0:
+        return linked, floors
+    paths = geodesic_paths(fr, grid, editor.xy[visited], np.array([(x, y) for _, x, y, _ in todo]),
+                           limit_m=config.frontier_link_m)
+    for (target, px, py, size), found in zip(todo, paths, strict=True):
+        if found is None:
+            continue
+        source = int(visited[found[0]])
+        if target < 0:
+            target = editor.add_place(px, py, visited=False)
+        floors[target] = max(floors.get(target, 0.0), config.frontier_depth_m * size * grid.cell_m)
+        if (source, target) not in out:
+            out.add((source, target))
+            chain_places(editor, source, target, found[1], config)
+    return frozenset(out), floors
+
+
+def chain_places(editor: MapEditor, source: int, target: int, path: FloatArray, config: BeliefConfig) -> None:
+    """Predicted transitions source -> target along a grid path (shape (k, 2), metres), a place every ``step_m``."""
+    n = config.body.sector_count
+    rates = config.learning
+    kw = {"max_targets": config.max_targets, "count_cap": config.count_cap}
+    seg = np.hypot(*np.diff(path, axis=0).T) if len(path) > 1 else np.zeros(0)
+    along = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(along[-1])
+    hops = max(1, int(math.ceil(total / config.body.step_m - 0.25)))
+    nodes = [source]
+    for j in range(1, hops):
+        k = min(int(np.searchsorted(along, total * j / hops)), len(path) - 1)
+        x, y = float(path[k, 0]), float(path[k, 1])
+        close = editor.near(x, y, config.influence_radius_m)
+        node = close[0] if close else editor.add_place(x, y, visited=False)
+        if node != nodes[-1] and node != target:
+            nodes.append(node)
+    nodes.append(target)
+    for a, b in zip(nodes[:-1], nodes[1:], strict=True):
+        vx, vy = editor.xy[b] - editor.xy[a]
+        act = sector_of(math.atan2(vy, vx), n)
+        back = reverse_action(act, n)
+        for frm, to, action, rate in ((a, b, act, rates.predicted_forward), (b, a, back, rates.predicted_reverse)):
+            row = dict(editor.row(frm, action))
+            need = max(rate, row.get(BLOCKED, 0.0) - row.get(to, 0.0))
+            editor.update_row(frm, action, to, need, **kw)

@@ -1,0 +1,178 @@
+"""Expected novelty: how much unseen area the lidar would reveal from each place (the planner's information gain).
+
+Pure: no I/O. For the lidar, the prediction that matters for exploration is *how much of what a
+place shows is still unknown*. Expected novelty of a place (m²): the unknown area a 360-degree lidar
+at the place would see within ``range_m``, by ray casting over the visibility grid with unknown cells
+treated as transparent and occupied cells (dilated by one cell, so that the gaps between far beams
+do not look like windows) as opaque:
+
+    novelty(x) = sum_rays sum_samples [visible and not seen] * r * dtheta * dr
+
+a polar integral (``r dtheta dr`` is the area a sample stands for), so cells crossed by several rays
+are not counted twice. A place inside a seen room reveals ~0; one at the door of an unseen room
+reveals about that room's area. ``estimate_novelty`` re-estimates a bounded set of places per step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from schemas.perception import Observation
+from services.belief.config import BeliefConfig
+from services.belief.graph import BoolArray, FloatArray, PlaceMap, readonly
+from services.belief.visibility import VisibilityGrid
+
+
+@dataclass(frozen=True, slots=True)
+class RayFan:
+    """Precomputed sample offsets of the novelty ray casting.
+
+    Attributes:
+        dx: Shape (rays, samples), metres.
+        dy: Shape (rays, samples), metres.
+        area: Shape (samples,), m² each sample stands for (``r dtheta dr``).
+        opaque_from: Samples before this index never block (the place's own neighbourhood).
+    """
+
+    dx: FloatArray
+    dy: FloatArray
+    area: FloatArray
+    opaque_from: int
+
+
+def ray_fan(range_m: float, *, rays: int, step_m: float, clear_m: float = 0.35) -> RayFan:
+    """The ray fan for novelty: ``rays`` directions, samples every ``step_m`` up to ``range_m``."""
+    theta = (np.arange(rays) + 0.5) * 2.0 * math.pi / rays
+    radii = (np.arange(int(math.floor(range_m / step_m))) + 0.5) * step_m
+    area = radii * (2.0 * math.pi / rays) * step_m
+    dx = np.outer(np.cos(theta), radii)
+    dy = np.outer(np.sin(theta), radii)
+    return RayFan(readonly(dx), readonly(dy), readonly(area), int(np.searchsorted(radii, clear_m)))
+
+
+def opaque_mask(grid: VisibilityGrid) -> BoolArray:
+    """Cells that stop a novelty ray: occupied cells dilated by one cell (3 x 3)."""
+    occupied = grid.occ > 0
+    if not occupied.any():
+        return occupied
+    return ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool))
+
+
+def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,
+                     opaque: BoolArray | None = None) -> FloatArray:
+    """Unknown area (m²) visible from each point, unknown cells transparent, occupied ones opaque.
+
+    Args:
+        grid: The visibility grid.
+        xy: Points, shape (P, 2), believed frame, metres.
+        fan: The ray fan (range, angular and radial resolution).
+        opaque: ``opaque_mask(grid)`` if already computed.
+
+    Returns:
+        Shape (P,), m², non-negative; samples outside the grid count as unknown but nothing beyond
+        an opaque cell does.
+
+    Examples:
+        >>> g = VisibilityGrid.empty(0.0, 0.0, extent_m=10.0, cell_m=0.2)
+        >>> fan = ray_fan(2.0, rays=64, step_m=0.1)
+        >>> round(float(expected_novelty(g, np.zeros((1, 2)), fan)[0]), 1)  # a disc of radius 2 m
+        12.6
+    """
+    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if pts.shape[0] == 0:
+        return np.zeros(0)
+    if opaque is None:
+        opaque = opaque_mask(grid)
+    sx = pts[:, 0, None, None] + fan.dx[None, :, :]
+    sy = pts[:, 1, None, None] + fan.dy[None, :, :]
+    rows, cols, inside = grid.cells(sx, sy)
+    block = opaque[rows, cols] & inside
+    block[:, :, : fan.opaque_from] = False
+    visible = ~np.logical_or.accumulate(block, axis=2)
+    unknown = ~(grid.seen[rows, cols] & inside)
+    return np.einsum("prs,s->p", (visible & unknown).astype(np.float64), fan.area)
+
+
+def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, places: PlaceMap, obs: Observation,
+                     place_x_m: float, place_y_m: float, config: BeliefConfig, *,
+                     floors: dict[int, float] | None = None) -> tuple[FloatArray | None, tuple[int, ...]]:
+    """Re-estimate some places' expected novelty after a sweep (nothing without one).
+
+    Only a bounded set of places is re-estimated per step (``novelty_budget``): every place never
+    estimated, the places within ``novelty_refresh_radius_m`` of the robot's place, then the places
+    with the largest stored novelty (novelty only falls as cells get seen, so a stored value is an
+    upper bound and the largest ones are those the planner would chase).
+
+    Args:
+        grid: The grid after the sweep.
+        novelty: Stored novelty per place (m², NaN = never), or None.
+        places: The map after this step.
+        obs: The observation (``scan`` may be None: nothing changes).
+        place_x_m: x of the place the robot is at, metres.
+        place_y_m: y of that place, metres.
+        config: Model parameters.
+        floors: Place id -> least novelty, m² (the frontier places of ``link_frontiers``: a sight
+            line through a slit the dilated ray casting cannot pass still promises that much).
+
+    Returns:
+        ``(novelty, changed)``: per-place novelty (shape (N,)) and the ids of the places whose
+        novelty changed by more than ``novelty_publish_delta_m2`` (or was new).
+    """
+    scan = obs.scan
+    if not config.visibility_enabled or scan is None or grid is None:
+        return novelty, ()
+    n = places.place_count
+    old = np.full(n, np.nan)
+    if novelty is not None:
+        old[: min(n, len(novelty))] = novelty[:n]
+    fresh = np.flatnonzero(~np.isfinite(old))
+    near = np.array(places.near(place_x_m, place_y_m, config.novelty_refresh_radius_m), dtype=np.int64)
+    floor_ids = np.array(sorted(floors or {}), dtype=np.int64)
+    chosen = np.union1d(np.union1d(fresh, near), floor_ids)
+    room = config.novelty_budget - len(chosen)
+    if room > 0:
+        stored = np.where(np.isfinite(old), old, -1.0)
+        stored[chosen] = -1.0
+        worth = np.flatnonzero(stored > config.novelty_floor_m2)
+        if len(worth) > room:
+            worth = worth[np.argsort(-stored[worth], kind="stable")[:room]]
+        chosen = np.union1d(chosen, worth)
+    range_m = min(config.novelty_range_m, scan.range_max_m)
+    fan = ray_fan(range_m, rays=config.novelty_rays, step_m=config.novelty_step_m)
+    values = _place_novelty(grid, places.xy[chosen], fan, range_m, config) if len(chosen) else np.zeros(0)
+    if floor_ids.size:
+        at = np.searchsorted(chosen, floor_ids)
+        values[at] = np.maximum(values[at], [floors[int(i)] for i in floor_ids])  # type: ignore[index]
+    new = old.copy()
+    new[chosen] = values
+    prev = old[chosen]
+    moved = ~np.isfinite(prev) | (np.abs(values - np.nan_to_num(prev)) > config.novelty_publish_delta_m2)
+    return readonly(new), tuple(int(i) for i in chosen[moved])
+
+
+def _place_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, range_m: float,
+                   config: BeliefConfig) -> FloatArray:
+    """Expected novelty of places (m², shape (P,)): the largest over each place and its probes.
+
+    The probes are ``novelty_probes`` points at ``novelty_reach_m`` around the place (those in a
+    seen occupied cell are skipped), cast with a fan of half the rays and twice the radial step.
+    """
+    opaque = opaque_mask(grid)
+    values = expected_novelty(grid, xy, fan, opaque=opaque)
+    k = config.novelty_probes
+    if k == 0 or config.novelty_reach_m <= 0 or len(xy) == 0:
+        return values
+    theta = 2.0 * math.pi * np.arange(k) / k
+    offsets = config.novelty_reach_m * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    probes = (xy[:, None, :] + offsets[None, :, :]).reshape(-1, 2)
+    rows, cols, inside = grid.cells(probes[:, 0], probes[:, 1])
+    ok = ~(inside & opaque[rows, cols])
+    coarse = ray_fan(range_m, rays=max(8, config.novelty_rays // 2), step_m=2.0 * config.novelty_step_m)
+    probed = np.zeros(len(probes))
+    if ok.any():
+        probed[ok] = expected_novelty(grid, probes[ok], coarse, opaque=opaque)
+    return np.maximum(values, probed.reshape(len(xy), k).max(axis=1))
