@@ -103,8 +103,8 @@ def measure(side: int, decisions: int, config: PlannerConfig) -> dict[str, float
         graph.apply_update(delta)
         plan = decide(PlanContext(graph, belief, goal), config)
         times.append((time.perf_counter() - t0) * 1000.0)
-        if "depth" in plan.reason:
-            depths.append(int(plan.reason.split("depth ")[1].split(",")[0]))
+        if plan.diagnostics is not None and plan.diagnostics.tree_depth is not None:
+            depths.append(plan.diagnostics.tree_depth)
     arr = np.asarray(times)
     return {"p50": float(np.percentile(arr, 50)), "p99": float(np.percentile(arr, 99)),
             "max": float(arr.max()), "depth_mean": float(np.mean(depths)) if depths else 0.0}

@@ -207,10 +207,13 @@ class Harness:
                 self.record.steps += 1
                 self.record.decision_ms.append(msg.latency_ms)
                 t = self.truth
+                d = msg.diagnostics
                 self.record.decisions.append(DecisionSample(
                     msg.step, t.sim_time_s if t else 0.0, t.distance_m if t else 0.0,
                     t.coverage_fraction if t else 0.0, msg.mode.value, msg.action, msg.target_place_id,
-                    msg.latency_ms, msg.reason))
+                    msg.latency_ms, msg.reason, stage=d.stage.value if d else "",
+                    goal_place_id=d.goal_place_id if d else -1, path_steps=d.path_steps if d else None,
+                    info_gain_nats=d.info_gain_nats if d else None, value_nats=d.value_nats if d else None))
                 if msg.done:
                     self.done_reason = "complete"
                 elif self.record.steps >= self.limits.max_steps:

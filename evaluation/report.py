@@ -78,6 +78,11 @@ class DecisionSample:
     target_place_id: int
     latency_ms: float
     reason: str
+    stage: str = ""
+    goal_place_id: int = -1
+    path_steps: float | None = None
+    info_gain_nats: float | None = None
+    value_nats: float | None = None
 
 
 @dataclass
@@ -380,10 +385,15 @@ def write_csv(path: Path, header: list[str], rows: Iterable[list[Any]]) -> None:
 
 def write_decisions(path: Path, record: RunRecord) -> None:
     """Every decision of ``record`` with the truth when it arrived and the planner's reason, as CSV."""
-    write_csv(path, ["step", "sim_time_s", "distance_m", "coverage_fraction", "mode", "action", "target_place_id",
-                     "latency_ms", "reason"],
-              ([d.step, f"{d.sim_time_s:.2f}", f"{d.distance_m:.3f}", f"{d.coverage_fraction:.5f}", d.mode, d.action,
-                d.target_place_id, f"{d.latency_ms:.2f}", d.reason] for d in record.decisions))
+    def num(value: float | None) -> str:
+        return "" if value is None else f"{value:.3f}"
+
+    write_csv(path, ["step", "sim_time_s", "distance_m", "coverage_fraction", "mode", "stage", "action",
+                     "target_place_id", "goal_place_id", "path_steps", "info_gain_nats", "value_nats", "latency_ms",
+                     "reason"],
+              ([d.step, f"{d.sim_time_s:.2f}", f"{d.distance_m:.3f}", f"{d.coverage_fraction:.5f}", d.mode, d.stage,
+                d.action, d.target_place_id, d.goal_place_id, num(d.path_steps), num(d.info_gain_nats),
+                num(d.value_nats), f"{d.latency_ms:.2f}", d.reason] for d in record.decisions))
 
 
 def _trajectory_rows(record: RunRecord) -> Iterator[list[Any]]:

@@ -39,6 +39,44 @@ class PlannerMode(StrEnum):
     IDLE = "idle"
 
 
+class DecisionStage(StrEnum):
+    """Which rule of the strategy made a decision (``ARCHITECTURE.md``, planner)."""
+
+    NOT_IN_MAP = "not_in_map"
+    RELOCALISE = "relocalise"
+    GOAL_REACHED = "goal_reached"
+    GOAL_POSE = "goal_pose"
+    ISLAND_EXIT = "island_exit"
+    KNOWN_PATH = "known_path"
+    EXPLORE_PATH = "explore_path"
+    EXPLORE_COMPLETE = "explore_complete"
+    TREE_SEARCH = "tree_search"
+    FRONTIER = "frontier"
+    FRONTIER_WAITING = "frontier_waiting"
+    FRONTIER_COMPLETE = "frontier_complete"
+
+
+class DecisionDiagnostics(Frozen):
+    """The numbers behind a decision, as data (``reason`` is the same for people).
+
+    Terms are the chosen policy's, weighted, in nats (higher value is better; ``None`` where the
+    stage has no such term). Paths are counted in steps of the map's step length.
+    """
+
+    stage: DecisionStage
+    goal_place_id: int = Field(default=-1, ge=-1, description="Where the policy heads beyond its first step.")
+    path_steps: float | None = Field(default=None, ge=0)
+    path_length_m: float | None = Field(default=None, ge=0)
+    info_gain_nats: float | None = None
+    utility_nats: float | None = None
+    collision_cost_nats: float | None = None
+    step_cost_nats: float | None = None
+    value_nats: float | None = None
+    tree_depth: int | None = Field(default=None, ge=0)
+    simulations: int | None = Field(default=None, ge=0)
+    hypotheses: int | None = Field(default=None, ge=0, description="Re-localisation: places told apart.")
+
+
 class CandidateTerms(Frozen):
     """The expected-free-energy terms of one root action (higher value is better)."""
 
@@ -53,7 +91,11 @@ class CandidateTerms(Frozen):
 
 
 class Decision(Message):
-    """One planning decision with its explanation; ``done`` ends an exploration."""
+    """One planning decision with its explanation; ``done`` ends an exploration.
+
+    Change log:
+        v1 (rev 1): ``diagnostics`` (optional; a rev-0 payload still decodes).
+    """
 
     SERVICE = "planner"
     TOPIC = "decision"
@@ -68,3 +110,4 @@ class Decision(Message):
     done: bool = False
     reason: str = Field(default="", max_length=200)
     believed_pose: Pose2D | None = None
+    diagnostics: DecisionDiagnostics | None = None

@@ -15,14 +15,11 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import deque
 from collections.abc import Iterable
-
-import numpy as np
 
 from runtime.bus import Bus
 from runtime.service import Handler, ServiceSpec
-from schemas.base import Message, Pose2D
+from schemas.base import Message
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus
@@ -31,7 +28,7 @@ from schemas.planner import Decision, MoveTo
 from schemas.simulator import LaserScan, Odometry
 from services.planner.config import PlannerConfig
 from services.planner.core import decide
-from services.planner.frontier import FrontierState, OccupancyGrid
+from services.planner.frontier import FrontierState
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, Plan, PlanContext
 
@@ -63,8 +60,6 @@ class PlannerHandler:
         self.last_step = -1
         self.next_goal_id = 1
         self.frontier = FrontierState()
-        self._odom: deque[Odometry] = deque(maxlen=32)
-        self._last_scan_tick = -1
         self._waiting: BeliefState | None = None
         self._goal_place = -1
 
@@ -80,10 +75,10 @@ class PlannerHandler:
             case BeliefState():
                 return self._on_belief(msg)
             case Odometry():
-                self._odom.append(msg)
-                self.frontier.pose = Pose2D(x_m=msg.odom_x_m, y_m=msg.odom_y_m, yaw_rad=msg.odom_yaw_rad)
+                self.frontier.observe_odometry(msg)
             case LaserScan():
-                self._on_scan(msg)
+                if self.config.strategy == "frontier":
+                    self.frontier.observe_scan(msg, self.config.frontier)
                 if self._waiting is not None and self.frontier.grid is not None and self.frontier.pose is not None:
                     belief, self._waiting = self._waiting, None
                     self.last_step = belief.step - 1
@@ -127,7 +122,7 @@ class PlannerHandler:
         self.active = True
         self._waiting = None
         self._goal_place = -1
-        self.frontier = FrontierState(grid=self.frontier.grid, pose=self.frontier.pose)
+        self.frontier = self.frontier.for_new_mission()
         xy = (mission.goal_believed.x_m, mission.goal_believed.y_m) if mission.goal_believed else None
         kind = "reach" if mission.kind is MissionKind.REACH else "explore"
         self.goal = Goal(kind, view_id=mission.goal_view_id, believed_xy_m=xy,
@@ -147,21 +142,6 @@ class PlannerHandler:
             self.goal = Goal(goal.kind, view_id=match.view_id, believed_xy_m=goal.believed_xy_m,
                              exploration_weight=goal.exploration_weight, preference_weight=goal.preference_weight)
             log.info("planner: goal image is view %d (score %.2f)", match.view_id, match.match_score)
-
-    def _on_scan(self, scan: LaserScan) -> None:
-        if self.config.strategy != "frontier" or scan.tick == self._last_scan_tick:
-            return
-        odom = next((o for o in reversed(self._odom) if o.tick <= scan.tick), None)
-        if odom is None:
-            return
-        pose = Pose2D(x_m=odom.odom_x_m, y_m=odom.odom_y_m, yaw_rad=odom.odom_yaw_rad)
-        if self.frontier.grid is None:
-            self.frontier.grid = OccupancyGrid(pose.x_m, pose.y_m, self.config.frontier)
-        ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)
-        angles = scan.angle_min_rad + scan.angle_increment_rad * np.arange(scan.beam_count)
-        self.frontier.grid.integrate(ranges, angles, pose, range_min_m=scan.range_min_m,
-                                     range_max_m=scan.range_max_m)
-        self._last_scan_tick = scan.tick
 
     def _on_move_result(self, result: MoveResult) -> None:
         if result.goal_id == self.frontier.goal_id and result.status is not MoveStatus.REACHED:
@@ -207,7 +187,7 @@ class PlannerHandler:
         decision = Decision(stamp_ns=belief.stamp_ns, step=belief.step, mode=plan.mode, action=plan.action,
                             target_place_id=plan.target_place_id, goal_id=goal_id, candidates=plan.candidates,
                             latency_ms=latency_ms, done=plan.done, reason=plan.reason[:200],
-                            believed_pose=belief.believed)
+                            believed_pose=belief.believed, diagnostics=plan.diagnostics)
         log.debug("planner: step %d %s action %d -> place %d (%.1f ms): %s", belief.step, plan.mode.value,
                   plan.action, plan.target_place_id, latency_ms, plan.reason)
         if plan.done:

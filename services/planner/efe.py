@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.planner.config import EfeConfig
+from services.planner.config import EfeConfig, PlannerConfig
 from services.planner.graph import BLOCKED, FloatArray, PlaceGraph, Row
 
 C_MIN = math.exp(-1.0)
@@ -219,3 +219,16 @@ def relocalisation_gain(graph: PlaceGraph, q: Sequence[tuple[int, float]], actio
         for key, p in y.items():
             marginal[key] = marginal.get(key, 0.0) + w * p
     return max(0.0, _entropy(marginal) - conditional_entropy), p_block
+
+
+def choose_action(values: list[float], config: PlannerConfig, rng: np.random.Generator) -> tuple[int, list[float]]:
+    """The index of the chosen move and the softmax probabilities (precision ``mcts.precision``).
+
+    Sampled from the softmax when ``mcts.sample_action``, else the best value.
+    """
+    probs = softmax(values, config.mcts.precision)
+    if config.mcts.sample_action:
+        cum = np.cumsum(probs)
+        k = int(np.searchsorted(cum, rng.random() * cum[-1], side="right"))
+        return min(k, len(values) - 1), probs
+    return int(np.argmax(values)), probs

@@ -243,3 +243,11 @@ class PlaceGraph:
     def sector_point(self, x_m: float, y_m: float, action: int) -> tuple[float, float]:
         """The point ``step_m`` along the centre of sector ``action`` from ``(x_m, y_m)``."""
         return sector_step(x_m, y_m, action, self.action_count - 1, self.step_m)
+
+
+def first_place(outcomes: tuple[int, ...]) -> int:
+    """The first outcome of a row that is a place (``BLOCKED`` if none)."""
+    for o in outcomes:
+        if o != BLOCKED:
+            return o
+    return BLOCKED

@@ -1,4 +1,4 @@
-"""The plan data a strategy returns, and the strategy protocol (shared by ``core`` and ``frontier``).
+"""The plan data a strategy returns, the strategy protocol, and small helpers every strategy uses.
 
 Pure data: frozen dataclasses, no I/O.
 """
@@ -10,7 +10,7 @@ from typing import Literal, Protocol
 
 from schemas.base import Point2D, Pose2D
 from schemas.belief import BeliefState
-from schemas.planner import CandidateTerms, PlannerMode
+from schemas.planner import CandidateTerms, DecisionDiagnostics, PlannerMode
 from services.planner.config import PlannerConfig
 from services.planner.graph import PlaceGraph
 
@@ -57,6 +57,7 @@ class Plan:
         goal_place_id: The place the move heads for beyond its first step (the best gain minus
             travel cost when exploring with lidar novelty), -1 if none; the next decision's
             ``PlanContext.previous_goal_place_id``.
+        diagnostics: The stage that decided and its numbers (``Decision.diagnostics``).
     """
 
     mode: PlannerMode
@@ -69,6 +70,7 @@ class Plan:
     reason: str = ""
     timeout_s: float | None = None
     goal_place_id: int = -1
+    diagnostics: DecisionDiagnostics | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,3 +94,16 @@ class PlanningStrategy(Protocol):
     def __call__(self, ctx: PlanContext, config: PlannerConfig) -> Plan:
         """Decide."""
         ...
+
+
+def point(x_m: float, y_m: float) -> Point2D:
+    """A ``Point2D`` of two floats (numpy scalars included)."""
+    return Point2D(x_m=float(x_m), y_m=float(y_m))
+
+
+def top_candidates(candidates: list[CandidateTerms], config: PlannerConfig) -> list[CandidateTerms]:
+    """The ``config.max_candidates`` best candidates by value, in action order."""
+    if len(candidates) <= config.max_candidates:
+        return candidates
+    keep = sorted(candidates, key=lambda c: -c.value)[: config.max_candidates]
+    return sorted(keep, key=lambda c: c.action)

@@ -28,7 +28,7 @@ from schemas.health import Health
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus, Twist
 from schemas.perception import Observation, ViewMatch, ViewQuery
-from schemas.planner import CandidateTerms, Decision, MoveTo, PlannerMode
+from schemas.planner import CandidateTerms, Decision, DecisionDiagnostics, DecisionStage, MoveTo, PlannerMode
 from schemas.simulator import (
     CameraExtrinsics,
     CameraFrames,
@@ -76,7 +76,10 @@ EXAMPLES: dict[type[Message], Message] = {
     Decision: Decision(step=4, mode=PlannerMode.EXPLORE, action=2, target_place_id=7, goal_id=3,
                        candidates=[CandidateTerms(action=2, target_place_id=7, info_gain=1.2, utility=0.0,
                                                   collision_cost=0.1, visits=12, value=1.1, probability=0.9)],
-                       latency_ms=3.5, believed_pose=Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.0)),
+                       latency_ms=3.5, believed_pose=Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.0),
+                       diagnostics=DecisionDiagnostics(stage=DecisionStage.EXPLORE_PATH, goal_place_id=9,
+                                                       path_steps=3.0, path_length_m=1.9, info_gain_nats=4.2,
+                                                       step_cost_nats=2.1, value_nats=2.1)),
     Observation: Observation(stamp_ns=5_000_000_000, step=4, view_id=2, match_score=0.83, is_new_view=False,
                              view_count=3, sector_free_m=[1.0] * 12, odom=Pose2D(x_m=0.5, y_m=0.4, yaw_rad=0.7),
                              heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN),

@@ -37,6 +37,7 @@ def test_action_in_set_and_deterministic(cells, data, reach, seed, step, p_move,
 
     a, b = run(), run()
     assert a == b
+    assert a.diagnostics is not None  # every decision says, as data, which stage made it
     if not a.done:
         assert 0 <= a.action < ACTIONS
         assert a.waypoints

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from schemas.planner import PlannerMode
+from schemas.planner import DecisionStage, PlannerMode
 from services.planner.config import MctsConfig, PlannerConfig
 from services.planner.core import decide
 from services.planner.graph import PlaceGraph
@@ -84,7 +84,8 @@ def test_a_known_goal_30_m_away_is_approached_directly():
     here = list(cells).index((0, 1))
     plan = decide(PlanContext(_graph(u), belief_at(u, here), Goal("reach", view_id=9)), ARGMAX)
     assert _cell_of(cells, plan.target_place_id)[0] == 1
-    assert "goal" in plan.reason
+    assert plan.diagnostics.stage in (DecisionStage.KNOWN_PATH, DecisionStage.TREE_SEARCH)
+    assert plan.diagnostics.path_steps >= 45.0  # the goal is 46 cells away, beyond any tree
 
 
 def test_pose_goal():
@@ -117,7 +118,7 @@ def test_the_stop_rule_fires_when_nothing_is_left():
     u = lattice_map(cells)
     plan = decide(PlanContext(_graph(u), belief_at(u, 0), Goal("explore")), ARGMAX)
     assert plan.done and plan.mode is PlannerMode.EXPLORE
-    assert "complete" in plan.reason and not plan.waypoints
+    assert plan.diagnostics.stage is DecisionStage.EXPLORE_COMPLETE and not plan.waypoints
 
 
 def test_the_stop_rule_ignores_unreachable_novelty():
@@ -204,5 +205,5 @@ def test_a_robot_whose_place_leads_nowhere_drives_to_the_next_known_place():
     u = lattice_map(cells, diagonal=False, blocked=blocked)
     plan = decide(PlanContext(_graph(u), belief_at(u, 0), Goal("reach", view_id=9)), ARGMAX)
     assert not plan.done and _cell_of(cells, plan.target_place_id) == (1, 0)
-    assert plan.action == sector_of(1, 0) and "direct move" in plan.reason
+    assert plan.action == sector_of(1, 0) and plan.diagnostics.stage is DecisionStage.ISLAND_EXIT
     assert sum(c.probability for c in plan.candidates) == pytest.approx(1.0)  # a decision like any other

@@ -3,6 +3,7 @@
 import numpy as np
 
 from schemas.belief import MapUpdate
+from schemas.planner import DecisionStage
 from services.planner import goal_field
 from services.planner.config import PlannerConfig
 from services.planner.core import decide
@@ -62,7 +63,7 @@ def test_exploration_stops_when_everything_is_seen():
     cells, u = _corridor()
     g = _with_novelty(u, {})  # every place carries novelty 0 m²: only views would be new
     plan = decide(PlanContext(g, belief_at(u, list(cells).index((0, 0))), Goal("explore")), CFG)
-    assert plan.done and "exploration complete" in plan.reason
+    assert plan.done and plan.diagnostics.stage is DecisionStage.EXPLORE_COMPLETE
 
 
 def test_best_gain_field_is_gain_minus_travel_cost():
@@ -109,7 +110,7 @@ def test_a_novelty_far_beyond_the_search_horizon_is_approached_step_by_step():
         assert plan.goal_place_id == index[(-30, 0)]
         assert plan.target_place_id == index[(x - 1, 0)], x  # the first hop of the path
         assert len(plan.waypoints) == 1 and plan.action >= 0  # a sector move: its transition is learned
-        assert "best path policy" in plan.reason
+        assert plan.diagnostics.stage is DecisionStage.EXPLORE_PATH
 
 
 def test_exploration_ends_when_what_is_left_is_not_worth_the_way_there():
@@ -119,7 +120,8 @@ def test_exploration_ends_when_what_is_left_is_not_worth_the_way_there():
     # 2 m² (0.4 nats) 25 steps away: worth less than 0.1 nats per step of the way
     far_scrap = _with_novelty(u, {index[(-25, 0)]: 2.0})
     plan = decide(PlanContext(far_scrap, here, Goal("explore")), CFG)
-    assert plan.done and "per step of the way" in plan.reason
+    assert plan.done and plan.diagnostics.stage is DecisionStage.EXPLORE_COMPLETE
+    assert plan.diagnostics.value_nats <= 0  # no place is worth the way
     # the same scrap 2 steps away is worth it, and with no stop rate so is the far one
     assert not decide(PlanContext(_with_novelty(u, {index[(-2, 0)]: 2.0}), here, Goal("explore")), CFG).done
     patient = CFG.model_copy(update={"efe": CFG.efe.model_copy(update={"explore_stop_cost_nats": 0.0})})
@@ -132,5 +134,5 @@ def test_without_path_policies_the_tree_search_chooses_the_move():
     g = _with_novelty(u, {index[(-3, 0)]: 20.0})
     tree = CFG.model_copy(update={"efe": CFG.efe.model_copy(update={"explore_by_path": False})})
     plan = decide(PlanContext(g, belief_at(u, index[(0, 0)]), Goal("explore")), tree)
-    assert "simulations" in plan.reason
+    assert plan.diagnostics.stage is DecisionStage.TREE_SEARCH and plan.diagnostics.simulations > 0
     assert list(cells)[plan.target_place_id][0] == -1

@@ -1,60 +1,29 @@
-"""Frontier-exploration baseline: lidar occupancy grid, frontier clusters, shortest paths, blacklisting.
+"""The frontier baseline's own map: a lidar log-odds grid from raw odometry, and the grid algorithms on it.
 
-Pure apart from ``OccupancyGrid`` and ``FrontierState``, the mutable state the adapter owns and
-updates from ``LaserScan`` + ``Odometry`` and ``MoveResult`` (no bus, clock or logging here).
-
-- Grid: log-odds per cell (default 0.05 m), built with *raw wheel odometry*, drift included, as a
-  lidar-only baseline without SLAM would be. Beams are ray-traced (cells crossed: miss, end cell:
-  hit); a beam reading ``range_max`` or beyond ``max_range_m`` marks only free space.
-- Frontiers: free cells with an unknown 4-neighbour, grouped by 8-connectivity; clusters smaller
-  than ``min_frontier_size_m`` are ignored, and so are gaps between diverging beams
-  (``significant_unknown``).
-- Paths: one Dijkstra per decision (``scipy.sparse.csgraph``, 8-connected) from the robot over a
-  coarser planning grid (``planning_resolution_m``, blocks of mapping cells), obstacles inflated by
-  the robot radius; it gives the path length to every frontier cell at once. A frontier is approached
-  from reachable cells within ``approach_m`` of it; one with none is ignored (it may become
-  reachable later).
-- Cost as in explore_lite: ``distance_weight * distance_m - size_weight * size_m`` (path cost
-  from the robot to the nearest reachable cell of the frontier, metres weighted up within
-  ``clearance_m`` of obstacles as a costmap's inflation does; size = cells x resolution);
-  cheapest first. Target: the reachable cell nearest the frontier's centroid.
-- Frame: waypoints are in the odom frame and ``MoveTo.believed_start`` is the odometry pose at the
-  decision, so motion's believed-to-odom rotation is the identity and the move is pure odometry.
-  (At the first observation the believed frame equals the odom frame.)
-- Failure: a frontier whose move ends in anything but REACHED, that was pursued ``MAX_ATTEMPTS``
-  decisions without getting closer, or that is still a frontier once the robot stands on its
-  target is blacklisted (targets within ``blacklist_radius_m`` are skipped from then on).
-- Stop rule: done when no reachable, non-blacklisted frontier of ``min_frontier_size_m`` is left.
+Pure apart from ``OccupancyGrid``, mutable state the strategy owns (no bus, clock or logging).
+Frontier clusters, the coarse planning grid with inflated obstacles and its Dijkstra path costs:
+see the package docstring for the rules.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from schemas.base import Point2D, Pose2D
-from schemas.geometry import sector_toward
-from schemas.planner import CandidateTerms, PlannerMode
-from services.planner.config import FrontierConfig, PlannerConfig
+from schemas.base import Pose2D
+from services.planner.config import FrontierConfig
 from services.planner.errors import NoPathFound
-from services.planner.plan import Plan, PlanContext
-
-MAX_ATTEMPTS = 8
-"""Consecutive decisions on one frontier without progress before it is blacklisted (a timeout)."""
 
 HOLE_CLOSING = 2
 """Iterations of the 3 x 3 closing that fills beam gaps in the free space (``significant_unknown``)."""
 
+
 HOLE_MAX_M2 = 0.05
 """Enclosed unknown pockets smaller than this (m²) are gaps between beams, not unexplored space."""
-
-PROGRESS_M = 0.1
-"""A decision makes progress when the path to the target is this much shorter than ever before."""
 
 
 class OccupancyGrid:
@@ -152,57 +121,6 @@ class OccupancyGrid:
         self.log_odds[row0:row0 + h, col0:col0 + w] = log_odds
         self._lo = np.minimum(self._lo, [row0, col0])
         self._hi = np.maximum(self._hi, [row0 + h - 1, col0 + w - 1])
-
-
-@dataclass(frozen=True, slots=True)
-class Frontier:
-    """One frontier cluster.
-
-    Attributes:
-        size_m: Cells x resolution.
-        distance_m: Path cost from the robot to its nearest reachable cell (m, clearance-weighted).
-        target: ``(row, column)``, in the decision's planning grid (``Search``), of the reachable cell
-            nearest its centroid.
-        target_xy_m: That planning cell's centre, odom frame.
-        cost: explore_lite cost (lower is better).
-    """
-
-    size_m: float
-    distance_m: float
-    target: tuple[int, int]
-    target_xy_m: tuple[float, float]
-    cost: float
-
-
-@dataclass
-class FrontierState:
-    """What the frontier strategy remembers (owned by the adapter).
-
-    Attributes:
-        grid: The occupancy grid, None before the first scan.
-        pose: Latest odometry pose.
-        blacklist: Failed frontier targets, odom frame.
-        goal_id: ``MoveTo.goal_id`` of the pending frontier move, -1 if none.
-        target_xy_m: Frontier target of that move.
-        attempts: Consecutive decisions on that target without progress.
-        best_distance_m: Lowest path cost to that target seen so far.
-    """
-
-    grid: OccupancyGrid | None = None
-    pose: Pose2D | None = None
-    blacklist: list[tuple[float, float]] = field(default_factory=list)
-    goal_id: int = -1
-    target_xy_m: tuple[float, float] | None = None
-    attempts: int = 0
-    best_distance_m: float = math.inf
-
-    def fail(self) -> None:
-        """Blacklist the current target (its move failed or timed out)."""
-        if self.target_xy_m is not None:
-            self.blacklist.append(self.target_xy_m)
-        self.target_xy_m = None
-        self.attempts = 0
-        self.best_distance_m = math.inf
 
 
 def classify(log_odds: np.ndarray, config: FrontierConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -400,169 +318,3 @@ def _escape(passable: np.ndarray, occupied: np.ndarray, robot: tuple[int, int], 
     c0, c1 = max(0, c - radius_cells), min(cols, c + radius_cells + 1)
     out[r0:r1, c0:c1] |= ~occupied[r0:r1, c0:c1]
     return out
-
-
-@dataclass
-class Search:
-    """The planning-grid arrays of one decision.
-
-    Attributes:
-        passable: Coarse passable mask (inflated, robot escape applied).
-        distance: Path cost (m, clearance-weighted) from the robot to each coarse cell.
-        predecessor: Dijkstra predecessors (flat coarse indices).
-        origin: Fine ``(row, column)`` of the window's corner (coarse cell ``[0, 0]`` starts there).
-        factor: Fine cells per coarse cell side.
-        robot: Robot's coarse cell.
-    """
-
-    passable: np.ndarray
-    distance: np.ndarray
-    predecessor: np.ndarray
-    origin: tuple[int, int]
-    factor: int
-    robot: tuple[int, int]
-
-
-def rank_frontiers(state: FrontierState, config: FrontierConfig) -> tuple[list[Frontier], Search]:
-    """Reachable frontiers of the grid, cheapest first, blacklisted ones removed; plus the search.
-
-    Frontiers are found on the mapping grid; reachability and distance come from one Dijkstra on the
-    coarser planning grid (``planning_resolution_m``, obstacles inflated by the robot radius). A
-    frontier's cells are approached from the nearest reachable planning cell within ``approach_m``
-    (none: the frontier is ignored). Its distance is the path cost to its nearest cell (explore_lite's
-    ``min_distance``, along the path, weighted near obstacles), its target the approach cell of the
-    cell nearest its centroid.
-    """
-    grid, pose = state.grid, state.pose
-    assert grid is not None and pose is not None
-    res = config.resolution_m
-    factor = max(1, int(round(config.planning_resolution_m / res)))
-    pres = factor * res
-    rs, cs = grid.window(margin=max(3, int(math.ceil(config.body.radius_m / res)) + 2))
-    robot_f = grid.cell_of(pose.x_m, pose.y_m)
-    # keep the robot inside the window (it may stand on cells no scan touched)
-    rows, cols = grid.shape
-    rr_, rc_ = min(max(robot_f[0], 0), rows - 1), min(max(robot_f[1], 0), cols - 1)
-    r0, c0 = min(rs.start, max(0, rr_ - factor)), min(cs.start, max(0, rc_ - factor))
-    r1, c1 = max(rs.stop, min(rows, rr_ + factor + 1)), max(cs.stop, min(cols, rc_ + factor + 1))
-    lo = grid.log_odds[r0:r1, c0:c1]
-    free, occupied = classify(lo, config)
-    cfree, cocc = coarsen(free, occupied, factor)
-    robot = ((rr_ - r0) // factor, (rc_ - c0) // factor)
-    clearance = clearance_map(cocc, pres)
-    passable = passable_mask(cfree, cocc, pres, config.body.radius_m, clearance)
-    passable = _escape(passable, cocc, robot, int(math.ceil(config.body.radius_m / pres)) + 1)
-    distance, predecessor = path_costs(passable, robot, pres, clearance_penalty(clearance, config, pres))
-    search = Search(passable, distance, predecessor, (r0, c0), factor, robot)
-    # every planning cell's nearest reachable cell: a frontier is approached from there if it is
-    # within approach_m (the lidar sees past it without standing on it)
-    reachable = np.isfinite(distance)
-    gap, (near_r, near_c) = ndimage.distance_transform_edt(~reachable, return_indices=True)
-    gap = gap * pres
-    ranked: list[Frontier] = []
-    for rr, cc in frontier_clusters(free, occupied, config):
-        kr, kc = rr // factor, cc // factor
-        ok = gap[kr, kc] <= config.approach_m
-        if not ok.any() or not reachable.any():
-            continue  # unreachable now (ignored, not blacklisted: it may open up later)
-        ar, ac = near_r[kr, kc], near_c[kr, kc]
-        d = distance[ar, ac] + gap[kr, kc]
-        cy, cx = rr.mean(), cc.mean()
-        pr, pc = rr[ok], cc[ok]
-        j = int(np.argmin((pr - cy) ** 2 + (pc - cx) ** 2))
-        target = (int(ar[ok][j]), int(ac[ok][j]))
-        tx = grid.origin_x_m + (c0 + (target[1] + 0.5) * factor) * res
-        ty = grid.origin_y_m + (r0 + (target[0] + 0.5) * factor) * res
-        if any(math.hypot(tx - bx, ty - by) <= config.blacklist_radius_m for bx, by in state.blacklist):
-            continue
-        dmin = float(d[ok].min())
-        size = rr.size * res
-        ranked.append(Frontier(size, dmin, target, (tx, ty),
-                               config.distance_weight * dmin - config.size_weight * size))
-    ranked.sort(key=lambda f: (f.cost, f.target))
-    return ranked, search
-
-
-def _waypoints(path: list[tuple[int, int]], grid: OccupancyGrid, search: Search,
-               config: FrontierConfig) -> list[Point2D]:
-    """Waypoints every ``waypoint_spacing_m`` along the path, up to ``max_path_m`` of it."""
-    pres = search.factor * config.resolution_m
-    cells_a = np.asarray(path, dtype=np.float64)
-    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(cells_a, axis=0).T) * pres)])
-    keep = [i for i in range(1, len(path)) if along[i] <= config.max_path_m] or [len(path) - 1]
-    out: list[Point2D] = []
-    last = 0.0
-    for n, i in enumerate(keep):
-        if along[i] - last >= config.waypoint_spacing_m - 1e-9 or n == len(keep) - 1:
-            r, c = path[i]
-            x = grid.origin_x_m + search.origin[1] * config.resolution_m + (c + 0.5) * pres
-            y = grid.origin_y_m + search.origin[0] * config.resolution_m + (r + 0.5) * pres
-            out.append(Point2D(x_m=x, y_m=y))
-            last = along[i]
-    return out
-
-
-def plan_frontier(ctx: PlanContext, config: PlannerConfig) -> Plan:
-    """The frontier baseline's decision (a ``core.PlanningStrategy``); mutates only the target memory.
-
-    The cheapest reachable frontier (explore_lite cost) is pursued along its Dijkstra path. It is
-    blacklisted when pursued ``MAX_ATTEMPTS`` decisions without getting closer (a progress timeout), or
-    when the robot stands on its target and it is still a frontier (nothing more to see from there).
-    Done when no reachable, non-blacklisted frontier of at least ``min_frontier_size_m`` is left.
-
-    Args:
-        ctx: A ``PlanContext`` whose ``frontier`` is a ``FrontierState``.
-        config: Planner configuration (``config.frontier``).
-
-    Returns:
-        A plan whose waypoints follow the path (odom frame), or a done plan.
-    """
-    state = ctx.frontier
-    fcfg = config.frontier
-    sectors = ctx.graph.action_count - 1
-    if not isinstance(state, FrontierState) or state.grid is None or state.pose is None:
-        return Plan(PlannerMode.FRONTIER, -1, -1, reason="no scan with odometry yet: waiting")
-    pose = state.pose
-    ranked, search = rank_frontiers(state, fcfg)
-    arrive_m = max(fcfg.blacklist_radius_m, 2 * config.move_tolerance_m)
-
-    def blacklisted(f: Frontier) -> bool:
-        return any(math.hypot(f.target_xy_m[0] - bx, f.target_xy_m[1] - by) <= fcfg.blacklist_radius_m
-                   for bx, by in state.blacklist)
-
-    chosen: Frontier | None = None
-    for f in ranked:
-        if blacklisted(f):
-            continue
-        same = state.target_xy_m is not None and math.hypot(
-            f.target_xy_m[0] - state.target_xy_m[0], f.target_xy_m[1] - state.target_xy_m[1]) <= fcfg.blacklist_radius_m
-        remaining = float(search.distance[f.target])
-        if same:
-            progressed = remaining < state.best_distance_m - PROGRESS_M
-            attempts = 1 if progressed else state.attempts + 1
-            here = math.hypot(f.target_xy_m[0] - pose.x_m, f.target_xy_m[1] - pose.y_m) <= arrive_m
-            if here or attempts > MAX_ATTEMPTS:
-                state.fail()  # reached and still a frontier, or no progress: give up on it
-                continue
-            state.attempts = attempts
-            state.best_distance_m = min(state.best_distance_m, remaining)
-        else:
-            state.attempts, state.best_distance_m = 1, remaining
-        state.target_xy_m = f.target_xy_m
-        chosen = f
-        break
-    if chosen is None:
-        state.target_xy_m = None
-        return Plan(PlannerMode.FRONTIER, -1, -1, done=True,
-                    reason=f"exploration complete: no reachable frontier of {fcfg.min_frontier_size_m:.2f} m "
-                           f"or more left ({len(state.blacklist)} blacklisted)")
-    candidates = [CandidateTerms(
-        action=sector_toward(f.target_xy_m[0] - pose.x_m, f.target_xy_m[1] - pose.y_m, sectors),
-        target_place_id=-1, info_gain=fcfg.size_weight * f.size_m, utility=0.0,
-        collision_cost=fcfg.distance_weight * f.distance_m, visits=0, value=-f.cost,
-        probability=1.0 if f is chosen else 0.0) for f in ranked if not blacklisted(f)][:config.max_candidates]
-    path = extract_path(search.predecessor, search.robot, chosen.target)
-    return Plan(PlannerMode.FRONTIER, -1, -1, candidates, _waypoints(path, state.grid, search, fcfg),
-                start=pose, reason=f"frontier of {chosen.size_m:.2f} m at {chosen.distance_m:.2f} m "
-                                   f"(cost {chosen.cost:.2f}), path {len(path)} cells",
-                timeout_s=fcfg.move_timeout_s)

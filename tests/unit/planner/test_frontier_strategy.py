@@ -5,19 +5,13 @@ import pytest
 
 from schemas.base import Pose2D
 from schemas.belief import BeliefState
-from schemas.planner import PlannerMode
+from schemas.planner import DecisionStage, PlannerMode
 from schemas.robot import RobotBody
 from services.planner.config import FrontierConfig, PlannerConfig
 from services.planner.core import decide
 from services.planner.errors import NoPathFound
-from services.planner.frontier import (
-    FrontierState,
-    OccupancyGrid,
-    extract_path,
-    passable_mask,
-    path_costs,
-    rank_frontiers,
-)
+from services.planner.frontier.grid import OccupancyGrid, extract_path, passable_mask, path_costs
+from services.planner.frontier.strategy import FrontierState, rank_frontiers
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
 
@@ -83,7 +77,7 @@ def test_a_failed_frontier_is_blacklisted():
 def test_done_when_no_frontier_is_left():
     state = _state(left_gap=0, right_gap=0)
     plan = _plan(state)
-    assert plan.done and not plan.waypoints and "no reachable frontier" in plan.reason
+    assert plan.done and not plan.waypoints and plan.diagnostics.stage is DecisionStage.FRONTIER_COMPLETE
 
 
 def test_waypoints_are_spaced_and_within_the_path_limit():
@@ -144,7 +138,7 @@ def test_stop_rule_fires_when_only_small_frontiers_remain():
     state = _state(left_gap=8, right_gap=10)  # 0.4 m and 0.5 m openings: frontiers of about that size
     big = PlannerConfig(strategy="frontier", frontier=CFG.frontier.model_copy(update={"min_frontier_size_m": 0.75}))
     plan = decide(PlanContext(PlaceGraph(13), _belief(), Goal("explore"), state), big)
-    assert plan.done and not plan.waypoints and "no reachable frontier of 0.75 m" in plan.reason
+    assert plan.done and not plan.waypoints and plan.diagnostics.stage is DecisionStage.FRONTIER_COMPLETE
     assert not _plan(_state(left_gap=8, right_gap=10)).done  # the same map with a 0.3 m minimum
 
 
