@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 # name -> (module, one-line help); each module has main(argv) -> int and its own --help
 COMMANDS: dict[str, tuple[str, str]] = {
-    "up": ("runtime.supervisor", "start a composition (router + services) from a compose TOML file"),
-    "ps": ("runtime.supervisor", "list the services of running compositions"),
-    "down": ("runtime.supervisor", "stop a running composition"),
+    "up": ("cli.compositions", "start a composition (router + services) from a compose TOML file"),
+    "ps": ("cli.compositions", "list the services of running compositions"),
+    "down": ("cli.compositions", "stop a running composition"),
     "monitor": ("runtime.monitor", "per-key rate, size and last message of the key space"),
     "graph": ("runtime.monitor", "live services and the keys each publishes and subscribes"),
     "explore": ("evaluation.explore", "explore a world with the whole system and write a report"),

@@ -11,6 +11,9 @@ the ``Twist`` for tick ``k``, the new state and, when the goal ended, its ``Move
    ``odom_yaw_start - believed_start.yaw_rad`` and added to the odometry pose at the start. The robot
    then drives by odometry alone and reports the displacement it measured, rotated back into the
    believed frame. It neither corrects nor hides drift.
+Steps 2-4 live in ``field`` (robot-frame geometry of the lidar points); this module is the state
+machine around them.
+
 2. **Potential field** (robot frame). A unit pull towards the current waypoint plus, for every lidar
    point within ``repulsion_half_fov_rad`` of the heading and closer than ``influence_m`` of
    clearance ``c``, a push ``gain * (1/c - 1/influence) / c**2`` away from it, weighted by the beam
@@ -48,16 +51,20 @@ from schemas.motion import MoveResult, MoveStatus, Twist
 from schemas.planner import MoveTo
 from schemas.simulator import LaserScan, Odometry
 from services.motion.config import ControllerConfig
+from services.motion.field import (
+    MAX_ESCAPE_FLIPS,
+    MODE_BLOCKED,
+    MODE_ESCAPE,
+    choose_heading,
+    free_travel,
+    scan_points,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
 MODE_IDLE = "idle"
-MODE_FIELD = "field"
-MODE_ESCAPE = "escape"
-MODE_BLOCKED = "blocked"
 MODE_TURN = "turn"
 MODE_DONE = "done"
-MAX_ESCAPE_FLIPS = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -157,25 +164,6 @@ class StepOutput:
     info: StepInfo
 
 
-@dataclass(frozen=True, slots=True)
-class HeadingChoice:
-    """The outcome of ``choose_heading``.
-
-    Attributes:
-        heading_rad: Heading to drive in (robot frame), None when nothing is open.
-        mode: ``field``, ``escape`` or ``blocked``.
-        escape_side: The side to keep to next tick (0 outside the escape).
-        goal_open: Whether the goal bearing itself has the lookahead's free travel.
-        flipped: Whether the escape changed sides this tick.
-    """
-
-    heading_rad: float | None
-    mode: str
-    escape_side: int
-    goal_open: bool
-    flipped: bool = False
-
-
 def initial_state() -> MotionState:
     """The idle state: no goal, at rest."""
     return MotionState()
@@ -184,180 +172,6 @@ def initial_state() -> MotionState:
 def odom_pose(odom: Odometry) -> Pose2D:
     """The odometry pose of an ``Odometry`` message."""
     return Pose2D(x_m=odom.odom_x_m, y_m=odom.odom_y_m, yaw_rad=odom.odom_yaw_rad)
-
-
-def scan_points(scan: LaserScan) -> FloatArray:
-    """Valid lidar returns as points in the robot frame.
-
-    Dropped beams (below ``range_min_m``, e.g. 0.0), non-finite values and beams without a return
-    (at ``range_max_m``) are left out.
-
-    Args:
-        scan: One sweep.
-
-    Returns:
-        Points, shape ``(n, 2)``, metres, x forward and y left.
-    """
-    ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)
-    angles = scan.angle_min_rad + scan.angle_increment_rad * np.arange(scan.beam_count, dtype=np.float64)
-    with np.errstate(invalid="ignore"):
-        valid = np.isfinite(ranges) & (ranges >= scan.range_min_m) & (ranges < scan.range_max_m * (1 - 1e-6))
-    r = ranges[valid]
-    a = angles[valid]
-    return np.column_stack((r * np.cos(a), r * np.sin(a)))
-
-
-def free_travel(points: FloatArray, headings_rad: FloatArray, *, config: ControllerConfig) -> FloatArray:
-    """How far the robot centre can move along each heading before it comes too close to a point.
-
-    A point at least the safety distance away limits the travel to where the safety disc (radius
-    ``safety_distance_m``) touches it. A point already inside the safety distance blocks every heading
-    within ``approach_veto_rad`` of its direction (travel 0) and otherwise limits the travel to where
-    a disc of ``body.radius_m + contact_margin_m`` touches it, so the robot can slide away but never in.
-
-    Args:
-        points: Lidar points in the robot frame, shape ``(n, 2)``, m.
-        headings_rad: Headings in the robot frame, shape ``(m,)``, rad.
-        config: Radii and veto angle.
-
-    Returns:
-        Free travel per heading, shape ``(m,)``, m (inf when nothing is in the way).
-
-    Examples:
-        >>> cfg = ControllerConfig()
-        >>> wall = np.array([[1.0, y] for y in np.linspace(-1, 1, 41)])
-        >>> [round(float(t), 2) for t in free_travel(wall, np.array([0.0, math.pi]), config=cfg)]
-        [0.73, inf]
-    """
-    headings = np.asarray(headings_rad, dtype=np.float64)
-    out = np.full(headings.shape, math.inf)
-    if points.size == 0 or headings.size == 0:
-        return out
-    outer_r = config.safety_distance_m
-    inner_r = config.body.radius_m + config.contact_margin_m
-    px = points[:, 0:1]
-    py = points[:, 1:2]
-    ux = np.cos(headings)[None, :]
-    uy = np.sin(headings)[None, :]
-    proj = px * ux + py * uy
-    perp = np.abs(px * uy - py * ux)
-    dist = np.hypot(px, py)
-    outer = dist >= outer_r
-    ahead = proj > 0.0
-    with np.errstate(invalid="ignore"):
-        t_outer = np.where(outer & ahead & (perp < outer_r),
-                           proj - np.sqrt(np.maximum(outer_r * outer_r - perp * perp, 0.0)), math.inf)
-        t_inner = np.where(~outer & ahead & (perp < inner_r),
-                           np.maximum(proj - np.sqrt(np.maximum(inner_r * inner_r - perp * perp, 0.0)), 0.0),
-                           math.inf)
-    veto = ~outer & (proj > math.cos(config.approach_veto_rad) * dist)
-    travel = np.where(veto, 0.0, np.minimum(t_outer, t_inner))
-    return np.maximum(travel.min(axis=0), 0.0)
-
-
-def field_direction(points: FloatArray, goal_xy: tuple[float, float], *, beam_spacing_rad: float,
-                    config: ControllerConfig) -> float:
-    """Heading of the potential field (attraction plus repulsion) in the robot frame.
-
-    Args:
-        points: Lidar points in the robot frame, shape ``(n, 2)``, m.
-        goal_xy: The waypoint in the robot frame, m.
-        beam_spacing_rad: Angle between beams, the weight of one point, rad.
-        config: Gains, influence radius and field of view.
-
-    Returns:
-        The heading of the total force, rad; the goal bearing when the force vanishes.
-    """
-    gx, gy = goal_xy
-    dist_goal = math.hypot(gx, gy)
-    bearing = math.atan2(gy, gx)
-    if dist_goal < 1e-9:
-        return 0.0
-    fx = config.attraction_gain * gx / dist_goal
-    fy = config.attraction_gain * gy / dist_goal
-    if points.size and config.repulsion_gain > 0:
-        dist = np.hypot(points[:, 0], points[:, 1])
-        clearance = np.maximum(dist - config.body.radius_m, 0.02)
-        angle = np.arctan2(points[:, 1], points[:, 0])
-        near = (clearance < config.influence_m) & (np.abs(angle) <= config.repulsion_half_fov_rad) & (dist > 0)
-        if np.any(near):
-            c = clearance[near]
-            mag = config.repulsion_gain * beam_spacing_rad * (1.0 / c - 1.0 / config.influence_m) / (c * c)
-            fx -= float(np.sum(mag * points[near, 0] / dist[near]))
-            fy -= float(np.sum(mag * points[near, 1] / dist[near]))
-    if math.hypot(fx, fy) < 1e-9:
-        return bearing
-    return math.atan2(fy, fx)
-
-
-def choose_heading(points: FloatArray, goal_xy: tuple[float, float], *, beam_spacing_rad: float,
-                   escape_side: int, escape_heading_rad: float | None, may_flip: bool = True,
-                   force_escape: bool, open_travel_m: float, config: ControllerConfig) -> HeadingChoice:
-    """Pick the heading for this tick: the potential field's, else the escape's, else none.
-
-    Args:
-        points: Lidar points in the robot frame, shape ``(n, 2)``, m.
-        goal_xy: The waypoint in the robot frame, m.
-        beam_spacing_rad: Angle between beams, rad.
-        escape_side: 0 outside the escape, else the side (+1 left, -1 right) being kept to.
-        escape_heading_rad: The escape's first heading (on its current side), in today's robot
-            frame, rad; headings within ``escape_cone_rad`` of it stay allowed, so the robot keeps
-            sliding along a wall when the goal falls behind it, but never turns back.
-        may_flip: Whether the escape may change sides when its side has no open heading.
-        force_escape: Escape even if the field's heading is open (no progress for a while).
-        open_travel_m: Free travel a heading needs to count as open at all, m.
-        config: Controller configuration.
-
-    Returns:
-        The choice, with the side to keep to next tick.
-    """
-    gx, gy = goal_xy
-    dist_goal = math.hypot(gx, gy)
-    bearing = math.atan2(gy, gx)
-    need = min(config.lookahead_m, dist_goal)
-    field = field_direction(points, goal_xy, beam_spacing_rad=beam_spacing_rad, config=config)
-    n_half = int(round(math.pi / config.heading_step_rad))
-    offsets = (math.pi / n_half) * np.arange(-n_half, n_half + 1, dtype=np.float64)
-    in_cone = np.abs(offsets) <= config.escape_cone_rad + 1e-9
-    if escape_side != 0 and escape_heading_rad is not None:
-        from_last = np.abs(np.arctan2(np.sin(bearing + offsets - escape_heading_rad),
-                                      np.cos(bearing + offsets - escape_heading_rad)))
-        in_cone |= from_last <= config.escape_cone_rad + 1e-9
-    travel = free_travel(points, np.concatenate(([field], bearing + offsets)), config=config)
-    field_travel, cand_travel = travel[0], travel[1:]
-    goal_open = bool(cand_travel[n_half] >= need)
-    if not np.any(in_cone & (cand_travel >= open_travel_m)):
-        return HeadingChoice(None, MODE_BLOCKED, escape_side, goal_open)
-    if escape_side == 0 and not force_escape and field_travel >= need:
-        return HeadingChoice(field, MODE_FIELD, 0, goal_open)
-    thresholds = (need, min(need, open_travel_m))
-    if escape_side == 0:
-        for threshold in thresholds:
-            is_open = (cand_travel >= threshold) & in_cone
-            if np.any(is_open):
-                idx = _nearest_open(offsets, is_open, side=0, bearing_rad=bearing)
-                side = 1 if offsets[idx] >= 0 else -1
-                return HeadingChoice(wrap_angle(bearing + float(offsets[idx])), MODE_ESCAPE, side, goal_open,
-                                     flipped=False)
-        return HeadingChoice(None, MODE_BLOCKED, 0, goal_open)
-    for side in (escape_side, -escape_side) if may_flip else (escape_side,):
-        for threshold in thresholds:
-            is_open = (cand_travel >= threshold) & in_cone
-            idx = _nearest_open(offsets, is_open, side=side, bearing_rad=bearing)
-            if idx >= 0:
-                return HeadingChoice(wrap_angle(bearing + float(offsets[idx])), MODE_ESCAPE, side, goal_open,
-                                     flipped=side != escape_side)
-    return HeadingChoice(None, MODE_BLOCKED, escape_side, goal_open)
-
-
-def _nearest_open(offsets: FloatArray, is_open: npt.NDArray[np.bool_], *, side: int, bearing_rad: float) -> int:
-    """Index of the open offset nearest to 0 on ``side`` (0: either; ties go to the smaller turn)."""
-    allowed = is_open if side == 0 else is_open & (side * offsets >= -1e-9)
-    if not np.any(allowed):
-        return -1
-    turn = np.abs(np.arctan2(np.sin(bearing_rad + offsets), np.cos(bearing_rad + offsets)))
-    score = np.where(allowed, np.abs(offsets) + 1e-3 * turn, math.inf)
-    return int(np.argmin(score))
 
 
 def start_goal(state: MotionState, move: MoveTo, odom: Odometry, *,

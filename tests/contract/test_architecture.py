@@ -1,10 +1,11 @@
-"""ARCHITECTURE.md's topic table matches the schema classes, and the import rules hold."""
+"""ARCHITECTURE.md's topic table matches the schema classes, and the layers' rules hold."""
 
 import ast
 import re
 from pathlib import Path
 
 from schemas import REGISTRY
+from tests.layers import check
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -37,10 +38,9 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
-def test_zenoh_is_imported_only_in_runtime():
-    offenders = [str(p.relative_to(REPO)) for p in list((REPO / "services").rglob("*.py")) + list(
-        (REPO / "schemas").rglob("*.py")) if "zenoh" in _imports(p) and "runtime" not in p.parts]
-    assert offenders == []
+def test_the_tree_follows_the_architecture():
+    """Import direction, pure cores and file sizes (``tests/layers.py``; its own test breaks each rule)."""
+    assert check(REPO) == []
 
 
 def test_schemas_import_only_pydantic_msgpack_and_stdlib():
@@ -48,16 +48,3 @@ def test_schemas_import_only_pydantic_msgpack_and_stdlib():
                "collections", "dataclasses"}
     for path in (REPO / "schemas").rglob("*.py"):
         assert _imports(path) <= allowed, path
-
-
-def test_cores_touch_no_clock_files_network_or_logging():
-    forbidden_modules = {"zenoh", "logging", "time", "socket", "subprocess"}
-    for path in (REPO / "services").rglob("core.py"):
-        tree = ast.parse(path.read_text())
-        assert not (_imports(path) & forbidden_modules), path
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
-                assert node.func.id not in {"open", "print"}, f"{path}: {node.func.id}()"
-            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
-                assert not (node.value.id == "os" and node.attr == "environ"), path
-                assert not (node.value.id == "np" and node.attr == "random" and False), path

@@ -13,7 +13,7 @@ from schemas.geometry import wrap_angle
 from schemas.motion import MoveStatus
 from schemas.planner import MoveTo
 from schemas.simulator import LaserScan, Odometry
-from services.motion import controller
+from services.motion import controller, field
 from services.motion.config import ControllerConfig
 from tests.unit.motion.gridsim import GridWorld, KinematicSim, drive
 
@@ -41,21 +41,21 @@ def odom_at(tick: int, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> Odom
 def test_scan_points_skip_dropped_and_no_return_beams():
     scan = LaserScan(tick=0, angle_min_rad=0.0, angle_increment_rad=math.pi / 2, range_min_m=0.12,
                      range_max_m=12.0, beam_count=4, ranges_m=struct.pack("<4f", 1.0, 0.0, 12.0, 2.0))
-    pts = controller.scan_points(scan)
+    pts = field.scan_points(scan)
     assert pts.shape == (2, 2)
     np.testing.assert_allclose(pts, [[1.0, 0.0], [0.0, -2.0]], atol=1e-6)
 
 
 def test_free_travel_stops_the_safety_disc_at_a_wall():
     wall = np.array([[1.0, y] for y in np.linspace(-1, 1, 81)])
-    travel = controller.free_travel(wall, np.array([0.0, math.pi / 2, math.pi]), config=CFG)
+    travel = field.free_travel(wall, np.array([0.0, math.pi / 2, math.pi]), config=CFG)
     assert travel[0] == pytest.approx(1.0 - CFG.safety_distance_m, abs=1e-9)
     assert travel[1] > 1.0 and math.isinf(travel[2])
 
 
 def test_point_inside_safety_distance_vetoes_approach_but_not_sliding_away():
     close = np.array([[0.25, 0.0]])
-    travel = controller.free_travel(close, np.array([0.0, math.radians(30), math.pi / 2, math.pi]), config=CFG)
+    travel = field.free_travel(close, np.array([0.0, math.radians(30), math.pi / 2, math.pi]), config=CFG)
     assert travel[0] == 0.0 and travel[1] == 0.0
     assert travel[2] > 1.0 and travel[3] > 1.0
 
@@ -64,7 +64,7 @@ def test_field_repulsion_uses_the_robot_frame():
     # A wall just left of the robot pushes the field heading to the right whatever the robot's yaw is:
     # the scan and the goal are both in the robot frame.
     wall = np.array([[x, 0.35] for x in np.linspace(-0.5, 1.5, 60)])
-    heading = controller.field_direction(wall, (2.0, 0.0), beam_spacing_rad=math.radians(1), config=CFG)
+    heading = field.field_direction(wall, (2.0, 0.0), beam_spacing_rad=math.radians(1), config=CFG)
     assert heading < -0.05
 
 
@@ -82,7 +82,7 @@ def test_wall_ahead_slows_stops_before_the_safety_distance_and_reports_blocked()
     assert run.result.status is MoveStatus.BLOCKED
     assert "no open heading" in run.result.failure_reason
     assert sim.contacts == 0
-    front = controller.scan_points(sim.scan())
+    front = field.scan_points(sim.scan())
     ahead = front[(front[:, 0] > 0) & (np.abs(front[:, 1]) < CFG.body.radius_m)]
     assert np.min(np.hypot(ahead[:, 0], ahead[:, 1])) > CFG.safety_distance_m
     speeds = [t.v_mps for t in run.twists]
@@ -109,7 +109,7 @@ def test_wall_across_the_path_is_followed_around_its_end():
     run = drive(sim, move_to((4.0, 0.0)))
     assert run.result.status is MoveStatus.REACHED
     assert sim.contacts == 0
-    assert any(i.mode == controller.MODE_ESCAPE for i in run.infos)
+    assert any(i.mode == field.MODE_ESCAPE for i in run.infos)
 
 
 def test_goal_behind_turns_in_place_first():
