@@ -102,7 +102,16 @@ class CameraFrames(Message):
 
 
 class TruthState(Message):
-    """Ground truth for evaluation: true pose, distance driven and lidar coverage."""
+    """Ground truth for evaluation: true pose, distance driven and lidar coverage.
+
+    ``start_*`` is the robot's true pose at the start of the run, where the odom frame (and so the
+    belief's frame) began: a viewer that joins mid-run places believed poses in the world frame by
+    ``start ∘ believed``.
+
+    Change log:
+        v1 (rev 1): ``start_x_m``, ``start_y_m``, ``start_yaw_rad`` (optional, default 0; a rev-0
+        payload still decodes).
+    """
 
     SERVICE = "sim"
     TOPIC = "truth"
@@ -117,6 +126,9 @@ class TruthState(Message):
     coverage_fraction: float = Field(ge=0, le=1)
     free_area_m2: float = Field(ge=0)
     contacts: int = Field(ge=0, description="Ticks in which the robot touched geometry.")
+    start_x_m: float = Field(default=0.0, description="True start pose (origin of the odom frame), world x.")
+    start_y_m: float = 0.0
+    start_yaw_rad: float = 0.0
 
 
 class SimCommand(Message):

@@ -90,6 +90,7 @@ class Simulator:
             start = starts[config.start_index % len(starts)] if starts else default_start(world)
         start = (float(start[0]), float(start[1]), float(start[2]))
         self._check_pose(start)
+        self.start_pose: Pose = start  # where the odom frame began (a viewer's believed -> world)
         self.physics = Physics(world, config.robot, start)
         self.lidar = Lidar(config.lidar)
         self.cameras = CameraRig(world, config.camera)
@@ -257,6 +258,7 @@ class Simulator:
         out: dict[str, object] = {
             "world": self.world.name, "tick": self.tick, "true_pose": list(self.physics.pose),
             "odom": [s.x_m, s.y_m, s.yaw_rad], "distance_m": self.distance_m, "contacts": self.contacts,
+            "start_pose": list(self.start_pose),
         }
         if self.coverage is not None:
             out["coverage_seen"] = self.coverage.seen
@@ -279,6 +281,9 @@ class Simulator:
         odom.v_mps = odom.w_radps = 0.0
         self.distance_m = float(state["distance_m"])  # type: ignore[arg-type]
         self.contacts = int(state["contacts"])  # type: ignore[arg-type]
+        if "start_pose" in state:  # older checkpoints lack it: the configured start stands
+            sx, sy, syaw = (float(v) for v in state["start_pose"])  # type: ignore[union-attr]
+            self.start_pose = (sx, sy, syaw)
         seen = state.get("coverage_seen")
         if self.coverage is not None and isinstance(seen, np.ndarray):
             self.coverage.load(seen)
@@ -322,7 +327,8 @@ class Simulator:
                 stamp_ns=self.stamp_ns, tick=self.tick, sim_time_s=self.sim_time_s, true_x_m=x, true_y_m=y,
                 true_yaw_rad=yaw, distance_m=self.distance_m, covered_m2=cov.covered_m2 if cov else 0.0,
                 coverage_fraction=min(1.0, cov.fraction) if cov else 0.0, free_area_m2=self.world.free_area_m2,
-                contacts=self.contacts)
+                contacts=self.contacts, start_x_m=self.start_pose[0], start_y_m=self.start_pose[1],
+                start_yaw_rad=self.start_pose[2])
         return self._truth
 
     def tick_messages(self) -> list[LaserScan | Odometry | TruthState]:

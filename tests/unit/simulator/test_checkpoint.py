@@ -52,3 +52,20 @@ def test_a_checkpoint_of_another_world_is_refused(tmp_path):
     first.on_stop()
     _, other = build(SimulatorConfig(world="warehouse_small", state_dir=str(tmp_path)), FakeBus())
     assert other.sim.tick == 0
+
+
+def test_the_start_pose_survives_a_restart_and_is_in_the_truth(tmp_path):
+    """A viewer joining mid-run places the believed frame by the start pose the truth carries."""
+    config = SimulatorConfig(world="warehouse_mini", state_dir=str(tmp_path), start_index=0)
+    _, first = build(config, FakeBus())
+    start = first.sim.true_pose
+    drive(first, 20)
+    first.on_stop()
+    truth = first.sim.truth_message()
+    assert (truth.start_x_m, truth.start_y_m, truth.start_yaw_rad) == pytest.approx(start)
+
+    # restarted with another configured start: the run's own start still stands
+    _, second = build(config.model_copy(update={"start_index": 1}), FakeBus())
+    assert second.sim.tick == 20
+    truth = second.sim.truth_message()
+    assert (truth.start_x_m, truth.start_y_m, truth.start_yaw_rad) == pytest.approx(start)
