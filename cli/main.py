@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "graph": ("runtime.monitor", "live services and the keys each publishes and subscribes"),
     "explore": ("evaluation.explore", "explore a world with the whole system and write a report"),
     "reach": ("evaluation.reach", "drive to a goal (image or pose) in an explored map"),
+    "view": ("cli.view", "a live map of a run in the browser (127.0.0.1 only)"),
     "sim": ("cli.sim", "simulator tools: 'cogmap sim snapshot' draws what the robot sees"),
     "bench": ("benchmarks", "benchmarks that print JSON: transport, sim, perception, motion, belief, planner, "
                             "explore, chaos"),

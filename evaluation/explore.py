@@ -26,6 +26,7 @@ from typing import Any
 
 from evaluation.harness import Harness, Limits, progress_bar
 from evaluation.report import RunRecord, load_record, write_report
+from evaluation.view import attached_view
 from runtime.bus import ZenohBus
 from runtime.compose import Compose, load_compose
 from runtime.supervisor import Supervisor, parse_service_sets
@@ -169,7 +170,8 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
     })
     limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
     try:
-        with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus):
+        with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus), \
+                attached_view(bus, world, port=getattr(args, "view_port", None)):
             harness = Harness(bus, record, limits=limits, progress=progress_bar if show_progress else None,
                               record_path=record_path,
                               on_tick=(lambda h: during(h, supervisor)) if during is not None else None)
@@ -194,7 +196,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its checkpoints")
     parser.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--view", action="store_true", help="serve the live map on http://127.0.0.1:8765/")
+    parser.add_argument("--view-port", type=int, metavar="P", help="port of --view (0: a free one; implies --view)")
     args = parser.parse_args(argv)
+    if args.view and args.view_port is None:
+        args.view_port = 8765
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s explore %(levelname)s %(message)s")
     out = args.resume or args.out
     if args.resume is not None and not (out / "state").is_dir():
