@@ -459,8 +459,8 @@ class ViewServer:
         self._server.stop.set()
         if self._thread.is_alive():
             self._server.shutdown()
+            self._thread.join(2.0)
         self._server.server_close()
-        self._thread.join(2.0)
 
 
 @contextmanager
