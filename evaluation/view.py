@@ -11,7 +11,8 @@ Three parts, each small:
 - ``ViewServer`` is a stdlib ``http.server`` on ``127.0.0.1``: ``/`` is one HTML page with a canvas
   and its script (``evaluation/static/view.html``, no build step), ``/events`` streams the parts as
   server-sent events, throttled per part (poses 10 Hz, map and decisions 2 Hz, grid 1 Hz), and
-  ``/state.json`` returns everything at once.
+  ``/state.json`` returns everything at once. A request whose Host is not a loopback name is
+  refused, so a web page elsewhere cannot read the run through DNS rebinding.
 
 Frames: the page draws in the world frame. The believed frame began at the true start pose, which
 ``TruthState`` carries, so believed points are placed by ``start ∘ believed`` (as
@@ -58,6 +59,7 @@ from worlds.maps import World
 log = logging.getLogger(__name__)
 
 HOST = "127.0.0.1"
+LOCAL_NAMES = frozenset({"127.0.0.1", "localhost", "[::1]"})  # Host headers served (an SSH tunnel's too)
 PARTS = ("world", "map", "grid", "pose", "decisions")
 # minimum seconds between two sends of a part to one client
 PERIOD_S: dict[str, float] = {"world": 0.0, "map": 0.5, "grid": 1.0, "pose": 0.1, "decisions": 0.5}
@@ -337,6 +339,13 @@ class BusFeed:
         self._worker.join(self.query_timeout_s + 1.0)
 
 
+def host_name(header: str) -> str:
+    """The name part of an HTTP Host header: ``127.0.0.1:8765`` -> ``127.0.0.1``, ``[::1]:80`` -> ``[::1]``."""
+    if header.startswith("["):
+        return header.split("]", 1)[0] + "]"
+    return header.rsplit(":", 1)[0]
+
+
 def page_html() -> bytes:
     """The page (package data ``evaluation/static/view.html``)."""
     return resources.files("evaluation").joinpath("static/view.html").read_bytes()
@@ -360,7 +369,9 @@ class _Handler(BaseHTTPRequestHandler):
     def do_GET(self) -> None:  # noqa: N802 (the stdlib's name)
         """``/`` the page, ``/events`` the stream, ``/state.json`` everything now."""
         path = self.path.split("?", 1)[0]
-        if path in ("/", "/index.html"):
+        if host_name(self.headers.get("Host") or "") not in LOCAL_NAMES:  # another site's page, by DNS rebinding
+            self._send(b"forbidden: open the view as http://127.0.0.1:PORT/\n", "text/plain", 403)
+        elif path in ("/", "/index.html"):
             self._send(self.server.page, "text/html; charset=utf-8")
         elif path == "/state.json":
             self._send(json.dumps(self.server.model.state()).encode(), "application/json")

@@ -292,3 +292,18 @@ def test_an_unknown_world_is_one_clear_line(capsys):
     assert view_main(["--world", "atlantis"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("cogmap view: unknown world 'atlantis'") and err.count("\n") == 1
+
+
+def test_a_page_reaching_the_view_under_another_host_name_is_refused(served):
+    """A site that rebinds its own name to 127.0.0.1 must not read the run (DNS rebinding)."""
+    _model, server = served
+    port = int(server.url.rsplit(":", 1)[1].strip("/"))
+    for host, status in (("evil.example:80", 403), (f"localhost:{port}", 200), ("[::1]:9000", 200)):
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+        conn.putrequest("GET", "/state.json", skip_host=True)
+        conn.putheader("Host", host)
+        conn.endheaders()
+        resp = conn.getresponse()
+        resp.read()
+        conn.close()
+        assert resp.status == status, host
