@@ -21,6 +21,7 @@ from typing import Any
 import cv2
 import numpy as np
 import numpy.typing as npt
+import yaml
 from scipy import ndimage
 
 from worlds.errors import WorldError
@@ -155,42 +156,79 @@ class World:
         return float(self.clearance[row, col])
 
 
+def _number(path: Path, fields: dict[Any, Any], key: str, default: float | None = None) -> float:
+    """``fields[key]`` as a finite float (``default`` when absent), or a ``WorldError`` naming the key.
+
+    A quoted number (``resolution: "0.05"``) is accepted, as the ROS loader's ``as<double>`` does.
+    """
+    value = fields.get(key, default)
+    if value is None:
+        raise WorldError(f"{path}: a map yaml needs {key!r} (found {sorted(map(str, fields))})")
+    number = float("nan")
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        number = float(value)
+    elif isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            pass
+    if not math.isfinite(number):
+        raise WorldError(f"{path}: {key} must be a number, got {value!r}")
+    return number
+
+
 def read_map_yaml(path: Path) -> MapInfo:
-    """Parse a ROS map_server yaml (the flat subset map files use: scalars and one-line lists).
+    """Parse a ROS map_server yaml with ``yaml.safe_load``; missing optional fields take ROS defaults.
+
+    Fields: ``image`` and ``resolution`` (required), ``origin`` ``[x, y]`` or ``[x, y, yaw]`` (default
+    ``[0, 0, 0]``; a non-zero yaw is not supported), ``negate`` (0), ``occupied_thresh`` (0.65),
+    ``free_thresh`` (0.196) and ``mode`` (``trinary`` or ``scale``; ``raw`` is not supported).
 
     Raises:
-        WorldError: the file is missing, or ``image`` or ``resolution`` is missing or malformed.
+        WorldError: the file is missing or not yaml, not a mapping, or a field is missing or malformed
+            (the message is one line naming the file and the field).
     """
     try:
-        text = path.read_text()
+        fields = yaml.safe_load(path.read_text())
     except OSError as exc:
-        raise WorldError(f"cannot read map yaml {path}: {exc}") from exc
-    fields: dict[str, str] = {}
-    for line in text.splitlines():
-        line = line.split("#", 1)[0].strip()
-        if not line or ":" not in line:
-            continue
-        key, _, value = line.partition(":")
-        fields[key.strip()] = value.strip().strip("'\"")
-    if "image" not in fields or "resolution" not in fields:
-        raise WorldError(f"{path}: a map yaml needs 'image' and 'resolution' (found {sorted(fields)})")
-    try:
-        resolution = float(fields["resolution"])
-        origin = [float(v) for v in fields.get("origin", "[0, 0, 0]").strip("[]").split(",") if v.strip()]
-        negate = bool(int(float(fields.get("negate", "0"))))
-        occupied = float(fields.get("occupied_thresh", "0.65"))
-        free = float(fields.get("free_thresh", "0.196"))
-    except ValueError as exc:
-        raise WorldError(f"{path}: malformed value: {exc}") from exc
-    if resolution <= 0 or len(origin) < 2:
-        raise WorldError(f"{path}: resolution must be > 0 and origin [x, y, yaw], got {resolution}, {origin}")
-    if len(origin) > 2 and abs(origin[2]) > 1e-9:
+        raise WorldError(f"cannot read map yaml {path}: {exc.strerror or exc}") from exc
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise WorldError(f"{path}: not valid yaml{where}: {problem}") from exc
+    if not isinstance(fields, dict):
+        raise WorldError(f"{path}: a map yaml is a mapping of fields (image, resolution, origin, ...), "
+                         f"got {type(fields).__name__}")
+    image_name = fields.get("image")
+    if image_name is None:
+        raise WorldError(f"{path}: a map yaml needs 'image' (found {sorted(map(str, fields))})")
+    if not isinstance(image_name, str) or not image_name.strip():
+        raise WorldError(f"{path}: image must be a file name, got {image_name!r}")
+    resolution = _number(path, fields, "resolution")
+    if resolution <= 0:
+        raise WorldError(f"{path}: resolution must be > 0 metres per cell, got {resolution}")
+    origin = fields.get("origin", [0.0, 0.0, 0.0])
+    if not isinstance(origin, list) or len(origin) not in (2, 3) or \
+            any(isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in origin):
+        raise WorldError(f"{path}: origin must be a list of 2 or 3 numbers [x, y, yaw], got {origin!r}")
+    if len(origin) == 3 and abs(origin[2]) > 1e-9:
         raise WorldError(f"{path}: rotated map origins (yaw {origin[2]}) are not supported")
-    image = Path(fields["image"])
+    negate = fields.get("negate", 0)
+    if negate not in (0, 1):  # True and False compare equal to 1 and 0
+        raise WorldError(f"{path}: negate must be 0 or 1, got {negate!r}")
+    occupied = _number(path, fields, "occupied_thresh", 0.65)
+    free = _number(path, fields, "free_thresh", 0.196)
+    if not 0.0 <= free <= occupied <= 1.0:
+        raise WorldError(f"{path}: need 0 <= free_thresh <= occupied_thresh <= 1, got {free} and {occupied}")
+    mode = fields.get("mode", "trinary")
+    if mode not in ("trinary", "scale"):
+        raise WorldError(f"{path}: mode must be trinary or scale, got {mode!r}")
+    image = Path(image_name)
     if not image.is_absolute():
         image = path.parent / image
-    return MapInfo(image=image, resolution_m=resolution, origin_x_m=origin[0], origin_y_m=origin[1],
-                   negate=negate, occupied_thresh=occupied, free_thresh=free)
+    return MapInfo(image=image, resolution_m=resolution, origin_x_m=float(origin[0]), origin_y_m=float(origin[1]),
+                   negate=bool(negate), occupied_thresh=occupied, free_thresh=free)
 
 
 def read_solid(info: MapInfo) -> BoolArray:
@@ -199,9 +237,11 @@ def read_solid(info: MapInfo) -> BoolArray:
     Occupancy probability is ``(255 - v) / 255`` (``v / 255`` if ``negate``); a cell is free when it is
     below ``free_thresh``. Unknown and occupied cells are both solid.
     """
+    if not info.image.is_file():
+        raise WorldError(f"map image {info.image} does not exist")
     grey = cv2.imread(str(info.image), cv2.IMREAD_GRAYSCALE)
     if grey is None:
-        raise WorldError(f"cannot read map image {info.image}")
+        raise WorldError(f"map image {info.image} is not a readable image (PGM, PNG, ...)")
     value = grey.astype(np.float64) / 255.0
     occupancy = value if info.negate else 1.0 - value
     return occupancy >= info.free_thresh

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import cv2
 import numpy as np
@@ -13,6 +14,7 @@ from worlds.maps import (
     boundary_segments,
     default_start,
     load_world,
+    read_map_yaml,
     start_poses,
     world_from_grid,
 )
@@ -80,12 +82,71 @@ def test_slam_png_thresholds() -> None:
     assert abs(x) < 3 and abs(y) < 3
 
 
-@pytest.mark.parametrize("text", ["resolution: 0.05\n", "image: x.pgm\n", "image: x.pgm\nresolution: abc\n",
-                                  "image: x.pgm\nresolution: 0.05\norigin: [0, 0, 0.5]\n"])
-def test_bad_yaml_is_a_world_error(tmp_path, text: str) -> None:
+BAD_YAML = {
+    "not a mapping": ("- image: x.pgm\n- resolution: 0.05\n", "mapping"),
+    "a scalar": ("just words\n", "mapping"),
+    "empty": ("", "mapping"),
+    "not yaml": ("image: [x.pgm\nresolution: 0.05\n", "not valid yaml at line"),
+    "no image": ("resolution: 0.05\n", "needs 'image'"),
+    "no resolution": ("image: x.pgm\n", "needs 'resolution'"),
+    "resolution abc": ("image: x.pgm\nresolution: abc\n", "resolution must be a number, got 'abc'"),
+    "resolution zero": ("image: x.pgm\nresolution: 0\n", "resolution must be > 0"),
+    "resolution negative": ("image: x.pgm\nresolution: -0.05\n", "resolution must be > 0"),
+    "resolution bool": ("image: x.pgm\nresolution: true\n", "resolution must be a number"),
+    "origin one number": ("image: x.pgm\nresolution: 0.05\norigin: [1.0]\n", "origin must be a list of 2 or 3"),
+    "origin four numbers": ("image: x.pgm\nresolution: 0.05\norigin: [1, 2, 0, 4]\n", "origin must be"),
+    "origin words": ("image: x.pgm\nresolution: 0.05\norigin: [a, b, 0]\n", "origin must be"),
+    "origin scalar": ("image: x.pgm\nresolution: 0.05\norigin: 3\n", "origin must be"),
+    "origin rotated": ("image: x.pgm\nresolution: 0.05\norigin: [0, 0, 0.5]\n", "rotated map origins"),
+    "negate 2": ("image: x.pgm\nresolution: 0.05\nnegate: 2\n", "negate must be 0 or 1"),
+    "thresholds swapped": ("image: x.pgm\nresolution: 0.05\nfree_thresh: 0.7\noccupied_thresh: 0.2\n",
+                           "free_thresh <= occupied_thresh"),
+    "raw mode": ("image: x.pgm\nresolution: 0.05\nmode: raw\n", "mode must be trinary or scale"),
+    "image a list": ("image: [a, b]\nresolution: 0.05\n", "image must be a file name"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_YAML))
+def test_bad_yaml_is_one_clear_world_error(tmp_path, case: str) -> None:
+    text, message = BAD_YAML[case]
     (tmp_path / "bad.yaml").write_text(text)
-    with pytest.raises(WorldError):
+    with pytest.raises(WorldError, match=re.escape(message)) as caught:
         load_world(str(tmp_path / "bad.yaml"))
+    assert "\n" not in str(caught.value) and str(tmp_path / "bad.yaml") in str(caught.value)
+
+
+def test_missing_yaml_file_is_a_world_error(tmp_path) -> None:
+    with pytest.raises(WorldError, match="cannot read map yaml .*No such file"):
+        read_map_yaml(tmp_path / "none.yaml")
+
+
+def test_missing_and_non_image_map_files_are_world_errors(tmp_path) -> None:
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.05\n")
+    with pytest.raises(WorldError, match="does not exist"):
+        load_world(str(tmp_path / "m.yaml"))
+    (tmp_path / "m.pgm").write_text("this is not a picture\n")
+    with pytest.raises(WorldError, match="not a readable image"):
+        load_world(str(tmp_path / "m.yaml"))
+
+
+def test_block_list_origin_quoted_values_and_ros_defaults(tmp_path) -> None:
+    img = np.full((10, 10), 254, np.uint8)
+    cv2.imwrite(str(tmp_path / "my map.png"), img)
+    (tmp_path / "m.yaml").write_text(
+        "# a map written by another tool\n"
+        "image: 'my map.png'   # quoted, with a space\n"
+        'resolution: "0.1"\n'
+        "origin:\n  - -1.5\n  - 2\n  - 0.0\n"
+        'mode: "trinary"\n')
+    info = read_map_yaml(tmp_path / "m.yaml")
+    assert info.image == tmp_path / "my map.png"
+    assert (info.resolution_m, info.origin_x_m, info.origin_y_m) == (0.1, -1.5, 2.0)
+    assert (info.negate, info.occupied_thresh, info.free_thresh) == (False, 0.65, 0.196)
+    world = load_world(str(tmp_path / "m.yaml"))
+    assert world.extent == pytest.approx((-1.5, 2.0, -0.5, 3.0))
+    (tmp_path / "two.yaml").write_text('image: "my map.png"\nresolution: 0.1\norigin: [3, 4]\nnegate: 1\n')
+    info = read_map_yaml(tmp_path / "two.yaml")
+    assert (info.origin_x_m, info.origin_y_m, info.negate) == (3.0, 4.0, True)
 
 
 def test_unknown_world_is_a_world_error() -> None:
