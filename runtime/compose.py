@@ -67,6 +67,8 @@ class SecuritySpec(BaseModel):
 
     enabled: bool = False
     tls: bool = Field(default=False, description="Also listen on a tls/ endpoint for remote modules.")
+    tls_hosts: list[str] = Field(default_factory=list, description="Host names or addresses, besides localhost "
+                                 "and 127.0.0.1, that the router's certificate names (what remote modules dial).")
 
 
 class ServiceEntry(BaseModel):

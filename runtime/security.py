@@ -9,19 +9,28 @@
   ground truth), may subscribe to every message key except ``sim/truth``, may answer and ask
   queries on message keys except truth, and may declare only its own liveliness token. The
   ``operator`` may do everything (it is the evaluator and the person at the keyboard).
-- **TLS**: ``make_certificates`` creates a CA and a server certificate for ``localhost`` and
-  ``127.0.0.1`` with the ``openssl`` command; the router then also listens on a ``tls/`` endpoint that
-  remote modules join with ``--root-ca``.
+- **TLS**: ``make_certificates`` creates a CA and a server certificate for ``localhost``,
+  ``127.0.0.1`` and any extra host names (``security.tls_hosts``, ``cogmap up --tls-host``) with the
+  ``cryptography`` package; the router then also listens on a ``tls/`` endpoint that remote modules
+  join with ``--root-ca``.
 """
 
 from __future__ import annotations
 
+import datetime
+import ipaddress
 import os
+import re
 import secrets
-import subprocess
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from cryptography import x509
+from cryptography.hazmat.primitives import hashes, serialization
+from cryptography.hazmat.primitives.asymmetric import ec
+from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from schemas import REGISTRY
 from schemas.errors import ConfigError
@@ -39,6 +48,7 @@ PUBLISH_PREFIXES = {
     "planner": ["planner"],
     "motion": ["motion"],
 }
+_DNS_LABEL = re.compile(r"(?!-)[A-Za-z0-9-]{1,63}(?<!-)")
 
 
 @dataclass(frozen=True)
@@ -135,35 +145,88 @@ def router_security_config(robot_id: str, services: list[str], creds: Credential
     return config
 
 
-def make_certificates(out_dir: Path) -> dict[str, str]:
-    """A CA and a server certificate for ``localhost`` / ``127.0.0.1`` (EC P-256), made with openssl.
+DEFAULT_TLS_HOSTS = ("localhost", "127.0.0.1")
+CERTIFICATE_DAYS = 365
+
+
+def _subject_alt_name(host: str) -> x509.GeneralName:
+    """A SAN entry for ``host``: an IP address if it parses as one, else a DNS name.
+
+    Raises:
+        ConfigError: ``host`` is neither an IP address nor a valid DNS name.
+    """
+    try:
+        return x509.IPAddress(ipaddress.ip_address(host))
+    except ValueError:
+        pass
+    labels = host.rstrip(".").split(".")
+    if not host or len(host) > 253 or not all(_DNS_LABEL.fullmatch(label) for label in labels):
+        raise ConfigError(f"TLS host {host!r} is neither an IP address nor a DNS name")
+    return x509.DNSName(host)
+
+
+def _write_private(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` readable by its owner only (0600), created that way (never world-readable)."""
+    path.unlink(missing_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+
+
+def make_certificates(out_dir: Path, *, hosts: Sequence[str] = ()) -> dict[str, str]:
+    """A CA and a server certificate for the router's ``tls/`` endpoint (EC P-256, SHA-256, one year).
+
+    The server certificate names ``localhost`` and ``127.0.0.1`` plus ``hosts`` (host names or IP
+    addresses a remote module will dial, e.g. ``--tls-host robot.lan``) as subject alternative names:
+    a client accepts the router only under a name the certificate holds. The CA's private key is not
+    kept (a new CA is made per run); the server key is written 0600.
+
+    Args:
+        out_dir: Folder for ``ca.pem``, ``server.pem`` and ``server.key`` (created 0700 if missing).
+        hosts: Extra names or addresses for the server certificate.
 
     Returns:
         Paths: ``ca_cert``, ``server_cert``, ``server_key``.
 
     Raises:
-        ConfigError: openssl is missing or failed.
+        ConfigError: a host is neither an IP address nor a DNS name.
     """
+    names = list(dict.fromkeys([*DEFAULT_TLS_HOSTS, *hosts]))
+    san = x509.SubjectAlternativeName([_subject_alt_name(h) for h in names])
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {"ca_cert": out_dir / "ca.pem", "ca_key": out_dir / "ca.key", "server_cert": out_dir / "server.pem",
-             "server_key": out_dir / "server.key", "csr": out_dir / "server.csr", "ext": out_dir / "server.ext"}
-    paths["ext"].write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
-    steps = [
-        ["openssl", "ecparam", "-name", "prime256v1", "-genkey", "-noout", "-out", paths["ca_key"]],
-        ["openssl", "req", "-x509", "-new", "-key", paths["ca_key"], "-sha256", "-days", "365", "-subj",
-         "/CN=cogmap-ca", "-out", paths["ca_cert"]],
-        ["openssl", "ecparam", "-name", "prime256v1", "-genkey", "-noout", "-out", paths["server_key"]],
-        ["openssl", "req", "-new", "-key", paths["server_key"], "-subj", "/CN=localhost", "-out", paths["csr"]],
-        ["openssl", "x509", "-req", "-in", paths["csr"], "-CA", paths["ca_cert"], "-CAkey", paths["ca_key"],
-         "-CAcreateserial", "-days", "365", "-sha256", "-extfile", paths["ext"], "-out", paths["server_cert"]],
-    ]
-    for step in steps:
-        try:
-            subprocess.run([str(s) for s in step], check=True, capture_output=True, timeout=30)
-        except FileNotFoundError as exc:
-            raise ConfigError("TLS needs the openssl command, which is not installed") from exc
-        except subprocess.CalledProcessError as exc:
-            raise ConfigError(f"openssl failed: {exc.stderr.decode(errors='replace')[:300]}") from exc
-    for key in ("ca_key", "server_key"):
-        os.chmod(paths[key], 0o600)
-    return {k: str(v) for k, v in paths.items() if k in ("ca_cert", "server_cert", "server_key")}
+    os.chmod(out_dir, 0o700)
+    now = datetime.datetime.now(datetime.UTC)
+    valid_from, valid_to = now - datetime.timedelta(minutes=5), now + datetime.timedelta(days=CERTIFICATE_DAYS)
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca_name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "cogmap-ca")])
+    ca_cert = (
+        x509.CertificateBuilder().subject_name(ca_name).issuer_name(ca_name).public_key(ca_key.public_key())
+        .serial_number(x509.random_serial_number()).not_valid_before(valid_from).not_valid_after(valid_to)
+        .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+        .add_extension(x509.KeyUsage(digital_signature=False, content_commitment=False, key_encipherment=False,
+                                     data_encipherment=False, key_agreement=False, key_cert_sign=True,
+                                     crl_sign=True, encipher_only=False, decipher_only=False), critical=True)
+        .add_extension(x509.SubjectKeyIdentifier.from_public_key(ca_key.public_key()), critical=False)
+        .sign(ca_key, hashes.SHA256())
+    )
+    server_key = ec.generate_private_key(ec.SECP256R1())
+    server_cert = (
+        x509.CertificateBuilder().subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, names[0])]))
+        .issuer_name(ca_name).public_key(server_key.public_key()).serial_number(x509.random_serial_number())
+        .not_valid_before(valid_from).not_valid_after(valid_to)
+        .add_extension(san, critical=False)
+        .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+        .add_extension(x509.KeyUsage(digital_signature=True, content_commitment=False, key_encipherment=False,
+                                     data_encipherment=False, key_agreement=False, key_cert_sign=False,
+                                     crl_sign=False, encipher_only=False, decipher_only=False), critical=True)
+        .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH]), critical=False)
+        .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(ca_key.public_key()), critical=False)
+        .sign(ca_key, hashes.SHA256())
+    )
+    paths = {"ca_cert": out_dir / "ca.pem", "server_cert": out_dir / "server.pem",
+             "server_key": out_dir / "server.key"}
+    paths["ca_cert"].write_bytes(ca_cert.public_bytes(serialization.Encoding.PEM))
+    paths["server_cert"].write_bytes(server_cert.public_bytes(serialization.Encoding.PEM))
+    _write_private(paths["server_key"], server_key.private_bytes(
+        serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()))
+    return {k: str(v) for k, v in paths.items()}

@@ -168,7 +168,7 @@ class Supervisor:
             names = [n for n, e in self.compose.services.items() if e.enabled]
             self.credentials = make_credentials(names, self.run_dir / "secrets")
             if security.tls:
-                self.certificates = make_certificates(self.run_dir / "tls")
+                self.certificates = make_certificates(self.run_dir / "tls", hosts=security.tls_hosts)
         if self.connect is None and self.compose.router.enabled:
             self._start_router(router_timeout_s)
         elif self.endpoint is None:
@@ -415,10 +415,19 @@ def main_up(argv: Sequence[str]) -> int:
     parser.add_argument("--only", action="append", metavar="SERVICE", help="start only these services")
     parser.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE",
                         help="override a service parameter, e.g. --set simulator.world=warehouse_mini")
+    parser.add_argument("--tls-host", action="append", default=[], metavar="NAME",
+                        help="secure profile with TLS: a host name or IP address the router's certificate also "
+                        "names (besides localhost, 127.0.0.1), the one a remote module dials; repeatable")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s supervisor %(levelname)s %(message)s")
     try:
         compose = load_compose(args.compose)
+        if args.tls_host:
+            if not (compose.security.enabled and compose.security.tls):
+                raise ConfigError("--tls-host needs a composition with [security] enabled = true, tls = true "
+                                  "(e.g. compose/secure.toml)")
+            compose = compose.model_copy(update={"security": compose.security.model_copy(
+                update={"tls_hosts": [*compose.security.tls_hosts, *args.tls_host]})})
         if args.name:
             compose = compose.model_copy(update={"name": args.name})
         if args.only:

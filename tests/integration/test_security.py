@@ -144,6 +144,26 @@ def test_tls_link_needs_the_right_ca(tmp_path):
                 pass
 
 
+def test_tls_client_dials_the_router_only_by_a_name_its_certificate_holds(tmp_path):
+    """A remote module dials the router by another address (here 127.0.0.2, still loopback)."""
+    plain = make_certificates(tmp_path / "plain")
+    named = make_certificates(tmp_path / "named", hosts=["127.0.0.2"])
+    for certs, accepted in ((plain, False), (named, True)):
+        extra = {"transport/link/tls": {"listen_certificate": certs["server_cert"],
+                                        "listen_private_key": certs["server_key"]}}
+        with Router(["tls/127.0.0.2:0"], extra=extra) as router:
+            assert "127.0.0.2" in router.endpoint
+            settings = ZenohSettings(mode="client", connect=[router.endpoint], root_ca_certificate=certs["ca_cert"],
+                                     connect_timeout_ms=0)
+            if accepted:
+                with ZenohBus.open(settings, robot_id="tb3"):
+                    pass
+            else:
+                with pytest.raises(Exception, match="(?i)unable to connect"):
+                    with ZenohBus.open(settings, robot_id="tb3"):
+                        pass
+
+
 def test_supervised_secure_composition_gives_each_service_its_own_login(tmp_path, monkeypatch):
     """The echo service logs in as itself; a client with its password but another user name is refused."""
     from runtime.compose import load_compose
