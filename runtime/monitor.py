@@ -3,6 +3,8 @@
 ``monitor`` is what ``ros2 topic hz`` and ``ros2 topic echo`` do together: it subscribes to a key
 expression (default: the robot's whole key space), and shows per key the message rate, payload size
 and the last decoded message, plus each service's rejected-payload counters from its ``Health``.
+On a terminal the table is redrawn in place (``rich``); when stdout is not a terminal (a pipe, a
+file, CI) it is printed once, as plain text, when the monitor stops (``--duration`` or Ctrl-C).
 ``graph`` lists the live services from their liveliness tokens and what each publishes and
 subscribes (declared in the ``Health`` each service publishes every second, and observed on the wire).
 """
@@ -18,6 +20,10 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+from rich.console import Console, Group
+from rich.live import Live
+from rich.table import Table
 
 from runtime.bus import ZenohBus
 from runtime.settings import add_connection_args, zenoh_settings_from_args
@@ -109,20 +115,29 @@ class Monitor:
             }
         return {"keys": keys, "health": health}
 
-    def table(self) -> str:
-        """The live table."""
+    def table(self) -> Group:
+        """The live view: one ``rich`` table of keys and, once services reported, one of their health."""
         snap = self.snapshot()
-        lines = [f"{'KEY':<44} {'RATE/s':>8} {'SIZE B':>8} {'COUNT':>7}  LAST"]
+        keys = Table(title="keys", title_justify="left", expand=False)
+        keys.add_column("key", no_wrap=True)
+        keys.add_column("rate/s", justify="right")
+        keys.add_column("size B", justify="right")
+        keys.add_column("count", justify="right")
+        keys.add_column("last", overflow="ellipsis", no_wrap=True, max_width=70)
         for key, s in snap["keys"].items():
-            lines.append(f"{key:<44} {s['rate_hz']:>8.1f} {s['last_size_b']:>8} {s['count']:>7}  {s['last'][:70]}")
+            keys.add_row(key, f"{s['rate_hz']:.1f}", str(s["last_size_b"]), str(s["count"]), s["last"])
+        parts: list[Table] = [keys]
         if snap["health"]:
-            lines.append("")
-            lines.append(f"{'SERVICE':<12} {'HANDLED':>8} {'REJECTED':>9} {'DROPPED':>8} {'ERRORS':>7}  "
-                         "REJECTED BY KEY|KIND")
+            health = Table(title="services", title_justify="left", expand=False)
+            health.add_column("service")
+            for name in ("handled", "rejected", "dropped", "errors"):
+                health.add_column(name, justify="right")
+            health.add_column("rejected by key|kind", overflow="ellipsis", no_wrap=True, max_width=60)
             for name, h in snap["health"].items():
-                lines.append(f"{name:<12} {h['handled']:>8} {h['rejected_total']:>9} {h['dropped']:>8} "
-                             f"{h['handler_errors']:>7}  {json.dumps(h['rejected'])[:60]}")
-        return "\n".join(lines)
+                health.add_row(name, str(h["handled"]), str(h["rejected_total"]), str(h["dropped"]),
+                               str(h["handler_errors"]), json.dumps(h["rejected"]))
+            parts.append(health)
+        return Group(*parts)
 
 
 def main_monitor(argv: Sequence[str]) -> int:
@@ -132,32 +147,39 @@ def main_monitor(argv: Sequence[str]) -> int:
     parser.add_argument("keyexpr", nargs="?", help="key expression (default cogmap/<robot>/**)")
     add_connection_args(parser)
     parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: until Ctrl-C)")
-    parser.add_argument("--interval", type=float, default=1.0, help="refresh period of the table, seconds")
+    parser.add_argument("--interval", type=float, default=1.0, help="table refresh period on a terminal, seconds")
     parser.add_argument("--echo", action="store_true", help="print every message as it arrives")
     parser.add_argument("--json", action="store_true", help="print one JSON summary at the end instead of a table")
     args = parser.parse_args(argv)
     monitor = Monitor(echo=args.echo)
     key = args.keyexpr or robot_keyspace(args.robot_id)
     deadline = time.monotonic() + args.duration if args.duration > 0 else float("inf")
+    show_table = not args.json and not args.echo
+    console = Console(file=sys.stdout)
+    live = Live(monitor.table(), console=console, auto_refresh=False) if show_table and console.is_terminal else None
     try:
         with ZenohBus.open(zenoh_settings_from_args(args), robot_id=args.robot_id) as bus:
             sub = bus.subscribe_raw(key, monitor.on_sample)
+            if live is not None:
+                live.start()
             try:
                 while time.monotonic() < deadline:
                     time.sleep(min(args.interval, max(0.0, deadline - time.monotonic())))
-                    if not args.json and not args.echo:
-                        sys.stdout.write("\x1b[2J\x1b[H" if sys.stdout.isatty() else "\n")
-                        sys.stdout.write(monitor.table() + "\n")
-                        sys.stdout.flush()
+                    if live is not None:
+                        live.update(monitor.table(), refresh=True)
             except KeyboardInterrupt:
                 pass
             finally:
                 sub.undeclare()
+                if live is not None:
+                    live.stop()
     except Exception as exc:  # zenoh raises its own ZError type
         sys.stderr.write(f"cogmap monitor: cannot connect: {exc}\n")
         return 1
     if args.json:
         sys.stdout.write(json.dumps(monitor.snapshot(), indent=1) + "\n")
+    elif show_table and live is None:
+        Console(file=sys.stdout, width=200).print(monitor.table())
     return 0
 
 

@@ -204,6 +204,17 @@ def test_monitor_and_graph_show_the_key_space(zrouter):
         assert "cogmap/tb3/echo/health/v1" in services["echo"]["observed_keys"]
 
 
+def test_monitor_into_a_pipe_prints_one_plain_table_at_the_end(zrouter):
+    with service_process("tests.integration.echo_service", zrouter.endpoint), client_bus(zrouter.endpoint) as bus:
+        assert wait_for(lambda: "echo" in bus.alive_services())
+        out = subprocess.run([sys.executable, "-m", "cli.main", "monitor", "--connect", zrouter.endpoint,
+                              "--duration", "2.0", "--interval", "0.2"], cwd=REPO, capture_output=True, text=True,
+                             timeout=30)
+    assert out.returncode == 0, out.stderr
+    assert "\x1b" not in out.stdout
+    assert out.stdout.count("cogmap/tb3/echo/health/v1") == 1 and "services" in out.stdout
+
+
 def test_cogmap_up_connect_joins_a_router_that_runs_elsewhere(zrouter, state_dir):
     env = {**os.environ, "COGMAP_STATE_DIR": str(state_dir)}
     up = subprocess.Popen([sys.executable, "-m", "cli.main", "up", str(ECHO_COMPOSE), "--connect",
