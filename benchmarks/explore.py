@@ -27,7 +27,6 @@ from typing import Any
 METRICS = ("distance_to_90_m", "distance_to_95_m", "distance_to_99_m", "coverage_fraction", "distance_m",
            "interventions", "wall_s", "decision_ms_p50", "decision_ms_p99", "places", "steps",
            "view_coverage_fraction")
-COLOURS = {"aif": (200, 90, 20), "frontier": (30, 30, 200)}
 
 
 def spread(values: list[float | None]) -> dict[str, float | None]:
@@ -67,12 +66,12 @@ def table(summary: dict[str, Any]) -> str:
 
 
 def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
-    """All coverage-against-distance curves of one world (Fig. 6)."""
+    """All coverage-against-distance curves of one world (Fig. 6), one colour per planner."""
     import csv
 
-    from evaluation.report import draw_chart, write_image
+    from evaluation.charts import PLANNER_COLOURS, Curve, coverage_figure, write_figure
 
-    series = []
+    curves = []
     settled = 0.0  # where the slowest run came within 0.5 % of its final coverage: the chart ends past it
     for planner, dirs in runs.items():
         for k, run_dir in enumerate(dirs):
@@ -85,11 +84,10 @@ def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
             if xs:
                 settled = max(settled, next(x for x, y in zip(xs, ys, strict=True) if y >= ys[-1] - 0.005))
             label = f"{planner} ({len(dirs)} starts)" if k == 0 else ""
-            series.append((xs, ys, COLOURS.get(planner, (0, 150, 0)), label))
-    image = draw_chart(series, title=f"{world}: coverage against distance (blue aif, red frontier)",
-                       xlabel="distance travelled (m)", ylabel="covered fraction", hlines=(0.9, 0.95, 0.99),
-                       x_max=max(1.0, 1.2 * settled))
-    write_image(out / f"coverage_{world}.png", image)
+            curves.append(Curve(xs, ys, label, colour=PLANNER_COLOURS.get(planner, "tab:green")))
+    figure = coverage_figure(curves, title=f"{world}: coverage against distance, every run",
+                             x_max=max(1.0, 1.2 * settled))
+    write_figure(out / f"coverage_{world}.png", figure)
 
 
 def pick_goals(run_dir: Path, *, near_m: float = 7.0, far_m: float = 20.0) -> list[tuple[float, float, float]]:
@@ -136,21 +134,13 @@ def goal_runs(run_dir: Path, out: Path, *, max_wall_s: float) -> list[dict[str, 
 
 
 def goal_chart(world: str, goals: list[dict[str, Any]], out: Path) -> None:
-    """Path driven against the shortest path, one point per goal (Fig. 7); failures at the top."""
-    from evaluation.report import draw_chart, write_image
+    """Goal poses and where each reach run ended over the map, and path driven against shortest (Fig. 7)."""
+    from evaluation.charts import goals_figure, write_figure
+    from worlds.maps import load_world
 
-    ok = [g for g in goals if g.get("success") and g.get("shortest_m")]
-    failed = [g for g in goals if not g.get("success") and g.get("shortest_m")]
-    top = max([g["path_m"] for g in ok] + [g["shortest_m"] for g in goals if g.get("shortest_m")] + [1.0])
-    series = [([0.0, top], [0.0, top / top], (160, 160, 160), "optimal (ratio 1)")]
-    for group, colour, label in ((ok, (200, 90, 20), "reached"), (failed, (30, 30, 200), "not reached")):
-        for g in group:
-            y = min(g["path_m"], top) / top
-            series.append(([g["shortest_m"] * 0.99, g["shortest_m"]], [y, y], colour, label))
-            label = ""
-    image = draw_chart(series, title=f"{world}: goal reaching, path driven / {top:.0f} m against shortest path (m)",
-                       xlabel="shortest path (m)", ylabel="path driven (fraction of max)")
-    write_image(out / f"goals_{world}.png", image)
+    figure = goals_figure(load_world(world), goals, title=f"{world}: goal reaching after exploration "
+                          f"({sum(bool(g.get('success')) for g in goals)} of {len(goals)} reached)")
+    write_figure(out / f"goals_{world}.png", figure)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

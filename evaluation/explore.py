@@ -4,7 +4,10 @@ It starts a router and the five services under the supervisor (from ``compose/si
 world, seed, start, planner and scenario filled in), sends an explore mission, shows a live progress
 bar, ends when the planner says exploration is complete or a limit is hit, stops every process and
 writes ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` (every decision and its
-reason), ``map.png``, ``coverage.png`` and ``drift.png``.
+reason), ``map.png``, ``coverage.png`` and ``drift.png``, the occupancy grid the lidar built as a ROS map
+in the world frame (``map.pgm`` + ``map.yaml``: ``--map`` and Nav2's map server load it) and the
+cognitive map (``cogmap.json``: places in both frames, views, transitions). With ``--return-home`` the
+robot then drives back to its start.
 Checkpoints (the belief's map, perception's views) live in ``OUT/state/`` so ``--resume OUT``
 continues a stopped or crashed run.
 """
@@ -24,12 +27,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from evaluation.harness import Harness, Limits, progress_bar
+from evaluation.harness import Harness, Limits, ProgressDisplay
 from evaluation.report import RunRecord, load_record, write_report
 from runtime.bus import ZenohBus
 from runtime.compose import Compose, load_compose
 from runtime.supervisor import Supervisor, parse_service_sets
-from schemas.errors import ConfigError
+from schemas.errors import CogmapError, ConfigError
 from schemas.mission import MissionKind
 from worlds.maps import load_world
 from worlds.scenario import load_scenario
@@ -168,16 +171,17 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
         "max_distance_m": args.max_distance, "max_steps": args.max_steps, "overrides": list(args.set),
     })
     limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
+    display = ProgressDisplay("explore") if show_progress else None
     try:
         with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus):
-            harness = Harness(bus, record, limits=limits, progress=progress_bar if show_progress else None,
+            harness = Harness(bus, record, limits=limits, progress=display,
                               record_path=record_path,
                               on_tick=(lambda h: during(h, supervisor)) if during is not None else None)
-            harness.run(MissionKind.EXPLORE)
+            harness.run(MissionKind.EXPLORE, return_home=bool(getattr(args, "return_home", False)))
             harness.close()
     finally:
-        if show_progress:
-            sys.stderr.write("\n")
+        if display is not None:
+            display.close()
     return write_report(out, record, world)
 
 
@@ -194,6 +198,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its checkpoints")
     parser.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--return-home", action="store_true",
+                        help="when exploration ends, drive back to the start (a reach mission to the believed "
+                        "origin); metrics.json then says returned_home (true position within 0.5 m of the true "
+                        "start) and home_distance_m")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s explore %(levelname)s %(message)s")
     out = args.resume or args.out
@@ -202,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None)
-    except ConfigError as exc:
+    except CogmapError as exc:
         log.error("%s", exc)
         return 2
     except KeyboardInterrupt:
@@ -214,6 +222,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         sys.stderr.write(f"report written to {out}/ (coverage {metrics['coverage_fraction'] * 100:.1f}% in "
                          f"{metrics['distance_m']:.1f} m, {metrics['interventions']} interventions)\n")
+        if metrics.get("returned_home") is not None:
+            sys.stderr.write(f"{'returned home' if metrics['returned_home'] else 'did not return home'}: "
+                             f"{metrics['home_distance_m'] or 0.0:.1f} m on the way home, ended "
+                             f"{metrics['home_error_m']} m from the start\n")
     return 0
 
 

@@ -13,17 +13,19 @@ from __future__ import annotations
 import logging
 import math
 import queue
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskID, TextColumn
+
 from evaluation.report import BeliefSample, DecisionSample, RunRecord, TruthSample, save_record
 from runtime.bus import Bus
-from schemas.base import Message
-from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest
+from schemas.base import Message, Point2D
+from schemas.belief import BeliefState, GridRequest, MapSnapshot, MapSnapshotRequest, OccupancyGrid
 from schemas.health import Health
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus
@@ -36,7 +38,10 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class Limits:
-    """When a run ends if the planner does not say it is complete."""
+    """When a run ends if the planner does not say it is complete.
+
+    The ``home_*`` limits bound the way home of ``run(return_home=True)``, counted from where it began.
+    """
 
     max_steps: int = 1000
     max_distance_m: float = 500.0
@@ -44,6 +49,9 @@ class Limits:
     no_progress_s: float = 60.0
     progress_m: float = 0.5
     kick_after_s: float = 8.0
+    home_max_steps: int = 400
+    home_max_distance_m: float = 200.0
+    home_max_wall_s: float = 300.0
 
 
 class Harness:
@@ -76,6 +84,11 @@ class Harness:
         self._lost: set[str] = set()
         self._returned: queue.Queue[str] = queue.Queue()
         self._subs.append(bus.watch_alive(self._on_alive))
+        self._step_limit = limits.max_steps
+        self._done_after_step = -1
+        self._distance_limit_m = limits.max_distance_m
+        self._t0 = time.monotonic()
+        self._wall_before = record.wall_s
 
     def _on_alive(self, service: str, alive: bool) -> None:
         """A service that comes back (a restart, or the router's) missed the mission: note it."""
@@ -93,15 +106,68 @@ class Harness:
         self.mission_id += 1
         self.bus.publish(Mission(mission_id=self.mission_id, kind=kind, **fields))
 
-    def run(self, mission_kind: MissionKind = MissionKind.EXPLORE, **mission: Any) -> RunRecord:
-        """Send the mission and follow the run until it ends; returns the record."""
+    def run(self, mission_kind: MissionKind = MissionKind.EXPLORE, *, return_home: bool = False,
+            **mission: Any) -> RunRecord:
+        """Send the mission and follow the run until it ends; returns the record.
+
+        Args:
+            mission_kind: Explore or reach.
+            return_home: After the mission ends (on ``done`` or a step, distance or wall limit), drive
+                back to the start: a reach mission to the believed origin, the start in the believed
+                frame, with its own limits (``Limits.home_*``). A resumed run that was already on its way
+                home goes on with that.
+            **mission: Further ``Mission`` fields (goal, weights).
+        """
         t0 = time.monotonic()
         deadline_truth = time.monotonic() + 10
         while self.truth is None and time.monotonic() < deadline_truth:
             self._drain(0.1)
         if self.truth is not None and not self.resumed:
             self.record.start_pose = (self.truth.true_x_m, self.truth.true_y_m, self.truth.true_yaw_rad)
-        wall_before = self.record.wall_s
+        self._wall_before = self.record.wall_s
+        self._t0 = t0
+        self.record.return_home = self.record.return_home or return_home
+        if self.record.home_from_distance_m is None:
+            self._follow(mission_kind, mission, wall_deadline=t0 + self.limits.max_wall_s)
+            self.record.finished = self.done_reason
+        if self.record.return_home:
+            self._go_home()
+        self.record.wall_s = self._wall_before + time.monotonic() - t0
+        if self.progress is not None:
+            self.progress(self.status(self.record.wall_s))
+        self.record.snapshot = self.bus.query(MapSnapshotRequest(), MapSnapshot, timeout_s=5.0)
+        if self.record.snapshot is not None:
+            self.record.places = len(self.record.snapshot.places)
+        self.record.grid = self.bus.query(GridRequest(), OccupancyGrid, timeout_s=5.0)
+        self.send_mission(MissionKind.STOP)
+        self.record.rejected_messages = sum(h.rejected_total for h in self.health.values())
+        self.record.service_handle_ms = {name: {"p50": round(h.handle_ms_p50, 3), "max": round(h.handle_ms_max, 3)}
+                                         for name, h in sorted(self.health.items())}
+        if self.record_path is not None:
+            save_record(self.record_path, self.record)
+        return self.record
+
+    def _go_home(self) -> None:
+        """Drive back to the believed origin (where the run started) within the ``home_*`` limits."""
+        record, limits = self.record, self.limits
+        self._drain(0.0)
+        if record.home_from_distance_m is None:
+            record.home_from_distance_m = self.truth.distance_m if self.truth is not None else 0.0
+            record.home_from_steps = record.steps
+        assert record.home_from_steps is not None
+        # A decision of the exploration still in flight must not end the way home: only decisions on
+        # a belief step after the last one seen answer the reach mission.
+        self._done_after_step = max((d.step for d in record.decisions), default=-1)
+        self._step_limit = record.home_from_steps + limits.home_max_steps
+        self._distance_limit_m = record.home_from_distance_m + limits.home_max_distance_m
+        self.done_reason = ""
+        log.info("going home from %.1f m: a reach mission to the believed origin", record.home_from_distance_m)
+        self._follow(MissionKind.REACH, {"goal_believed": Point2D(x_m=0.0, y_m=0.0), "exploration_weight": 0.0},
+                     wall_deadline=time.monotonic() + limits.home_max_wall_s)
+        record.home_finished = self.done_reason
+
+    def _follow(self, mission_kind: MissionKind, mission: dict[str, Any], *, wall_deadline: float) -> None:
+        """Send one mission and handle the bus until ``done_reason`` is set (``done``, a limit, no time left)."""
         self.send_mission(mission_kind, **mission)
         last_activity = time.monotonic()
         next_progress = next_save = 0.0
@@ -120,31 +186,17 @@ class Harness:
                 self.record.kicks += 1
                 self.send_mission(mission_kind, **mission)
                 last_activity = now
-            if now - t0 > self.limits.max_wall_s:
+            if now > wall_deadline:
                 self.done_reason = "max_wall_s"
             if self.progress is not None and now >= next_progress:
-                self.progress(self.status(now - t0))
+                self.progress(self.status(now - self._t0))
                 next_progress = now + 0.5
             if self.record_path is not None and now >= next_save:
-                self.record.wall_s = wall_before + now - t0
+                self.record.wall_s = self._wall_before + now - self._t0
                 save_record(self.record_path, self.record)
                 next_save = now + 2.0
             if self.on_tick is not None:
                 self.on_tick(self)
-        self.record.wall_s = wall_before + time.monotonic() - t0
-        self.record.finished = self.done_reason
-        if self.progress is not None:
-            self.progress(self.status(self.record.wall_s))
-        self.record.snapshot = self.bus.query(MapSnapshotRequest(), MapSnapshot, timeout_s=5.0)
-        if self.record.snapshot is not None:
-            self.record.places = len(self.record.snapshot.places)
-        self.send_mission(MissionKind.STOP)
-        self.record.rejected_messages = sum(h.rejected_total for h in self.health.values())
-        self.record.service_handle_ms = {name: {"p50": round(h.handle_ms_p50, 3), "max": round(h.handle_ms_max, 3)}
-                                         for name, h in sorted(self.health.items())}
-        if self.record_path is not None:
-            save_record(self.record_path, self.record)
-        return self.record
 
     def _take_returned(self) -> set[str]:
         names = set()
@@ -157,7 +209,8 @@ class Harness:
     def status(self, wall_s: float) -> dict[str, Any]:
         """What the progress bar shows."""
         t = self.truth
-        return {"coverage": t.coverage_fraction if t else 0.0, "distance_m": t.distance_m if t else 0.0,
+        return {"phase": "home" if self.record.home_from_distance_m is not None else "explore",
+                "coverage": t.coverage_fraction if t else 0.0, "distance_m": t.distance_m if t else 0.0,
                 "steps": self.record.steps, "places": self.record.places,
                 "decisions_per_s": self.record.steps / wall_s if wall_s > 0 else 0.0,
                 "interventions": self.record.interventions, "wall_s": wall_s}
@@ -211,9 +264,9 @@ class Harness:
                     msg.step, t.sim_time_s if t else 0.0, t.distance_m if t else 0.0,
                     t.coverage_fraction if t else 0.0, msg.mode.value, msg.action, msg.target_place_id,
                     msg.latency_ms, msg.reason))
-                if msg.done:
+                if msg.done and msg.step > self._done_after_step:
                     self.done_reason = "complete"
-                elif self.record.steps >= self.limits.max_steps:
+                elif self.record.steps >= self._step_limit:
                     self.done_reason = "max_steps"
             case MoveResult():
                 if msg.status == MoveStatus.REACHED and self.truth is not None:
@@ -230,7 +283,7 @@ class Harness:
         self.truth = t
         self.record.truth.append(TruthSample(t.tick, t.sim_time_s, t.true_x_m, t.true_y_m, t.true_yaw_rad,
                                              t.distance_m, t.coverage_fraction, t.covered_m2))
-        if t.distance_m >= self.limits.max_distance_m:
+        if t.distance_m >= self._distance_limit_m:
             self.done_reason = "max_distance_m"
         if self.anchor is None or math.hypot(t.true_x_m - self.anchor[0], t.true_y_m - self.anchor[1]) >= \
                 self.limits.progress_m:
@@ -264,12 +317,66 @@ class Harness:
             sub.undeclare()
 
 
-def progress_bar(status: dict[str, Any]) -> None:
-    """One-line live progress on stderr."""
-    filled = int(30 * status["coverage"])
-    sys.stderr.write(
-        f"\r[{'#' * filled}{'.' * (30 - filled)}] {status['coverage'] * 100:5.1f}%  {status['distance_m']:6.1f} m  "
-        f"step {status['steps']:4d}  places {status['places']:4d}  {status['decisions_per_s']:4.1f} dec/s  "
-        f"interventions {status['interventions']}  {status['wall_s']:5.0f} s "
-    )
-    sys.stderr.flush()
+def progress_line(status: dict[str, Any], label: str = "explore") -> str:
+    """The run's status (``Harness.status``) as one plain line."""
+    phase = "going home" if status.get("phase") == "home" else label
+    return (f"{phase}: coverage {status['coverage'] * 100:.1f} %, {status['distance_m']:.1f} m, "
+            f"{status['steps']} steps, {status['places']} places, {status['decisions_per_s']:.1f} decisions/s, "
+            f"{status['interventions']} interventions, {status['wall_s']:.0f} s")
+
+
+class ProgressDisplay:
+    """Live progress of a run on stderr, called with each ``Harness.status``.
+
+    On a terminal it is a ``rich`` progress bar of the coverage with the distance, steps, places,
+    decisions per second, interventions and wall time, redrawn in place. Anywhere else (CI, a pipe, a
+    file) it draws nothing while the run goes on and writes one plain ``progress_line`` when closed,
+    so logs hold no escape codes.
+
+    Args:
+        label: What the run does (``explore``, ``reach``); the way home shows as ``going home``.
+        console: Where to draw (default: a console on stderr).
+    """
+
+    def __init__(self, label: str = "explore", *, console: Console | None = None):
+        self.console = console or Console(stderr=True)
+        self.label = label
+        self.last: dict[str, Any] | None = None
+        self._progress: Progress | None = None
+        self._task: TaskID | None = None
+        if self.console.is_terminal:
+            self._progress = Progress(
+                TextColumn("{task.description:<10}"), BarColumn(bar_width=30),
+                TextColumn("{task.percentage:5.1f} %"), TextColumn("{task.fields[distance_m]:7.1f} m"),
+                TextColumn("step {task.fields[steps]:>4}"), TextColumn("places {task.fields[places]:>4}"),
+                TextColumn("{task.fields[decisions_per_s]:4.1f} dec/s"),
+                TextColumn("interventions {task.fields[interventions]}"), TextColumn("{task.fields[wall_s]:5.0f} s"),
+                console=self.console, refresh_per_second=4)
+            self._progress.start()
+            self._task = self._progress.add_task(label, total=100.0, distance_m=0.0, steps=0, places=0,
+                                                 decisions_per_s=0.0, interventions=0, wall_s=0.0)
+
+    def __call__(self, status: dict[str, Any]) -> None:
+        """Show ``status``."""
+        self.last = status
+        if self._progress is not None and self._task is not None:
+            description = "going home" if status.get("phase") == "home" else self.label
+            self._progress.update(self._task, completed=100.0 * status["coverage"], description=description,
+                                  distance_m=status["distance_m"], steps=status["steps"], places=status["places"],
+                                  decisions_per_s=status["decisions_per_s"], interventions=status["interventions"],
+                                  wall_s=status["wall_s"])
+
+    def close(self) -> None:
+        """Stop the bar (it stays on screen), or write the plain final line when not on a terminal."""
+        if self._progress is not None:
+            self._progress.stop()
+            self._progress = None
+        elif self.last is not None:
+            self.console.print(progress_line(self.last, self.label), markup=False, highlight=False, soft_wrap=True)
+            self.last = None
+
+    def __enter__(self) -> ProgressDisplay:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()

@@ -22,7 +22,7 @@ from typing import Any
 import cv2
 
 from evaluation.explore import build_compose, composition, parse_pose, world_of
-from evaluation.harness import Harness, Limits, progress_bar
+from evaluation.harness import Harness, Limits, ProgressDisplay
 from evaluation.paths import shortest_path_m
 from evaluation.report import RunRecord, load_record, write_decisions
 from schemas.base import Image, Point2D
@@ -94,24 +94,27 @@ def run_reach(source: Path, out: Path, *, goal_pose: tuple[float, float] | None 
         fields["goal_image"] = image_message(goal_image)
     record = RunRecord(world=world.name, start_pose=explored.start_pose)
     limits = Limits(max_steps=max_steps, max_distance_m=1e9, max_wall_s=max_wall_s)
-    with composition(compose, out) as (_supervisor, bus):
-        harness = Harness(bus, record, limits=limits, progress=progress_bar if show_progress else None)
-        harness.resumed = True  # keep the exploration's start pose: it defines the believed frame
-        start_truth = None
+    display = ProgressDisplay("reach") if show_progress else None
+    try:
+        with composition(compose, out) as (_supervisor, bus):
+            harness = Harness(bus, record, limits=limits, progress=display)
+            harness.resumed = True  # keep the exploration's start pose: it defines the believed frame
+            start_truth = None
 
-        def limit_distance(h: Harness) -> None:
-            nonlocal start_truth
-            if h.truth is not None and start_truth is None:
-                start_truth = h.truth
-            if start_truth is not None and h.truth is not None and \
-                    h.truth.distance_m - start_truth.distance_m > max_distance_m:
-                h.done_reason = "max_distance_m"
+            def limit_distance(h: Harness) -> None:
+                nonlocal start_truth
+                if h.truth is not None and start_truth is None:
+                    start_truth = h.truth
+                if start_truth is not None and h.truth is not None and \
+                        h.truth.distance_m - start_truth.distance_m > max_distance_m:
+                    h.done_reason = "max_distance_m"
 
-        harness.on_tick = limit_distance
-        harness.run(MissionKind.REACH, **fields)
-        harness.close()
-    if show_progress:
-        sys.stderr.write("\n")
+            harness.on_tick = limit_distance
+            harness.run(MissionKind.REACH, **fields)
+            harness.close()
+    finally:
+        if display is not None:
+            display.close()
     first, last = record.truth[0], record.truth[-1]
     start_xy, final_xy = (first.x_m, first.y_m), (last.x_m, last.y_m)
     path_m = last.distance_m - first.distance_m

@@ -1,9 +1,9 @@
 """Run reports: metrics, the trajectory file and the pictures of an exploration.
 
 Pure functions of a ``RunRecord`` (what the harness heard on the bus) and the world map; the only
-I/O is ``write_report``. Pictures are drawn with OpenCV: the cognitive map over the world (the
-paper's Fig. 2), coverage against distance travelled (Fig. 6) and the true against the believed
-trajectory (Fig. 8).
+I/O is ``write_report``. The map rasters are drawn with OpenCV: the cognitive map over the world
+(the paper's Fig. 2) and the true against the believed trajectory (Fig. 8); the chart of coverage
+against distance travelled (Fig. 6) is a matplotlib figure (``evaluation.charts``).
 
 Frames: the believed frame equals the odometry frame at the first observation, and odometry starts
 at ``(0, 0, 0)`` where the robot starts, so ``world = start_pose ∘ believed``.
@@ -23,12 +23,16 @@ from typing import Any
 
 import cv2
 import numpy as np
+from matplotlib.figure import Figure
 
-from schemas.belief import MapSnapshot
+from evaluation.charts import Curve, coverage_figure, write_figure
+from evaluation.export import write_cognitive_map, write_ros_map
+from schemas.belief import MapSnapshot, OccupancyGrid
 from worlds.maps import World
 from worlds.scenario import load_scenario
 
 BGR = tuple[int, int, int]
+HOME_RADIUS_M = 0.5
 
 
 @dataclass
@@ -80,7 +84,13 @@ class DecisionSample:
 
 @dataclass
 class RunRecord:
-    """Everything a run report is made of."""
+    """Everything a run report is made of.
+
+    ``snapshot`` (the final cognitive map) and ``grid`` (the belief's final occupancy grid, believed
+    frame) are asked of the belief at the end of the run and are not saved with the record. The
+    ``home_*`` fields describe the way home of ``--return-home``: where it began (distance travelled,
+    decisions so far) and how it ended.
+    """
 
     world: str
     start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -101,12 +111,16 @@ class RunRecord:
     finished: str = ""
     snapshot: MapSnapshot | None = None
     parameters: dict[str, Any] = field(default_factory=dict)
+    return_home: bool = False
+    home_from_distance_m: float | None = None
+    home_from_steps: int | None = None
+    home_finished: str = ""
+    grid: OccupancyGrid | None = None
 
 
 def save_record(path: Path, record: RunRecord) -> None:
     """Write ``record`` as JSON (atomically), so that ``--resume`` can go on with the same metrics."""
-    data = dataclasses.asdict(record)
-    data["snapshot"] = None
+    data = dataclasses.asdict(dataclasses.replace(record, snapshot=None, grid=None))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(data))
@@ -170,6 +184,30 @@ def percentile(values: list[float], q: float) -> float | None:
     return round(float(np.quantile(np.asarray(values), q)), 3)
 
 
+def home_metrics(record: RunRecord) -> dict[str, Any]:
+    """The way home of ``--return-home``, judged from the simulator's truth (all None if not asked for).
+
+    ``returned_home``: the way home was driven and the final true position lies within
+    ``HOME_RADIUS_M`` of the true start. ``exploration_distance_m`` and ``home_distance_m`` split
+    the distance travelled where the way home began.
+    """
+    last = record.truth[-1] if record.truth else None
+    if not record.return_home:
+        return {"returned_home": None, "exploration_distance_m": None, "home_distance_m": None, "home_steps": None,
+                "home_finished": None, "home_error_m": None}
+    total = last.distance_m if last else 0.0
+    began = record.home_from_distance_m
+    error = math.dist((last.x_m, last.y_m), record.start_pose[:2]) if last else None
+    return {
+        "returned_home": began is not None and error is not None and error <= HOME_RADIUS_M,
+        "exploration_distance_m": round(began if began is not None else total, 3),
+        "home_distance_m": round(total - began, 3) if began is not None else None,
+        "home_steps": record.steps - record.home_from_steps if record.home_from_steps is not None else None,
+        "home_finished": record.home_finished or None,
+        "home_error_m": round(error, 3) if error is not None else None,
+    }
+
+
 def compute_metrics(record: RunRecord, world: World) -> dict[str, Any]:
     """The ``metrics.json`` of a run (see the README of ``cogmap explore``)."""
     last = record.truth[-1] if record.truth else None
@@ -198,6 +236,7 @@ def compute_metrics(record: RunRecord, world: World) -> dict[str, Any]:
         "rejected_messages": record.rejected_messages,
         "service_handle_ms": record.service_handle_ms,
         "finished": record.finished,
+        **home_metrics(record),
         **record.parameters,
     }
 
@@ -313,53 +352,20 @@ def draw_drift(record: RunRecord, world: World) -> np.ndarray:
     return canvas.image
 
 
-def draw_chart(series: list[tuple[list[float], list[float], BGR, str]], *, title: str, xlabel: str, ylabel: str,
-               y_max: float = 1.0, size: tuple[int, int] = (800, 500), hlines: tuple[float, ...] = (),
-               x_max: float | None = None) -> np.ndarray:
-    """A simple line chart: ``series`` of ``(xs, ys, colour, label)``, labels as a legend at the lower right.
-
-    ``x_max`` (default: the largest x) clips the series: points beyond it are not drawn.
-    """
-    w, h = size
-    img = np.full((h, w, 3), 255, np.uint8)
-    left, right, top, bottom = 70, 20, 40, 50
-    if x_max is None:
-        x_max = max((max(xs) for xs, _, _, _ in series if xs), default=1.0) or 1.0
-    series = [([x for x in xs if x <= x_max], ys[: sum(1 for x in xs if x <= x_max)], c, lab)
-              for xs, ys, c, lab in series]
-
-    def px(x: float, y: float) -> tuple[int, int]:
-        return (int(left + (w - left - right) * x / x_max), int(h - bottom - (h - top - bottom) * y / y_max))
-
-    cv2.rectangle(img, (left, top), (w - right, h - bottom), (0, 0, 0), 1)
-    for i in range(6):
-        fx = x_max * i / 5
-        cv2.putText(img, f"{fx:.0f}", (px(fx, 0)[0] - 10, h - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0))
-        fy = y_max * i / 5
-        cv2.putText(img, f"{fy:.2f}", (10, px(0, fy)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0))
-    for hl in hlines:
-        cv2.line(img, px(0, hl), px(x_max, hl), (200, 200, 200), 1)
-    for xs, ys, colour, _label in series:
-        if len(xs) >= 2:
-            pts = np.array([px(x, y) for x, y in zip(xs, ys, strict=True)], np.int32).reshape(-1, 1, 2)
-            cv2.polylines(img, [pts], False, colour, 2, cv2.LINE_AA)
-    labels = [(label, colour) for _, _, colour, label in series if label]
-    for j, (label, colour) in enumerate(reversed(labels)):
-        cv2.putText(img, label, (w - right - 170, h - bottom - 12 - 18 * j), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1,
-                    cv2.LINE_AA)
-    cv2.putText(img, title, (left, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, xlabel, (w // 2 - 60, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, ylabel, (5, top - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    return img
-
-
-def draw_coverage(record: RunRecord) -> np.ndarray:
-    """Lidar coverage against distance travelled."""
+def draw_coverage(record: RunRecord) -> Figure:
+    """Lidar coverage against distance travelled, where it crossed 90/95/99 %, and the way home if any."""
     xs = [t.distance_m for t in record.truth]
     ys = [t.coverage_fraction for t in record.truth]
-    return draw_chart([(xs, ys, (200, 90, 20), f"{record.parameters.get('planner', '')} coverage")],
-                      title=f"{record.world}: lidar coverage against distance", xlabel="distance travelled (m)",
-                      ylabel="covered fraction", hlines=(0.9, 0.95, 0.99))
+    split = len(xs)
+    marks: list[tuple[float, str]] = []
+    if record.home_from_distance_m is not None:
+        split = next((i for i, x in enumerate(xs) if x >= record.home_from_distance_m), len(xs))
+        marks.append((record.home_from_distance_m, "way home begins"))
+    curves = [Curve(xs[:split], ys[:split], f"{record.parameters.get('planner', '')} exploration".strip())]
+    if split < len(xs):
+        curves.append(Curve(xs[max(0, split - 1):], ys[max(0, split - 1):], "way home", colour="0.45", style="--"))
+    return coverage_figure(curves, title=f"{record.world}: lidar coverage against distance", mark_guides=True,
+                           marks=marks)
 
 
 def write_image(path: Path, image: np.ndarray) -> None:
@@ -382,7 +388,11 @@ def write_decisions(path: Path, record: RunRecord) -> None:
 
 
 def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, Any]:
-    """Write ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` and the pictures."""
+    """Write ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv``, the pictures and the exports.
+
+    The exports (``evaluation.export``) are the belief's final occupancy grid as a ROS map in the world
+    frame (``map.pgm``, ``map.yaml``) and the cognitive map (``cogmap.json``), when the belief answered.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     metrics = compute_metrics(record, world)
     tmp = out_dir / "metrics.json.tmp"
@@ -407,6 +417,10 @@ def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, An
                              f"{t.covered_m2:.3f}"])
     write_decisions(out_dir / "decisions.csv", record)
     write_image(out_dir / "map.png", draw_map(record, world))
-    write_image(out_dir / "coverage.png", draw_coverage(record))
+    write_figure(out_dir / "coverage.png", draw_coverage(record))
     write_image(out_dir / "drift.png", draw_drift(record, world))
+    if record.grid is not None and record.grid.width_cells and record.grid.height_cells:
+        write_ros_map(out_dir, record.grid, record.start_pose, world=record.world)
+    if record.snapshot is not None:
+        write_cognitive_map(out_dir / "cogmap.json", record.snapshot, record.start_pose, world=record.world)
     return metrics
