@@ -86,6 +86,12 @@ def grid_to_world(grid: OccupancyGrid, start: Pose, *, resolution_m: float | Non
     image = np.full((rows, cols), UNKNOWN_PIXEL, np.uint8)
     image[value == 0] = FREE_PIXEL
     image[value > 0] = OCCUPIED_PIXEL
+    # A turned grid's bounding box is mostly unknown corners: keep the seen cells and one unknown cell around.
+    seen_rows, seen_cols = np.flatnonzero((value >= 0).any(axis=1)), np.flatnonzero((value >= 0).any(axis=0))
+    if seen_rows.size:
+        r0, r1 = max(0, int(seen_rows[0]) - 1), min(rows, int(seen_rows[-1]) + 2)
+        c0, c1 = max(0, int(seen_cols[0]) - 1), min(cols, int(seen_cols[-1]) + 2)
+        image, x0, y0 = image[r0:r1, c0:c1], x0 + c0 * res, y0 + r0 * res
     return np.ascontiguousarray(image[::-1]), x0, y0, res
 
 

@@ -86,6 +86,8 @@ class Harness:
         self._subs.append(bus.watch_alive(self._on_alive))
         self._step_limit = limits.max_steps
         self._done_after_step = -1
+        self._last_goal_id = -1  # the MoveTo of the latest decision, and the latest one that reported
+        self._last_result_goal_id = -1
         self._distance_limit_m = limits.max_distance_m
         self._t0 = time.monotonic()
         self._wall_before = record.wall_s
@@ -150,7 +152,7 @@ class Harness:
     def _go_home(self) -> None:
         """Drive back to the believed origin (where the run started) within the ``home_*`` limits."""
         record, limits = self.record, self.limits
-        self._drain(0.0)
+        self._settle()
         if record.home_from_distance_m is None:
             record.home_from_distance_m = self.truth.distance_m if self.truth is not None else 0.0
             record.home_from_steps = record.steps
@@ -165,6 +167,24 @@ class Harness:
         self._follow(MissionKind.REACH, {"goal_believed": Point2D(x_m=0.0, y_m=0.0), "exploration_weight": 0.0},
                      wall_deadline=time.monotonic() + limits.home_max_wall_s)
         record.home_finished = self.done_reason
+
+    def _settle(self, *, timeout_s: float = 20.0, quiet_s: float = 0.5) -> None:
+        """Stop the planner and let the robot's last move end, so that the next mission starts at rest.
+
+        A mission sent while a move is under way makes perception look while the robot moves, and
+        measured on warehouse_mini that left the belief unsure of its place for hundreds of steps.
+        Returns once the move of the last decision has reported and the loop has been quiet for
+        ``quiet_s``, or after ``timeout_s``.
+        """
+        self.send_mission(MissionKind.STOP)
+        deadline = time.monotonic() + timeout_s
+        quiet_since = time.monotonic()
+        while time.monotonic() < deadline:
+            if self._drain(0.1):
+                quiet_since = time.monotonic()
+            if self._last_result_goal_id >= self._last_goal_id and time.monotonic() - quiet_since >= quiet_s:
+                return
+        log.warning("the robot's last move did not end within %.0f s; going on", timeout_s)
 
     def _follow(self, mission_kind: MissionKind, mission: dict[str, Any], *, wall_deadline: float) -> None:
         """Send one mission and handle the bus until ``done_reason`` is set (``done``, a limit, no time left)."""
@@ -258,6 +278,7 @@ class Harness:
                 self._on_belief(msg)
             case Decision():
                 self.record.steps += 1
+                self._last_goal_id = max(self._last_goal_id, msg.goal_id)
                 self.record.decision_ms.append(msg.latency_ms)
                 t = self.truth
                 self.record.decisions.append(DecisionSample(
@@ -269,6 +290,7 @@ class Harness:
                 elif self.record.steps >= self._step_limit:
                     self.done_reason = "max_steps"
             case MoveResult():
+                self._last_result_goal_id = max(self._last_result_goal_id, msg.goal_id)
                 if msg.status == MoveStatus.REACHED and self.truth is not None:
                     self.last_reached = (self.truth.true_x_m, self.truth.true_y_m, self.truth.true_yaw_rad)
             case Observation():

@@ -40,6 +40,45 @@ def test_explore_a_small_world_and_write_the_report(tmp_path, monkeypatch):
     assert len(decisions) == metrics["steps"] + 1
     assert (out / "state" / "belief").is_dir() and any((out / "state" / "belief").iterdir())
     assert not list(env_state.glob("*.json")), "the composition's state file should be gone after the run"
+    assert metrics["returned_home"] is None
+    _check_exports(out, metrics)
+
+
+def _check_exports(out, metrics):
+    """map.yaml loads as a world on the true map's frame; cogmap.json holds the final map."""
+    import numpy as np
+
+    from worlds.maps import load_world
+
+    truth = load_world("warehouse_mini")
+    exported = load_world(str(out / "map.yaml"))
+    rows, cols = np.nonzero(exported.free)
+    assert rows.size > 100
+    points = [exported.cell_center(int(r), int(c)) for r, c in zip(rows, cols, strict=True)]
+    assert np.mean([truth.is_free(x, y) for x, y in points]) > 0.9, "most seen-free cells must be truly free"
+    assert exported.free_area_m2 > 0.3 * truth.free_area_m2
+    cogmap = json.loads((out / "cogmap.json").read_text())
+    assert len(cogmap["places"]) == metrics["places"] and cogmap["transitions"]
+    start = cogmap["start_pose_world"]
+    first = cogmap["places"][0]
+    assert first["believed"] == {"x_m": 0.0, "y_m": 0.0}
+    assert (first["world"]["x_m"], first["world"]["y_m"]) == (round(start["x_m"], 4), round(start["y_m"], 4))
+    visited = [p for p in cogmap["places"] if p["visited"]]
+    assert visited and np.mean([truth.is_free(p["world"]["x_m"], p["world"]["y_m"]) for p in visited]) > 0.9
+
+
+def test_return_home_drives_back_to_the_start(tmp_path):
+    out = tmp_path / "run"
+    proc = _explore("--max-steps", "10", "--return-home", "--out", str(out), state_dir=tmp_path / "s")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    metrics = json.loads(proc.stdout)
+    assert metrics["home_finished"] == "complete", metrics
+    assert metrics["returned_home"] is True and metrics["home_error_m"] <= 0.5
+    assert metrics["exploration_distance_m"] > 1.0 and metrics["home_distance_m"] > 0.3
+    assert metrics["exploration_distance_m"] + metrics["home_distance_m"] == pytest.approx(metrics["distance_m"],
+                                                                                           abs=0.01)
+    assert metrics["interventions"] == 0
+    _check_exports(out, metrics)
 
 
 def _explore(*args, state_dir):

@@ -116,3 +116,11 @@ def test_cognitive_map_has_both_frames_views_and_transitions(tmp_path):
     assert data["transitions"][0]["heading_believed_rad"] == pytest.approx(math.pi / 12, abs=1e-6)
     write_cognitive_map(tmp_path / "cogmap.json", SNAPSHOT, start, world="w")
     assert json.loads((tmp_path / "cogmap.json").read_text()) == json.loads(json.dumps(data))
+
+
+def test_unknown_margins_are_cropped_to_one_cell():
+    cells = np.full((10, 12), -1, np.int8)
+    cells[4:6, 3:8] = 0
+    image, x0, y0, _ = grid_to_world(grid_of(cells), (0.0, 0.0, 0.0))
+    assert image.shape == (4, 7) and (x0, y0) == pytest.approx((0.4, 0.6))
+    assert np.count_nonzero(image == 254) == 10 and set(image[0]) == {205}

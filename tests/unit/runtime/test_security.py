@@ -1,4 +1,4 @@
-"""Certificates of the secure profile, made with the cryptography package (no openssl command)."""
+"""Certificates of the secure profile, made in-process with the cryptography package."""
 
 from __future__ import annotations
 
