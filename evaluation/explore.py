@@ -4,7 +4,10 @@ It starts a router and the five services under the supervisor (from ``compose/si
 world, seed, start, planner and scenario filled in), sends an explore mission, shows a live progress
 bar, ends when the planner says exploration is complete or a limit is hit, stops every process and
 writes ``metrics.json``, ``trajectory.csv``, ``coverage.csv``, ``decisions.csv`` (every decision and its
-reason), ``map.png``, ``coverage.png`` and ``drift.png``.
+reason), ``map.png``, ``coverage.png`` and ``drift.png``, the occupancy grid the lidar built as a ROS map
+in the world frame (``map.pgm`` + ``map.yaml``: ``--map`` and Nav2's map server load it) and the
+cognitive map (``cogmap.json``: places in both frames, views, transitions). With ``--return-home`` the
+robot then drives back to its start.
 Checkpoints (the belief's map, perception's views) live in ``OUT/state/`` so ``--resume OUT``
 continues a stopped or crashed run.
 """
@@ -24,13 +27,13 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from evaluation.harness import Harness, Limits, progress_bar
+from evaluation.harness import Harness, Limits, ProgressDisplay
 from evaluation.report import RunRecord, load_record, write_report
 from evaluation.view import attached_view
 from runtime.bus import ZenohBus
 from runtime.compose import Compose, load_compose
 from runtime.supervisor import Supervisor, parse_service_sets
-from schemas.errors import ConfigError
+from schemas.errors import CogmapError, ConfigError
 from schemas.mission import MissionKind
 from worlds.maps import load_world
 from worlds.scenario import load_scenario
@@ -173,17 +176,18 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
         "max_distance_m": args.max_distance, "max_steps": args.max_steps, "overrides": list(args.set),
     })
     limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
+    display = ProgressDisplay("explore") if show_progress else None
     try:
         with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus), \
                 attached_view(bus, world, port=getattr(args, "view_port", None)):
-            harness = Harness(bus, record, limits=limits, progress=progress_bar if show_progress else None,
+            harness = Harness(bus, record, limits=limits, progress=display,
                               record_path=record_path,
                               on_tick=(lambda h: during(h, supervisor)) if during is not None else None)
-            harness.run(MissionKind.EXPLORE)
+            harness.run(MissionKind.EXPLORE, return_home=bool(getattr(args, "return_home", False)))
             harness.close()
     finally:
-        if show_progress:
-            sys.stderr.write("\n")
+        if display is not None:
+            display.close()
     return write_report(out, record, world)
 
 
@@ -202,6 +206,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--view", action="store_true", help="serve the live map on http://127.0.0.1:8765/")
     parser.add_argument("--view-port", type=int, metavar="P", help="port of --view (0: a free one; implies --view)")
+    parser.add_argument("--return-home", action="store_true",
+                        help="when exploration ends, drive back to the start (a reach mission to the believed "
+                        "origin); metrics.json then says returned_home (true position within 0.5 m of the true "
+                        "start) and home_distance_m")
     args = parser.parse_args(argv)
     if args.view and args.view_port is None:
         args.view_port = 8765
@@ -212,7 +220,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None)
-    except ConfigError as exc:
+    except CogmapError as exc:
         log.error("%s", exc)
         return 2
     except KeyboardInterrupt:
@@ -224,6 +232,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         sys.stderr.write(f"report written to {out}/ (coverage {metrics['coverage_fraction'] * 100:.1f}% in "
                          f"{metrics['distance_m']:.1f} m, {metrics['interventions']} interventions)\n")
+        if metrics.get("returned_home") is not None:
+            sys.stderr.write(f"{'returned home' if metrics['returned_home'] else 'did not return home'}: "
+                             f"{metrics['home_distance_m'] or 0.0:.1f} m on the way home, ended "
+                             f"{metrics['home_error_m']} m from the start\n")
     return 0
 
 

@@ -160,7 +160,7 @@ class Supervisor:
             names = [n for n, e in self.compose.services.items() if e.enabled]
             self.credentials = make_credentials(names, self.run_dir / "secrets")
             if security.tls:
-                self.certificates = make_certificates(self.run_dir / "tls")
+                self.certificates = make_certificates(self.run_dir / "tls", hosts=security.tls_hosts)
         if self.connect is None and self.compose.router.enabled:
             self._start_router(router_timeout_s)
         elif self.endpoint is None:
