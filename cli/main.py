@@ -20,6 +20,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "graph": ("runtime.monitor", "live services and the keys each publishes and subscribes"),
     "explore": ("evaluation.explore", "explore a world with the whole system and write a report"),
     "reach": ("evaluation.reach", "drive to a goal (image or pose) in an explored map"),
+    "record": ("evaluation.record", "record the key space to an MCAP file (raw messages + Foxglove channels)"),
+    "replay": ("evaluation.replay", "publish a recording on zenoh again; --info describes it"),
     "sim": ("cli.sim", "simulator tools: 'cogmap sim snapshot' draws what the robot sees"),
     "bench": ("benchmarks", "benchmarks that print JSON: transport, sim, perception, motion, belief, planner, "
                             "explore, chaos"),

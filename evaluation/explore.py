@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.harness import Harness, Limits, progress_bar
+from evaluation.record import free_path, recording
 from evaluation.report import RunRecord, load_record, write_report
 from runtime.bus import ZenohBus
 from runtime.compose import Compose, load_compose
@@ -142,7 +143,8 @@ def world_of(compose: Compose) -> str:
 
 
 def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool, resume: bool = False,
-                    during: Callable[[Harness, Supervisor], None] | None = None) -> dict[str, Any]:
+                    during: Callable[[Harness, Supervisor], None] | None = None, record_run: bool = False
+                    ) -> dict[str, Any]:
     """Run one exploration into ``out`` and return its metrics.
 
     Args:
@@ -152,6 +154,7 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
         resume: Keep the checkpoints and the saved record instead of starting afresh.
         during: Called at every turn of the harness loop with the harness and the supervisor
             (``cogmap bench chaos`` kills processes from here).
+        record_run: Record the run to ``out/run.mcap`` (``run-2.mcap``... if it exists), see ``evaluation/record.py``.
     """
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
@@ -169,7 +172,8 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
     })
     limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
     try:
-        with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus):
+        with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus), \
+                recording(bus, free_path(out / "run.mcap") if record_run else None):
             harness = Harness(bus, record, limits=limits, progress=progress_bar if show_progress else None,
                               record_path=record_path,
                               on_tick=(lambda h: during(h, supervisor)) if during is not None else None)
@@ -194,6 +198,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its checkpoints")
     parser.add_argument("--json", action="store_true", help="print metrics.json to stdout")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--record", action="store_true",
+                        help="record the run to OUT/run.mcap (open it in Foxglove; cogmap replay plays it back)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s explore %(levelname)s %(message)s")
     out = args.resume or args.out
@@ -201,7 +207,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--resume {out}: no checkpoints in {out / 'state'}")
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None)
+        metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None,
+                                  record_run=args.record)
     except ConfigError as exc:
         log.error("%s", exc)
         return 2

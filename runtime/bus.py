@@ -66,6 +66,14 @@ class Bus(Protocol):
         """
         ...
 
+    def subscribe_raw(self, key_expr: str, on_raw: OnRaw) -> Closeable:
+        """Deliver ``(key, payload, encoding)`` of every sample on ``key_expr``, undecoded (monitors, recorders)."""
+        ...
+
+    def publish_raw(self, key: str, payload: bytes, encoding: str) -> None:
+        """Publish already encoded bytes on ``key`` as reliably as ``publish`` (replay)."""
+        ...
+
     def serve(self, cls: type[Message], on_query: OnQuery, on_reject: OnReject) -> Closeable:
         """Answer queries whose payload is a ``cls`` message on ``cls``'s key."""
         ...
@@ -141,6 +149,14 @@ class ZenohBus:
     def put_raw(self, key: str, payload: bytes, encoding: str) -> None:
         """Put raw bytes on ``key`` (fault injection and tools only)."""
         self.session.put(key, payload, encoding=encoding)
+
+    def publish_raw(self, key: str, payload: bytes, encoding: str) -> None:
+        """Publish encoded bytes on ``key`` with congestion control BLOCK, as ``publish`` does (replay).
+
+        Unlike ``put_raw`` (fault injection, zenoh's default DROP), nothing is dropped when the
+        network is slower than the caller: a replay at ``--speed 0`` must arrive whole and in order.
+        """
+        self.session.put(key, payload, encoding=encoding, congestion_control=zenoh.CongestionControl.BLOCK)
 
     def subscribe(self, cls: type[Message], on_message: OnMessage, on_reject: OnReject, *,
                   service: str | None = None) -> Closeable:
@@ -232,4 +248,17 @@ class ZenohBus:
         return robot_keyspace(self.robot_id)
 
 
-__all__ = ["Bus", "Closeable", "Responder", "SchemaMismatch", "ZenohBus", "encoding_for"]
+def key_matches(key_expr: str, key: str) -> bool:
+    """Whether the zenoh key expression ``key_expr`` (``*``, ``**`` wildcards) matches ``key``.
+
+    Raises:
+        ValueError: ``key_expr`` or ``key`` is not a valid key expression.
+    """
+    try:
+        return bool(zenoh.KeyExpr(key_expr).intersects(zenoh.KeyExpr(key)))
+    except zenoh.ZError as exc:
+        raise ValueError(f"invalid key expression {key_expr!r} or key {key!r} (no empty chunk, no leading or "
+                         "trailing '/')") from exc
+
+
+__all__ = ["Bus", "Closeable", "Responder", "SchemaMismatch", "ZenohBus", "encoding_for", "key_matches"]

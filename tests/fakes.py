@@ -35,6 +35,17 @@ class _Reply:
         self.error = text
 
 
+def key_expr_matches(key_expr: str, key: str) -> bool:
+    """A small zenoh key-expression match: ``*`` is one chunk, ``**`` any number of chunks."""
+    def match(pattern: list[str], chunks: list[str]) -> bool:
+        if not pattern:
+            return not chunks
+        if pattern[0] == "**":
+            return any(match(pattern[1:], chunks[i:]) for i in range(len(chunks) + 1))
+        return bool(chunks) and pattern[0] in ("*", chunks[0]) and match(pattern[1:], chunks[1:])
+    return match(key_expr.split("/"), key.split("/"))
+
+
 class FakeBus:
     """In-memory ``Bus``. ``published`` lists every message; ``replies`` answers ``query``."""
 
@@ -47,6 +58,8 @@ class FakeBus:
         self.alive: set[str] = set()
         self.alive_watchers: list[Callable[[str, bool], None]] = []
         self.connected = True
+        self.raw_published: list[tuple[str, bytes, str]] = []
+        self.raw_subscribers: list[tuple[str, Callable[[str, bytes, str], None]]] = []
 
     def publish(self, msg: Message, *, service: str | None = None) -> None:
         payload, encoding = encode(msg)
@@ -66,8 +79,21 @@ class FakeBus:
         payload, encoding = encode(msg)
         self.inject_raw(type(msg).key(self.robot_id), payload, encoding)
 
+    def subscribe_raw(self, key_expr: str, on_raw: Callable[[str, bytes, str], None]) -> _Handle:
+        entry = (key_expr, on_raw)
+        self.raw_subscribers.append(entry)
+        return _Handle(lambda: self.raw_subscribers.remove(entry))
+
+    def publish_raw(self, key: str, payload: bytes, encoding: str) -> None:
+        """Record the bytes and deliver them like ``inject_raw``."""
+        self.raw_published.append((key, payload, encoding))
+        self.inject_raw(key, payload, encoding)
+
     def inject_raw(self, key: str, payload: bytes, encoding: str) -> None:
         """Deliver raw bytes to the subscribers of ``key``; bad bytes go to their reject hooks."""
+        for key_expr, on_raw in list(self.raw_subscribers):
+            if key_expr_matches(key_expr, key):
+                on_raw(key, payload, encoding)
         for cls, on_message, on_reject in self.subscribers.get(key, []):
             try:
                 on_message(decode(payload, encoding, cls))

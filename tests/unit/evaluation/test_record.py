@@ -1,0 +1,175 @@
+"""Recording to MCAP and replaying it, over the fake bus (no zenoh)."""
+
+import shutil
+
+import pytest
+from mcap.reader import make_reader
+
+from evaluation import foxglove
+from evaluation.errors import RecordingError
+from evaluation.record import Recorder, RecordingReader, RecordingWriter, free_path
+from evaluation.replay import format_info, recording_info, replay, rewrite_robot
+from schemas.codec import encode
+from schemas.mission import Mission
+from schemas.perception import Observation
+from schemas.planner import Decision
+from schemas.simulator import LaserScan, Odometry, TruthState
+from tests.contract.examples import EXAMPLES
+from tests.fakes import FakeBus
+
+
+def _record_examples(path, bus=None):
+    bus = bus or FakeBus()
+    with Recorder(bus, path, flush_period_s=0.05) as recorder:
+        for msg in EXAMPLES.values():
+            bus.inject(msg)
+        bus.inject(EXAMPLES[Odometry].model_copy(update={"stamp_ns": 2_000_000_000, "tick": 20}))
+        bus.inject(EXAMPLES[Mission])
+    return recorder
+
+
+def test_every_sample_becomes_a_raw_channel_with_its_bytes_schema_and_simulated_log_time(tmp_path):
+    path = tmp_path / "run.mcap"
+    _record_examples(path)
+    raw = [m for m in RecordingReader(path) if m.is_raw]
+    keys = {cls.key("tb3") for cls in EXAMPLES}
+    assert {m.topic for m in raw} == keys
+    for m in raw:
+        cls = next(c for c in EXAMPLES if c.key("tb3") == m.topic)
+        assert m.message_encoding == "msgpack"
+        assert m.metadata["schema"] == cls.SCHEMA and m.metadata["version"] == str(cls.VERSION)
+        assert m.metadata["encoding"] == f"application/msgpack;{cls.SCHEMA}/{cls.VERSION}"
+        assert m.schema == cls.SCHEMA
+    first = {m.topic: m for m in reversed(raw)}
+    assert first[LaserScan.key("tb3")].data == encode(EXAMPLES[LaserScan])[0]
+    # log time is the latest simulated stamp: 0.1 s after the first scan, 2 s after the late odometry
+    assert first[LaserScan.key("tb3")].log_time_ns == 100_000_000
+    missions = [m for m in raw if m.topic == Mission.key("tb3")]
+    assert [m.log_time_ns for m in missions] == [100_000_000, 2_000_000_000]  # only sim/* messages advance time
+    assert all(m.publish_time_ns > 1_600_000_000 * 10**9 for m in raw)
+
+
+def test_the_foxglove_channels_are_written_with_jsonschema_schemas(tmp_path):
+    path = tmp_path / "run.mcap"
+    _record_examples(path)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        topics = {c.topic: c for c in summary.channels.values()}
+        for topic, schema_name in foxglove.TOPIC_SCHEMAS.items():
+            channel = topics[topic]
+            assert channel.message_encoding == "json"
+            schema = summary.schemas[channel.schema_id]
+            assert (schema.name, schema.encoding) == (schema_name, "jsonschema")
+            assert summary.statistics.channel_message_counts[channel.id] >= 1
+
+
+def test_a_recording_cut_by_a_crash_keeps_every_flushed_message(tmp_path):
+    path = tmp_path / "run.mcap"
+    writer = RecordingWriter(path, robot_id="tb3")
+    scan_payload, scan_encoding = encode(EXAMPLES[LaserScan])
+    for i in range(50):
+        writer.write_sample(LaserScan.key("tb3"), scan_payload, scan_encoding, publish_ns=i)
+    writer.flush()
+    crashed = tmp_path / "crashed.mcap"
+    shutil.copy(path, crashed)  # what a SIGKILL leaves: no summary, no footer
+    for i in range(50, 60):
+        writer.write_sample(LaserScan.key("tb3"), scan_payload, scan_encoding, publish_ns=i)
+    writer.flush()
+    half_chunk = tmp_path / "half.mcap"
+    half_chunk.write_bytes(path.read_bytes()[: crashed.stat().st_size + 200])  # killed in the middle of a write
+    writer.close()
+
+    for cut, expected in ((crashed, 50), (half_chunk, 50), (path, 60)):
+        reader = RecordingReader(cut)
+        scans = [m for m in reader if m.topic == LaserScan.key("tb3")]
+        assert len(scans) == expected, cut.name
+        assert reader.truncated == (cut != path)
+        assert [m.publish_time_ns for m in scans] == list(range(expected))
+    info = recording_info(crashed)
+    assert info["truncated"] and info["channels"][LaserScan.key("tb3")]["count"] == 50
+    assert "TRUNCATED" in format_info(info)
+
+
+def test_a_file_that_is_not_a_recording_is_a_clear_error(tmp_path):
+    bad = tmp_path / "x.mcap"
+    bad.write_bytes(b"not an mcap file")
+    with pytest.raises(RecordingError, match="not an MCAP file"):
+        list(RecordingReader(bad))
+    with pytest.raises(RecordingError, match="cannot open"):
+        list(RecordingReader(tmp_path / "missing.mcap"))
+
+
+def _timed_recording(path):
+    writer = RecordingWriter(path, robot_id="tb3")
+    truth_payload, truth_encoding = encode(EXAMPLES[TruthState])
+    for i, (cls, publish_s) in enumerate(((Mission, 10.0), (Observation, 11.0), (TruthState, 11.5), (Odometry, 13.0))):
+        payload, encoding = encode(EXAMPLES[cls]) if cls is not TruthState else (truth_payload, truth_encoding)
+        writer.write_raw(cls.key("tb3"), payload, encoding, log_ns=i, publish_ns=int(publish_s * 1e9))
+    payload, encoding = encode(EXAMPLES[Decision])  # a raw channel and a Foxglove one (not replayed)
+    writer.write_sample(Decision.key("tb3"), payload, encoding, publish_ns=int(14e9))
+    writer.close()
+
+
+class FakeClock:
+    def __init__(self):
+        self.now = 100.0
+        self.sleeps = []
+
+    def __call__(self):
+        return self.now
+
+    def sleep(self, seconds):
+        self.sleeps.append(round(seconds, 6))
+        self.now += seconds
+
+
+def test_replay_publishes_in_order_with_the_gaps_divided_by_speed_and_without_truth(tmp_path):
+    path = tmp_path / "run.mcap"
+    _timed_recording(path)
+    bus, clock = FakeBus(), FakeClock()
+    stats = replay(path, bus, speed=2.0, sleep=clock.sleep, clock=clock)
+    assert [k for k, _, _ in bus.raw_published] == [Mission.key("tb3"), Observation.key("tb3"), Odometry.key("tb3"),
+                                                    Decision.key("tb3")]
+    assert clock.sleeps == [0.5, 1.0, 0.5]  # publish times 10, 11, (11.5 truth), 13, 14 s at speed 2
+    assert stats.messages == 4 and stats.skipped_truth == 1
+    received = []
+    bus.subscribe(Observation, received.append, lambda *a: None)
+    replay(path, bus, speed=0, robot_id="tb3", sleep=clock.sleep, clock=clock)
+    assert received == [EXAMPLES[Observation]]
+
+
+def test_replay_rewrites_the_robot_and_selects_keys_and_truth_on_request(tmp_path):
+    path = tmp_path / "run.mcap"
+    _timed_recording(path)
+    bus, clock = FakeBus(), FakeClock()
+    replay(path, bus, speed=0, robot_id="r2", with_truth=True, keys=["cogmap/*/sim/**"], sleep=clock.sleep,
+           clock=clock)
+    assert [k for k, _, _ in bus.raw_published] == ["cogmap/r2/sim/truth/v1", "cogmap/r2/sim/odom/v1"]
+    assert clock.sleeps == []
+    assert rewrite_robot("cogmap/tb3/sim/odom/v1", "x") == "cogmap/x/sim/odom/v1"
+    assert rewrite_robot("other/key", "x") == "other/key"
+
+
+def test_info_counts_every_channel_and_the_durations(tmp_path):
+    path = tmp_path / "run.mcap"
+    _timed_recording(path)
+    info = recording_info(path)
+    assert info["messages"] == 6 and info["channel_count"] == 6 and not info["truncated"]
+    assert info["channels"][foxglove.TOPIC_DECISIONS]["kind"] == "foxglove"
+    assert info["schemas"]["foxglove.Log"] == 1
+    assert info["channels"][Mission.key("tb3")] | {"first_log_s": 0} == {
+        "kind": "raw", "message_encoding": "msgpack", "schema": "mission.Mission", "version": 1, "count": 1,
+        "bytes": len(encode(EXAMPLES[Mission])[0]), "first_log_s": 0, "last_log_s": 0.0}
+    assert info["wall_duration_s"] == pytest.approx(4.0)
+    assert info["schemas"]["sim.TruthState/1"] == 1
+    assert info["metadata"]["cogmap"]["robot_id"] == "tb3"
+    assert Mission.key("tb3") in format_info(info)
+
+
+def test_free_path_never_replaces_a_recording(tmp_path):
+    first = tmp_path / "run.mcap"
+    assert free_path(first) == first
+    first.write_bytes(b"")
+    assert free_path(first) == tmp_path / "run-2.mcap"
