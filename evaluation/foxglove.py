@@ -306,7 +306,7 @@ def decision_log(msg: Decision, *, stamp_ns: int) -> Json:
     if msg.goal_id >= 0:
         head += f" (goal {msg.goal_id})"
     if msg.done:
-        head += ", exploration complete"
+        head += " (done)"
     if msg.reason:
         head += f"; {msg.reason}"
     terms = [f"a{c.action}->{c.target_place_id}: value {c.value:.3f} = info {c.info_gain:.3f} + utility "

@@ -15,8 +15,8 @@ Every message's log time is the run's **simulated** time (the latest ``stamp_ns`
 flushed and synced to disk every second; SIGINT or SIGTERM finishes the file (summary and index).
 A SIGKILL (or a power cut) leaves every chunk flushed before it, without the summary: the file is
 then read in streaming mode (``cogmap replay``, ``cogmap replay --info``, this module's
-``RecordingReader``), loses at most the last second, and ``mcap recover`` rebuilds its index for
-tools that need one.
+``RecordingReader``) and loses at most the last second; ``cogmap replay --repair OUT.mcap FILE``
+(or the mcap CLI's ``mcap recover``) writes a finished copy for tools that need an index.
 
 Queries and their replies (camera frames, map snapshots) are not published samples, so they are
 not recorded; nor are liveliness tokens.
@@ -65,6 +65,7 @@ FOXGLOVE_ENCODING = "json"
 PROFILE = "cogmap"
 LIBRARY = f"cogmap record; python mcap {getattr(mcap, '__version__', '?')}"
 FLUSH_PERIOD_S = 1.0
+MAGIC = b"\x89MCAP0\r\n"
 
 _SIM_TIME_SOURCES = {LaserScan.SCHEMA, Odometry.SCHEMA, TruthState.SCHEMA}
 _DECODED = _SIM_TIME_SOURCES | {cls.SCHEMA for cls in foxglove.CONVERTED}
@@ -110,6 +111,7 @@ class RecordingWriter:
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._writer.add_metadata("cogmap", {"robot_id": robot_id, **(metadata or {})})
         self._closed = False
+        self.flush()  # the header is on disk: a recorder killed at once leaves a readable, empty file
 
     def write_sample(self, key: str, payload: bytes, encoding: str, *, publish_ns: int) -> None:
         """Record one sample as it arrived: its raw channel, then the Foxglove messages it gives.
@@ -321,6 +323,7 @@ class RecordedMessage:
     log_time_ns: int
     publish_time_ns: int
     data: bytes
+    channel_id: int = 0
 
     @property
     def is_raw(self) -> bool:
@@ -352,7 +355,11 @@ class RecordingReader:
         except OSError as exc:
             raise RecordingError(f"cannot open {self.path}: {exc.strerror or exc}") from exc
         with stream:
-            if stream.read(8) != b"\x89MCAP0\r\n":
+            magic = stream.read(len(MAGIC))
+            if len(magic) < len(MAGIC) and MAGIC.startswith(magic):
+                self.truncated = True  # killed before its header reached the disk
+                return
+            if magic != MAGIC:
                 raise RecordingError(f"{self.path} is not an MCAP file")
             stream.seek(0)
             records = StreamReader(stream, validate_crcs=False).records
@@ -379,7 +386,50 @@ class RecordingReader:
                         topic=channel.topic, message_encoding=channel.message_encoding,
                         schema=schema.name if schema is not None else channel.metadata.get("schema", ""),
                         metadata=dict(channel.metadata), log_time_ns=record.log_time,
-                        publish_time_ns=record.publish_time, data=record.data)
+                        publish_time_ns=record.publish_time, data=record.data, channel_id=record.channel_id)
+
+
+def repair_recording(source: Path, target: Path) -> tuple[int, bool]:
+    """Copy every readable message of ``source`` into a finished ``target`` with summary and index.
+
+    A recording cut by a SIGKILL has no summary; tools that need an index (seeking readers) read
+    the copy. Returns the number of messages copied and whether ``source`` was truncated.
+
+    Raises:
+        RecordingError: ``source`` cannot be read or ``target`` written (or they are the same file).
+    """
+    if target.resolve() == source.resolve():
+        raise RecordingError(f"repair {source} into another file, not itself")
+    reader = RecordingReader(source)
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    copied = 0
+    try:
+        with open(target, "wb") as f:
+            writer = Writer(f)
+            writer.start(profile=PROFILE, library=LIBRARY)
+            for msg in reader:
+                if msg.channel_id not in channel_ids:
+                    channel = reader.channels[msg.channel_id]
+                    schema_id = 0
+                    if channel.schema_id:
+                        if channel.schema_id not in schema_ids:
+                            schema = reader.schemas[channel.schema_id]
+                            schema_ids[channel.schema_id] = writer.register_schema(
+                                name=schema.name, encoding=schema.encoding, data=schema.data)
+                        schema_id = schema_ids[channel.schema_id]
+                    channel_ids[msg.channel_id] = writer.register_channel(
+                        topic=channel.topic, message_encoding=channel.message_encoding, schema_id=schema_id,
+                        metadata=dict(channel.metadata))
+                writer.add_message(channel_id=channel_ids[msg.channel_id], log_time=msg.log_time_ns,
+                                   publish_time=msg.publish_time_ns, data=msg.data)
+                copied += 1
+            for name, data in reader.metadata.items():
+                writer.add_metadata(name, data)
+            writer.finish()
+    except OSError as exc:
+        raise RecordingError(f"cannot write {target}: {exc.strerror or exc}") from exc
+    return copied, reader.truncated
 
 
 # --- the command --------------------------------------------------------------------------------

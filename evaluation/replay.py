@@ -14,7 +14,8 @@ replay into a composition without a simulator (or leave them out with ``--keys``
 
 ``cogmap replay --info FILE.mcap`` prints the channels, their message counts and schemas, and the
 recording's duration (``--json`` for JSON). A recording cut short by a crash is read in streaming
-mode up to its last flushed chunk, and is reported as truncated.
+mode up to its last flushed chunk, and is reported as truncated; ``cogmap replay --repair OUT.mcap
+FILE.mcap`` writes a finished copy of it (summary and index) for tools that need one.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.errors import RecordingError
-from evaluation.record import RecordedMessage, RecordingReader
+from evaluation.record import RecordedMessage, RecordingReader, repair_recording
 from runtime.bus import Bus, ZenohBus, key_matches
 from runtime.settings import add_connection_args, zenoh_settings_from_args
 from schemas.errors import ConfigError
@@ -195,6 +196,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("file", type=Path, metavar="FILE.mcap", help="a recording")
     parser.add_argument("--info", action="store_true", help="describe the recording instead of replaying it")
     parser.add_argument("--json", action="store_true", help="with --info: print JSON")
+    parser.add_argument("--repair", type=Path, metavar="OUT.mcap",
+                        help="write a finished copy (summary, index) of a recording cut short by a crash, and exit")
     parser.add_argument("--speed", type=float, default=1.0, metavar="X",
                         help="replay X times faster than recorded (default 1; 0: as fast as possible, in order)")
     parser.add_argument("--robot", dest="rewrite_robot", metavar="ID",
@@ -214,6 +217,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.info:
             info = recording_info(args.file)
             sys.stdout.write((json.dumps(info, indent=1) if args.json else format_info(info)) + "\n")
+            return 0
+        if args.repair is not None:
+            copied, truncated = repair_recording(args.file, args.repair)
+            sys.stderr.write(f"wrote {copied} messages to {args.repair}"
+                             f"{' (the source was truncated)' if truncated else ''}\n")
             return 0
         if args.rewrite_robot:
             check_segment(args.rewrite_robot, what="--robot")

@@ -142,4 +142,4 @@ def test_a_decision_log_names_its_efe_terms():
     assert "step 4 explore: action 2 -> place 7 (goal 3)" in out["message"]
     assert "value 1.100 = info 1.200 + utility 0.000 - collision 0.100" in out["message"]
     done = decision.model_copy(update={"done": True, "reason": "nothing left", "believed_pose": Pose2D(x_m=0, y_m=0)})
-    assert "exploration complete; nothing left" in foxglove.decision_log(done, stamp_ns=STAMP)["message"]
+    assert "(done); nothing left" in foxglove.decision_log(done, stamp_ns=STAMP)["message"]

@@ -7,7 +7,7 @@ from mcap.reader import make_reader
 
 from evaluation import foxglove
 from evaluation.errors import RecordingError
-from evaluation.record import Recorder, RecordingReader, RecordingWriter, free_path
+from evaluation.record import Recorder, RecordingReader, RecordingWriter, free_path, repair_recording
 from evaluation.replay import format_info, recording_info, replay, rewrite_robot
 from schemas.codec import encode
 from schemas.mission import Mission
@@ -90,6 +90,33 @@ def test_a_recording_cut_by_a_crash_keeps_every_flushed_message(tmp_path):
     info = recording_info(crashed)
     assert info["truncated"] and info["channels"][LaserScan.key("tb3")]["count"] == 50
     assert "TRUNCATED" in format_info(info)
+
+    repaired = tmp_path / "repaired.mcap"
+    assert repair_recording(half_chunk, repaired) == (50 + 50, True)  # the raw scans and their Foxglove scans
+    with open(repaired, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics.message_count == 100
+        scans = [m for _, c, m in reader.iter_messages(topics=[LaserScan.key("tb3")])]
+        assert [m.publish_time for m in scans] == list(range(50))
+        assert {c.topic: c.metadata.get("schema") for c in summary.channels.values()}[LaserScan.key("tb3")] == \
+            LaserScan.SCHEMA
+    repaired_info = recording_info(repaired)
+    assert not repaired_info["truncated"] and repaired_info["metadata"]["cogmap"]["robot_id"] == "tb3"
+    with pytest.raises(RecordingError, match="another file"):
+        repair_recording(repaired, repaired)
+
+
+def test_a_recorder_killed_before_its_first_flush_leaves_an_empty_truncated_recording(tmp_path):
+    for content in (b"", b"\x89MC"):
+        path = tmp_path / "early.mcap"
+        path.write_bytes(content)
+        reader = RecordingReader(path)
+        assert list(reader) == [] and reader.truncated
+    writer = RecordingWriter(tmp_path / "fresh.mcap", robot_id="tb3")
+    reader = RecordingReader(tmp_path / "fresh.mcap")  # the header is on disk before any message
+    assert list(reader) == [] and reader.truncated and reader.metadata["cogmap"]["robot_id"] == "tb3"
+    writer.close()
 
 
 def test_a_file_that_is_not_a_recording_is_a_clear_error(tmp_path):
