@@ -13,7 +13,9 @@ Frames (REP-103, z up):
 - ``odom``: wheel odometry; it starts at the robot's true start pose, so ``world -> odom`` is that
   pose (found from the first ground truth and odometry of one tick: ``truth ∘ odom⁻¹``).
 - ``believed``: the belief's own frame; it equals the odometry frame at the first observation, so
-  ``world -> believed`` is the same transform (see ``evaluation/report.py`` ``believed_to_world``).
+  ``odom -> believed`` is the identity and ``world -> believed`` the true start pose too (see
+  ``evaluation/report.py`` ``believed_to_world``). Without ground truth (a real robot, a replay
+  without ``--with-truth``) ``odom`` is the root and the rest hangs from it.
 - ``base_link`` (child of ``odom``, from ``Odometry``): where odometry puts the robot; the laser
   scans are drawn in it, so a drifting odometry shows as scans that slide off the map.
 - ``base_true`` (child of ``world``, from ``TruthState``) and ``base_believed`` (child of
@@ -395,8 +397,8 @@ class FoxgloveConverter:
     """Turns the stream of a run's messages into Foxglove messages, in order.
 
     It keeps what a frame tree needs across messages: the robot's true start pose (the ``world ->
-    odom`` and ``world -> believed`` transforms, from the first ground truth that has the odometry of
-    its tick) and the place graph (from the map deltas). Pure: no I/O, no clock.
+    odom`` transform, from the first ground truth that has the odometry of its tick) and the place
+    graph (from the map deltas). Pure: no I/O, no clock.
     """
 
     def __init__(self) -> None:
@@ -449,13 +451,14 @@ class FoxgloveConverter:
         return out
 
     def _static_frames(self, stamp_ns: int) -> list[FoxgloveMessage]:
-        """``world -> odom`` and ``world -> believed`` (both the true start pose), once it is known.
+        """``odom -> believed`` (the identity) and ``world -> odom`` (the true start pose) once it is known.
 
         Sent again with every belief state so that a viewer that seeks into the middle has them.
         """
-        if self.start is None:
-            return []
-        return [self._tf(WORLD, ODOM, self.start, stamp_ns), self._tf(WORLD, BELIEVED, self.start, stamp_ns)]
+        out = [self._tf(ODOM, BELIEVED, (0.0, 0.0, 0.0), stamp_ns)]
+        if self.start is not None:
+            out.insert(0, self._tf(WORLD, ODOM, self.start, stamp_ns))
+        return out
 
     @staticmethod
     def _tf(parent: str, child: str, pose: Pose, stamp_ns: int) -> FoxgloveMessage:

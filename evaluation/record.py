@@ -11,7 +11,8 @@ A recording has two kinds of channel:
   schemas, built by ``evaluation/foxglove.py``.
 
 Every message's log time is the run's **simulated** time (the latest ``stamp_ns`` of ``sim/scan``,
-``sim/odom`` or ``sim/truth``), its publish time the wall clock when it arrived. Chunks are
+``sim/odom`` or ``sim/truth``), its publish time the wall clock when it arrived (both never decrease
+in file order). Chunks are
 flushed and synced to disk every second; SIGINT or SIGTERM finishes the file (summary and index).
 A SIGKILL (or a power cut) leaves every chunk flushed before it, without the summary: the file is
 then read in streaming mode (``cogmap replay``, ``cogmap replay --info``, this module's
@@ -96,6 +97,7 @@ class RecordingWriter:
         self.robot_id = robot_id
         self.foxglove_channels = foxglove_channels
         self.sim_time_ns = 0
+        self._last_publish_ns = 0
         self.counts: Counter[str] = Counter()
         self.undecodable = 0
         self._converter = foxglove.FoxgloveConverter()
@@ -117,7 +119,12 @@ class RecordingWriter:
         """Record one sample as it arrived: its raw channel, then the Foxglove messages it gives.
 
         The log time is the simulated time after this sample (a scan advances it before it is written).
+        The publish time is ``publish_ns`` but never earlier than the previous sample's: zenoh calls
+        back from several threads, so two samples can be stamped in one order and queued in the other,
+        and a replay paces itself by these times.
         """
+        publish_ns = max(publish_ns, self._last_publish_ns)
+        self._last_publish_ns = publish_ns
         schema, version = _schema_of(encoding)
         msg: Message | None = None
         cls = REGISTRY.get(schema)

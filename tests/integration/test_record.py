@@ -79,8 +79,11 @@ def test_the_recording_has_every_channel_with_its_counts_and_schemas(recorded_ru
             decode(message.data, channel.metadata["encoding"], REGISTRY[channel.metadata["schema"]])
 
     decisions = [decode_body(m.data, Decision) for _, c, m in messages if c.topic == Decision.key("tb3")]
-    assert len(decisions) == metrics["steps"]
-    assert len({d.step for d in decisions}) == metrics["steps"]
+    assert len({d.step for d in decisions}) == len(decisions), "the planner decides once per belief step"
+    # a run the planner ends (complete) has exactly the harness's steps; one cut at --max-steps may
+    # have one more decision, made while the harness was already stopping
+    extra = len(decisions) - metrics["steps"]
+    assert extra == 0 or (metrics["finished"] == "max_steps" and extra == 1), (len(decisions), metrics["finished"])
 
     for topic, schema_name in foxglove.TOPIC_SCHEMAS.items():
         assert counts.get(topic, 0) > 0, f"no messages on {topic}"
@@ -95,12 +98,12 @@ def test_the_recording_has_every_channel_with_its_counts_and_schemas(recorded_ru
     assert counts[foxglove.TOPIC_POSE_BELIEVED] == counts[BeliefState.key("tb3")]
     assert counts[foxglove.TOPIC_PLACES] == counts[MapUpdate.key("tb3")]
     assert counts[foxglove.TOPIC_GRID] == counts[OccupancyGrid.key("tb3")]
-    assert counts[foxglove.TOPIC_DECISIONS] == metrics["steps"]
+    assert counts[foxglove.TOPIC_DECISIONS] == len(decisions)
 
     # log time is simulated time: non-decreasing in arrival order, ending at the run's simulated time
     log_times = [m.log_time for _, _, m in messages]
     assert log_times == sorted(log_times)
-    assert abs(log_times[-1] / 1e9 - metrics["sim_time_s"]) < 1.0
+    assert log_times[-1] / 1e9 >= metrics["sim_time_s"] - 1e-6, "the recording covers the whole run"
     publish_times = [m.publish_time for _, _, m in messages]
     assert publish_times == sorted(publish_times)
 
@@ -109,7 +112,7 @@ def test_the_recording_has_every_channel_with_its_counts_and_schemas(recorded_ru
     described = json.loads(info.stdout)
     assert {t: c["count"] for t, c in described["channels"].items()} == counts
     assert described["messages"] == len(messages) and not described["truncated"]
-    assert described["schemas"]["planner.Decision/1"] == metrics["steps"]
+    assert described["schemas"]["planner.Decision/1"] == len(decisions)
 
 
 def _answered_prefix(source, target):

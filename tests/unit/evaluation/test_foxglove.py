@@ -10,7 +10,7 @@ import pytest
 
 from evaluation import foxglove
 from schemas.base import Pose2D
-from schemas.belief import EdgeInfo, MapUpdate, OccupancyGrid, PlaceInfo
+from schemas.belief import BeliefState, EdgeInfo, MapUpdate, OccupancyGrid, PlaceInfo
 from schemas.planner import Decision
 from schemas.simulator import LaserScan, Odometry, TruthState
 from tests.contract.examples import EXAMPLES
@@ -64,12 +64,13 @@ def test_frames_world_odom_and_believed_start_at_the_true_start_pose():
     assert converter.start == pytest.approx(expected)
     pairs = {(m.payload["parent_frame_id"], m.payload["child_frame_id"]): m.payload
              for m in by_topic[foxglove.TOPIC_TF]}
-    assert set(pairs) == {("world", "odom"), ("world", "believed"), ("odom", "base_link"), ("world", "base_true"),
+    assert set(pairs) == {("world", "odom"), ("odom", "believed"), ("odom", "base_link"), ("world", "base_true"),
                           ("believed", "base_believed")}
     world_odom = pairs[("world", "odom")]
     assert (world_odom["translation"]["x"], world_odom["translation"]["y"]) == pytest.approx(expected[:2])
     assert 2 * math.atan2(world_odom["rotation"]["z"], world_odom["rotation"]["w"]) == pytest.approx(expected[2])
-    assert pairs[("world", "believed")]["translation"] == world_odom["translation"]
+    assert pairs[("odom", "believed")]["translation"] == {"x": 0.0, "y": 0.0, "z": 0.0}
+    assert pairs[("odom", "believed")]["rotation"] == {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
     # the robot by odometry, composed with world -> odom, is the true robot
     base = pairs[("odom", "base_link")]["translation"]
     through_odom = foxglove.compose(expected, (base["x"], base["y"], odom.odom_yaw_rad))
@@ -86,6 +87,10 @@ def test_no_world_frame_until_truth_and_odometry_of_one_tick_are_seen():
     out = converter.convert(truth, stamp_ns=STAMP)
     assert converter.start is None
     assert all(m.payload.get("child_frame_id") != "odom" for m in out)
+    # without truth, the believed frame still hangs from odom
+    frames = {(m.payload["parent_frame_id"], m.payload["child_frame_id"])
+              for m in converter.convert(EXAMPLES[BeliefState], stamp_ns=STAMP) if m.topic == foxglove.TOPIC_TF}
+    assert frames == {("odom", "believed"), ("believed", "base_believed")}
     converter.convert(EXAMPLES[Odometry].model_copy(update={"tick": truth.tick + 1}), stamp_ns=STAMP)
     converter.convert(truth.model_copy(update={"tick": truth.tick + 1}), stamp_ns=STAMP)
     assert converter.start is not None

@@ -49,6 +49,17 @@ def test_every_sample_becomes_a_raw_channel_with_its_bytes_schema_and_simulated_
     assert all(m.publish_time_ns > 1_600_000_000 * 10**9 for m in raw)
 
 
+def test_publish_times_never_go_back_in_file_order(tmp_path):
+    path = tmp_path / "run.mcap"
+    writer = RecordingWriter(path, robot_id="tb3")
+    payload, encoding = encode(EXAMPLES[Odometry])
+    for publish_ns in (5, 9, 7, 12):  # two callback threads stamped 9 and 7, queued 9 first
+        writer.write_sample(Odometry.key("tb3"), payload, encoding, publish_ns=publish_ns)
+    writer.close()
+    raw = [m.publish_time_ns for m in RecordingReader(path) if m.is_raw]
+    assert raw == [5, 9, 9, 12]
+
+
 def test_the_foxglove_channels_are_written_with_jsonschema_schemas(tmp_path):
     path = tmp_path / "run.mcap"
     _record_examples(path)
