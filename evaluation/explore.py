@@ -24,6 +24,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from evaluation.errors import RecordingError
 from evaluation.harness import Harness, Limits, progress_bar
 from evaluation.record import free_path, recording
 from evaluation.report import RunRecord, load_record, write_report
@@ -209,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None,
                                   record_run=args.record)
-    except ConfigError as exc:
+    except (ConfigError, RecordingError) as exc:
         log.error("%s", exc)
         return 2
     except KeyboardInterrupt:

@@ -106,7 +106,7 @@ class RecordingWriter:
         self._fox_schemas: dict[str, int] = {}
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed by close()
+            self._file: IO[bytes] = open(path, "wb")  # closed by close()
         except OSError as exc:
             raise RecordingError(f"cannot create {path}: {exc.strerror or exc}") from exc
         self._writer = Writer(self._file)
@@ -295,7 +295,11 @@ class Recorder:
 
 @contextmanager
 def recording(bus: Bus, path: Path | None, **options: Any) -> Iterator[Recorder | None]:
-    """Record ``bus``'s robot into ``path`` for the duration of the block (nothing if ``path`` is None)."""
+    """Record ``bus``'s robot into ``path`` for the duration of the block (nothing if ``path`` is None).
+
+    Raises:
+        RecordingError: ``path`` cannot be created (a write error later is logged, not raised).
+    """
     if path is None:
         yield None
         return
@@ -303,9 +307,13 @@ def recording(bus: Bus, path: Path | None, **options: Any) -> Iterator[Recorder 
     try:
         yield recorder
     finally:
-        stats = recorder.stop()
-        log.info("recorded %d messages on %d channels (%.2f MB) to %s", stats.messages, stats.channels,
-                 stats.size_bytes / 1e6, path)
+        try:
+            stats = recorder.stop()
+        except RecordingError as exc:
+            log.error("%s; the recording holds what was flushed before", exc)  # the run itself is unharmed
+        else:
+            log.info("recorded %d messages on %d channels (%.2f MB) to %s", stats.messages, stats.channels,
+                     stats.size_bytes / 1e6, path)
 
 
 def free_path(path: Path) -> Path:
@@ -358,7 +366,7 @@ class RecordingReader:
 
     def __iter__(self) -> Iterator[RecordedMessage]:
         try:
-            stream = open(self.path, "rb")  # noqa: SIM115 - closed below
+            stream = open(self.path, "rb")  # closed below
         except OSError as exc:
             raise RecordingError(f"cannot open {self.path}: {exc.strerror or exc}") from exc
         with stream:
