@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.harness import Harness, Limits, ProgressDisplay
+from evaluation.record import free_path, recording
 from evaluation.report import RunRecord, load_record, write_report
 from evaluation.view import attached_view
 from runtime.bus import ZenohBus
@@ -150,7 +151,8 @@ def world_of(compose: Compose) -> str:
 
 
 def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool, resume: bool = False,
-                    during: Callable[[Harness, Supervisor], None] | None = None) -> dict[str, Any]:
+                    during: Callable[[Harness, Supervisor], None] | None = None, record_run: bool = False
+                    ) -> dict[str, Any]:
     """Run one exploration into ``out`` and return its metrics.
 
     Args:
@@ -160,6 +162,7 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
         resume: Keep the checkpoints and the saved record instead of starting afresh.
         during: Called at every turn of the harness loop with the harness and the supervisor
             (``cogmap bench chaos`` kills processes from here).
+        record_run: Record the run to ``out/run.mcap`` (``run-2.mcap``... if it exists), see ``evaluation/record.py``.
     """
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
@@ -179,7 +182,8 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
     display = ProgressDisplay("explore") if show_progress else None
     try:
         with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus), \
-                attached_view(bus, world, port=getattr(args, "view_port", None)):
+                attached_view(bus, world, port=getattr(args, "view_port", None)), \
+                recording(bus, free_path(out / "run.mcap") if record_run else None):
             harness = Harness(bus, record, limits=limits, progress=display,
                               record_path=record_path,
                               on_tick=(lambda h: during(h, supervisor)) if during is not None else None)
@@ -210,6 +214,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="when exploration ends, drive back to the start (a reach mission to the believed "
                         "origin); metrics.json then says returned_home (true position within 0.5 m of the true "
                         "start) and home_distance_m")
+    parser.add_argument("--record", action="store_true",
+                        help="record the run to OUT/run.mcap (open it in Foxglove; cogmap replay plays it back)")
     args = parser.parse_args(argv)
     if args.view and args.view_port is None:
         args.view_port = 8765
@@ -219,7 +225,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--resume {out}: no checkpoints in {out / 'state'}")
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None)
+        metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None,
+                                  record_run=args.record)
     except CogmapError as exc:
         log.error("%s", exc)
         return 2
