@@ -85,7 +85,7 @@ def time_steps(places: int, repeats: int, config: BeliefConfig) -> float:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print one JSON object."""
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.belief", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.belief", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print only the JSON object (default prints it too)")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     args = parser.parse_args(argv)

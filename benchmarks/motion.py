@@ -35,7 +35,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy import ndimage
@@ -55,7 +55,7 @@ MAX_TARGET_M = 3.0
 def reachable_component(world: World, clearance_m: float) -> np.ndarray:
     """Cells of the largest 8-connected component of the inflated free grid (bool, image orientation)."""
     passable = world.free & (world.clearance >= clearance_m)
-    labels, count = ndimage.label(passable, structure=np.ones((3, 3), dtype=int))
+    labels, count = cast(tuple[np.ndarray, int], ndimage.label(passable, structure=np.ones((3, 3), dtype=int)))
     if count == 0:
         return np.zeros_like(passable)
     sizes = ndimage.sum_labels(passable, labels, index=np.arange(1, count + 1))
@@ -153,7 +153,7 @@ def _mean(values: list[float], digits: int) -> float | None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print one JSON object (``--json``) or a short table."""
-    parser = argparse.ArgumentParser(prog="cogmap bench motion", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="cogmap bench motion", description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quick", action="store_true", help="5 targets instead of 20")
     parser.add_argument("--trials", type=int, default=None, help="number of targets (default 20, 5 with --quick)")

@@ -172,7 +172,8 @@ def match_timing(memory: ViewMemory, *, n_views: int, queries: int, seed: int) -
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print one JSON object (``--json``) or a short table."""
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.perception", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.perception",
+                                     description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quick", action="store_true", help="a short route (~40 poses) and fewer timing queries")
     parser.add_argument("--seed", type=int, default=0)

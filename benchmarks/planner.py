@@ -112,7 +112,7 @@ def measure(side: int, decisions: int, config: PlannerConfig) -> dict[str, float
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print one JSON object; returns the exit code."""
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.planner", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.planner", description=(__doc__ or "").split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer decisions (smoke run)")
     parser.add_argument("--json", action="store_true", help="print JSON only (the default output is JSON too)")
     args = parser.parse_args(argv)

@@ -17,7 +17,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -93,7 +93,7 @@ def lockstep(world: str, ticks: int, warmup: int) -> dict[str, Any]:
         try:
             with ZenohBus.open(client_settings(router.endpoint, connect_timeout_ms=5000), robot_id="tb3") as bus:
                 inbox: queue.Queue[Odometry] = queue.Queue()
-                bus.subscribe(Odometry, inbox.put, lambda *_: None)
+                bus.subscribe(Odometry, lambda msg: inbox.put(cast(Odometry, msg)), lambda *_: None)
                 deadline = time.monotonic() + 60
                 expected = None
                 started = 0.0
@@ -130,7 +130,7 @@ def lockstep(world: str, ticks: int, warmup: int) -> dict[str, Any]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print one JSON object."""
-    parser = argparse.ArgumentParser(prog="cogmap bench sim", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="cogmap bench sim", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--world", default="warehouse_large", help="world name or map yaml")
     parser.add_argument("--ticks", type=int, default=400, help="in-process ticks to time")
     parser.add_argument("--lockstep-ticks", type=int, default=1000, help="lockstep ticks over zenoh")

@@ -16,7 +16,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -343,7 +343,8 @@ def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origi
         labels[cells] = label
         looks.append(_appearance(label, str(obj.get("name", f"object {label}")), wall=False))
     if len(looks) > 1:
-        distance, (near_r, near_c) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+        distance, (near_r, near_c) = cast(tuple[np.ndarray, np.ndarray],
+                                          ndimage.distance_transform_edt(labels == 0, return_indices=True))
         grow = tall_solid & (labels == 0) & (distance * res <= _LABEL_PROPAGATION_M)
         labels[grow] = labels[near_r[grow], near_c[grow]]
     count, components = cv2.connectedComponents((tall_solid & (labels == 0)).astype(np.uint8), connectivity=8)

@@ -125,7 +125,7 @@ def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: Fl
     depth = max(1, config.expansion_depth)
     mids = np.array([sector_mid(k, n) for k in range(n)])
     steps = np.arange(1, depth + 1) * config.body.step_m
-    points = np.stack([np.outer(steps, np.cos(mids)), np.outer(steps, np.sin(mids))], axis=-1)  # (depth, n, 2)
+    points = np.stack([np.outer(steps, np.cos(mids)), np.outer(steps, np.sin(mids))], axis=-1).astype(np.float64)
     clear = corridor_clear_many(points.reshape(-1, 2), free, radius_m=radius).reshape(depth, n)
     existing_ids = sorted(set(nearest.values()))
     existing_clear: dict[int, bool] = {}

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import numpy.typing as npt
@@ -18,7 +19,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from schemas.geometry import reverse_action, sector_of
 from services.belief.config import BeliefConfig
-from services.belief.graph import BLOCKED, BoolArray, FloatArray, MapEditor
+from services.belief.graph import BLOCKED, BoolArray, FloatArray, IntArray, MapEditor
 from services.belief.visibility import VisibilityGrid
 
 
@@ -95,8 +96,8 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         blocked = ndimage.binary_dilation(occupied, structure=disc)
     else:
         blocked = occupied
-    passable = seen & ~blocked
-    labels, _count = ndimage.label(passable, structure=np.ones((3, 3), dtype=bool))
+    passable = seen & ~np.asarray(blocked, dtype=bool)
+    labels, _count = cast(tuple[IntArray, int], ndimage.label(passable, structure=np.ones((3, 3), dtype=bool)))
     rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
     if not inside[0]:
         return empty
@@ -114,7 +115,7 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     grown = ndimage.binary_dilation(unseen, structure=ndimage.generate_binary_structure(2, 1), iterations=2 * k + 2,
                                     mask=unseen | ~occupied)
     frontier = reachable & grown
-    flabels, fcount = ndimage.label(frontier, structure=np.ones((3, 3), dtype=bool))
+    flabels, fcount = cast(tuple[IntArray, int], ndimage.label(frontier, structure=np.ones((3, 3), dtype=bool)))
     if fcount == 0:
         return Frontiers(empty.points, empty.sizes, reachable, r0, c0)
     sizes = np.bincount(flabels.reshape(-1), minlength=fcount + 1)

@@ -59,7 +59,7 @@ def opaque_mask(grid: VisibilityGrid) -> BoolArray:
     occupied = grid.occ > 0
     if not occupied.any():
         return occupied
-    return ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool))
+    return np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
 
 
 def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,

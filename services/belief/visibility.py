@@ -22,6 +22,7 @@ import numpy.typing as npt
 from scipy import ndimage
 
 from schemas.perception import Observation
+from schemas.simulator import LaserScan
 from services.belief.config import BeliefConfig
 from services.belief.graph import readonly
 
@@ -31,6 +32,11 @@ Int8Array = npt.NDArray[np.int8]
 
 _HIT = 2
 _CLAMP = 6
+
+
+def scan_angles(scan: LaserScan) -> FloatArray:
+    """Robot-frame angle of every beam of ``scan``, shape (beams,), radians."""
+    return (scan.angle_min_rad + scan.angle_increment_rad * np.arange(scan.beam_count)).astype(np.float64)
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,8 +187,7 @@ def scan_correction(grid: VisibilityGrid, obs: Observation, x_m: float, y_m: flo
     scan = obs.scan
     assert scan is not None
     ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)[:: config.scan_match_beam_stride]
-    angles = (scan.angle_min_rad + scan.angle_increment_rad * np.arange(scan.beam_count))[
-        :: config.scan_match_beam_stride]
+    angles = scan_angles(scan)[:: config.scan_match_beam_stride]
     return match_scan(grid, ranges, angles, x_m=x_m, y_m=y_m, yaw_rad=yaw_rad, range_max_m=scan.range_max_m,
                       max_shift_m=config.scan_match_shift_m, shift_step_m=config.scan_match_shift_step_m,
                       max_turn_rad=config.scan_match_turn_rad, turn_step_rad=config.scan_match_turn_step_rad,
@@ -207,6 +212,6 @@ def integrate_observation(grid: VisibilityGrid | None, obs: Observation, x_m: fl
     if grid is None:
         grid = VisibilityGrid.empty(x_m, y_m, extent_m=config.visibility_extent_m, cell_m=config.visibility_cell_m)
     ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)
-    angles = scan.angle_min_rad + scan.angle_increment_rad * np.arange(scan.beam_count)
+    angles = scan_angles(scan)
     return integrate_scan(grid, ranges, angles, x_m=x_m, y_m=y_m, yaw_rad=yaw_rad, range_min_m=scan.range_min_m,
                           range_max_m=scan.range_max_m)

@@ -251,7 +251,8 @@ class PerceptionHandler:
         cfg = self.config.panorama
         if width >= PANORAMA_ASPECT * height:
             if gray.shape != (cfg.height_px, cfg.width_px):
-                gray = cv2.resize(gray, (cfg.width_px, cfg.height_px), interpolation=cv2.INTER_AREA)
+                gray = np.asarray(cv2.resize(gray, (cfg.width_px, cfg.height_px), interpolation=cv2.INTER_AREA),
+                                  dtype=np.uint8)
             return self.memory.match(gray, full_rotation=True)
         camera = next((c for c in self.rig if (c.width_px, c.height_px) == (width, height)), None)
         if camera is None:

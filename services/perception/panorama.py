@@ -164,7 +164,7 @@ def to_gray(image: npt.NDArray[np.uint8]) -> U8Array:
     if image.ndim == 2:
         return np.ascontiguousarray(image)
     if image.ndim == 3 and image.shape[2] == 3:
-        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        return np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
     raise ImageShapeError(f"expected an (H, W) or (H, W, 3) image, got shape {image.shape}")
 
 
@@ -301,8 +301,8 @@ def _finish(canvas: F32Array, config: PanoramaConfig) -> U8Array:
     if config.smoothing_sigma_px > 0:
         pad = max(1, math.ceil(3 * config.smoothing_sigma_px))
         padded = cv2.copyMakeBorder(canvas, 0, 0, pad, pad, cv2.BORDER_WRAP)
-        canvas = cv2.GaussianBlur(padded, (0, 0), config.smoothing_sigma_px,
-                                  borderType=cv2.BORDER_REFLECT)[:, pad:-pad]
+        canvas = np.asarray(cv2.GaussianBlur(padded, (0, 0), config.smoothing_sigma_px,
+                                             borderType=cv2.BORDER_REFLECT)[:, pad:-pad], dtype=np.float32)
     return np.clip(np.rint(canvas), 0, 255).astype(np.uint8)
 
 
@@ -330,7 +330,7 @@ def stitch_opencv(images: Sequence[npt.NDArray[np.uint8]], *, config: PanoramaCo
         status, pano = stitcher.stitch(bgr)
         if status != cv2.Stitcher_OK or pano is None or pano.size == 0:
             raise StitchingFailed(int(status), len(bgr))
-    gray = to_gray(pano)
+    gray = to_gray(np.asarray(pano, dtype=np.uint8))
     small = cv2.resize(gray, (config.width_px, config.height_px), interpolation=cv2.INTER_AREA)
     return _finish(small.astype(np.float32), config)
 

@@ -41,11 +41,12 @@ def gaussian_filter(image: F32Array, *, wrap: bool = False) -> F32Array:
         Shape (H, W) float32.
     """
     if not wrap:
-        return cv2.GaussianBlur(image, (KERNEL_PX, KERNEL_PX), SIGMA_PX, borderType=cv2.BORDER_REFLECT)
+        return np.asarray(cv2.GaussianBlur(image, (KERNEL_PX, KERNEL_PX), SIGMA_PX, borderType=cv2.BORDER_REFLECT),
+                          dtype=np.float32)
     pad = CROP_PX
     padded = cv2.copyMakeBorder(image, 0, 0, pad, pad, cv2.BORDER_WRAP)
     blurred = cv2.GaussianBlur(padded, (KERNEL_PX, KERNEL_PX), SIGMA_PX, borderType=cv2.BORDER_REFLECT)
-    return blurred[:, pad:-pad]
+    return np.asarray(blurred[:, pad:-pad], dtype=np.float32)
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +63,7 @@ def ssim_stats(image: npt.NDArray[np.generic], *, wrap: bool = False) -> SsimSta
     """Precompute the local statistics of ``image`` (any real dtype, (H, W), values 0-255)."""
     x = np.ascontiguousarray(image, dtype=np.float32)
     mean = gaussian_filter(x, wrap=wrap)
-    var = gaussian_filter(x * x, wrap=wrap) - mean * mean
+    var = np.asarray(gaussian_filter(x * x, wrap=wrap) - mean * mean, dtype=np.float32)
     return SsimStats(image=x, mean=mean, var=var, wrap=wrap)
 
 
@@ -102,7 +103,7 @@ def ssim_from_stats(a: SsimStats, b: SsimStats, *, shift: int = 0, crop: int = C
     cov = gaussian_filter(x * b.image, wrap=a.wrap) - mx * my
     num = (2.0 * mx * my + C1) * (2.0 * cov + C2)
     den = (mx * mx + my * my + C1) * (vx + vy + C2)
-    return float(_crop(num / den, a.wrap, crop).mean())
+    return float(_crop(np.asarray(num / den, dtype=np.float32), a.wrap, crop).mean())
 
 
 def ssim(x: npt.NDArray[np.generic], y: npt.NDArray[np.generic], *, wrap: bool = False,

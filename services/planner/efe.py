@@ -122,7 +122,8 @@ def log_preference(score: FloatArray) -> FloatArray:
     return np.log(C_MIN + (1.0 - C_MIN) * np.clip(score, 0.0, 1.0))
 
 
-def row_terms(row: Row, s: int, ig: Sequence[float], ln_c: Sequence[float], seen: set[int] | frozenset[int],
+def row_terms(row: Row, s: int, ig: Sequence[float] | FloatArray, ln_c: Sequence[float] | FloatArray,
+              seen: set[int] | frozenset[int],
               *, transition_info_weight: float, gained: float | None = None) -> Terms:
     """IG, U and P(BLOCKED) of a move with row ``row`` from place ``s``.
 

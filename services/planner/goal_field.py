@@ -38,7 +38,9 @@ class ConfidentGraph:
     @property
     def size(self) -> int:
         """Number of places."""
-        return int(self.matrix.shape[0])
+        shape = self.matrix.shape
+        assert shape is not None
+        return int(shape[0])
 
 
 def confident_graph(graph: PlaceGraph, *, min_probability: float, risk_steps: float | None = None) -> ConfidentGraph:

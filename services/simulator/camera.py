@@ -120,7 +120,8 @@ class CameraRig:
         label = self._obstacle_labels.get(obstacle_id)
         if label is None:
             label = len(self.appearances)
-            self.appearances.append(Appearance(name=obstacle_id, colour_bgr=tuple(float(c) for c in colour_bgr),
+            colour = (float(colour_bgr[0]), float(colour_bgr[1]), float(colour_bgr[2]))
+            self.appearances.append(Appearance(name=obstacle_id, colour_bgr=colour,
                                                pattern=3, period_m=0.12))
             self._obstacle_labels[obstacle_id] = label
             self._refresh_tables()

@@ -45,10 +45,11 @@ def load(directory: Path) -> dict[str, object] | None:
     try:
         state: dict[str, object] = json.loads(path.read_text())
         shape = state.pop("coverage_shape", None)
-        if shape and (directory / COVERAGE_FILE).exists():
+        if isinstance(shape, list) and (directory / COVERAGE_FILE).exists():
+            dims = tuple(int(n) for n in shape)
             bits = np.load(directory / COVERAGE_FILE)
-            count = int(np.prod(shape))
-            state["coverage_seen"] = np.unpackbits(bits)[:count].reshape(shape).astype(np.uint8)
+            count = int(np.prod(dims))
+            state["coverage_seen"] = np.unpackbits(bits)[:count].reshape(dims).astype(np.uint8)
         return state
     except (OSError, ValueError, json.JSONDecodeError) as exc:
         log.error("simulator checkpoint in %s is unreadable (%s): starting afresh", directory, exc)

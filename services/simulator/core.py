@@ -245,7 +245,7 @@ class Simulator:
         if self.coverage is None:
             return
         x, y, yaw = self.physics.pose
-        self.coverage.add_scan(x, y, self.lidar.angles_rad + yaw, self.true_ranges())
+        self.coverage.add_scan(x, y, np.asarray(self.lidar.angles_rad + yaw, dtype=np.float64), self.true_ranges())
 
     # --- persistence ---------------------------------------------------------------------------
 

@@ -42,7 +42,7 @@ class RayCaster:
         self.space = space
         self.shape_filter = shape_filter
         self._raw = _lib is not None and _ffi is not None and hasattr(space, "_space")
-        if self._raw:
+        if _ffi is not None and self._raw:
             self._info = _ffi.new("cpSegmentQueryInfo *")
 
     def cast(self, xs: Sequence[float], ys: Sequence[float], ex: Sequence[float], ey: Sequence[float], *,
@@ -60,7 +60,7 @@ class RayCaster:
         xdom = [False] * n
         along = [0.0] * n
         filt = self.shape_filter
-        if self._raw:
+        if self._raw and _lib is not None and _ffi is not None:
             info = self._info
             query = _lib.cpSpaceSegmentQueryFirst
             cspace = self.space._space

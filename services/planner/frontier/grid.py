@@ -8,6 +8,7 @@ see the package docstring for the rules.
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 from scipy import ndimage
@@ -140,15 +141,15 @@ def coarsen(free: np.ndarray, occupied: np.ndarray, factor: int) -> tuple[np.nda
     pr, pc = -rows % factor, -cols % factor
     f = np.pad(free, ((0, pr), (0, pc))).reshape((rows + pr) // factor, factor, (cols + pc) // factor, factor)
     o = np.pad(occupied, ((0, pr), (0, pc))).reshape(f.shape)
-    occ = o.any(axis=(1, 3))
-    return f.any(axis=(1, 3)) & ~occ, occ
+    occ = np.asarray(o.any(axis=(1, 3)), dtype=bool)
+    return np.asarray(f.any(axis=(1, 3)), dtype=bool) & ~occ, occ
 
 
 def clearance_map(occupied: np.ndarray, resolution_m: float) -> np.ndarray:
     """Distance (m) from each cell centre to the nearest occupied centre (inf without obstacles)."""
     if not occupied.any():
         return np.full(occupied.shape, np.inf)
-    return ndimage.distance_transform_edt(~occupied) * resolution_m
+    return np.asarray(ndimage.distance_transform_edt(~occupied), dtype=np.float64) * resolution_m
 
 
 def passable_mask(free: np.ndarray, occupied: np.ndarray, resolution_m: float, robot_radius_m: float,
@@ -265,7 +266,7 @@ def significant_unknown(free: np.ndarray, occupied: np.ndarray, config: Frontier
     closed = ndimage.binary_closing(free, structure=np.ones((3, 3), dtype=bool), iterations=HOLE_CLOSING,
                                     border_value=0)
     unknown = ~(free | closed) & ~occupied
-    labels, count = ndimage.label(unknown)
+    labels, count = cast(tuple[np.ndarray, int], ndimage.label(unknown))
     if count == 0:
         return unknown
     sizes = np.bincount(labels.reshape(-1), minlength=count + 1)
@@ -290,7 +291,7 @@ def frontier_clusters(free: np.ndarray, occupied: np.ndarray,
     near_unknown[:, 1:] |= unknown[:, :-1]
     near_unknown[:, :-1] |= unknown[:, 1:]
     cells = free & near_unknown
-    labels, count = ndimage.label(cells, structure=np.ones((3, 3), dtype=bool))
+    labels, count = cast(tuple[np.ndarray, int], ndimage.label(cells, structure=np.ones((3, 3), dtype=bool)))
     if count == 0:
         return []
     min_cells = config.min_frontier_size_m / config.resolution_m

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from scipy import ndimage
@@ -183,7 +184,8 @@ def rank_frontiers(state: FrontierState, config: FrontierConfig) -> tuple[list[F
     # every planning cell's nearest reachable cell: a frontier is approached from there if it is
     # within approach_m (the lidar sees past it without standing on it)
     reachable = np.isfinite(distance)
-    gap, (near_r, near_c) = ndimage.distance_transform_edt(~reachable, return_indices=True)
+    gap, (near_r, near_c) = cast(tuple[np.ndarray, np.ndarray],
+                                 ndimage.distance_transform_edt(~reachable, return_indices=True))
     gap = gap * pres
     ranked: list[Frontier] = []
     for rr, cc in frontier_clusters(free, occupied, config):
