@@ -31,7 +31,8 @@ from runtime.compose import Compose, load_compose
 from runtime.supervisor import Supervisor, parse_service_sets
 from schemas.errors import ConfigError
 from schemas.mission import MissionKind
-from worlds.maps import load_world
+from worlds.errors import WorldError
+from worlds.maps import WORLD_NAMES, load_world, resolve_yaml
 from worlds.scenario import load_scenario
 
 log = logging.getLogger(__name__)
@@ -52,9 +53,9 @@ def parse_pose(text: str) -> tuple[float, float, float]:
 def add_run_args(parser: argparse.ArgumentParser) -> None:
     """World, robot and limit flags shared by ``explore`` and ``bench explore``."""
     parser.add_argument("--world", default="warehouse_large",
-                        help="shipped world: warehouse_mini, warehouse_small, warehouse_large, "
-                        "aws_small_warehouse_slam (default warehouse_large)")
-    parser.add_argument("--map", type=Path, help="any ROS map_server yaml instead of --world")
+                        help=f"shipped world: {', '.join(WORLD_NAMES)} (default warehouse_large)")
+    parser.add_argument("--map", type=Path, help="any ROS map_server yaml, or a folder holding one (e.g. from "
+                        "'cogmap world generate'), instead of --world")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the simulator and planner")
     parser.add_argument("--start", type=parse_pose, help="start pose X,Y,YAW (default: the world's first start)")
     parser.add_argument("--start-index", type=int, default=0, help="which start of starts.toml (0-4)")
@@ -75,9 +76,12 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
     services = {k: v.model_copy(deep=True) for k, v in compose.services.items()}
     sim = services["simulator"].params
     if args.map is not None:
-        if not args.map.is_file():
-            raise ConfigError(f"--map {args.map}: no such file")
-        sim["world"] = str(args.map.resolve())
+        if not args.map.exists():
+            raise ConfigError(f"--map {args.map}: no such file or folder")
+        try:
+            sim["world"] = str(resolve_yaml(str(args.map)).resolve())
+        except WorldError as exc:
+            raise ConfigError(f"--map {args.map}: {exc}") from exc
     else:
         sim["world"] = args.world
     sim["seed"] = args.seed

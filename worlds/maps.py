@@ -26,8 +26,10 @@ from scipy import ndimage
 from worlds.errors import WorldError
 
 WORLDS_DIR = Path(__file__).resolve().parent / "data"
-WORLD_NAMES = ("warehouse_mini", "warehouse_small", "warehouse_large", "aws_small_warehouse_slam")
+WORLD_NAMES = ("warehouse_mini", "warehouse_small", "warehouse_large", "aws_small_warehouse_slam", "bookstore",
+               "depot")
 STARTS_FILE = WORLDS_DIR / "starts.toml"
+STARTS_NAME = "starts.toml"
 # The mini and small warehouses are windows of the large one, in the same world frame.
 _OBJECT_FILES = {
     "warehouse_mini": "warehouse_large_objects.json",
@@ -208,27 +210,47 @@ def read_solid(info: MapInfo) -> BoolArray:
 
 
 def resolve_yaml(world: str) -> Path:
-    """The yaml path of a shipped world name, or ``world`` itself if it is a path.
+    """The yaml path of a shipped world name, a map yaml path, or a folder holding one map.
+
+    A folder (e.g. one written by ``cogmap world generate``) must hold exactly one map yaml besides
+    its ``*_tall.yaml`` tall band.
 
     Raises:
-        WorldError: neither a shipped name nor an existing file.
+        WorldError: neither a shipped name, an existing yaml, nor a folder with exactly one map.
     """
     if world in WORLD_NAMES or (WORLDS_DIR / f"{world}.yaml").exists():
         return WORLDS_DIR / f"{world}.yaml"
     path = Path(world)
-    if path.suffix in (".yaml", ".yml") and path.exists():
+    if path.suffix in (".yaml", ".yml") and path.is_file():
         return path
-    raise WorldError(f"unknown world {world!r}: give one of {', '.join(WORLD_NAMES)} or a map yaml path")
+    if path.is_dir():
+        maps = sorted(p for p in [*path.glob("*.yaml"), *path.glob("*.yml")] if not p.stem.endswith("_tall"))
+        if len(maps) == 1:
+            return maps[0]
+        found = ", ".join(p.name for p in maps) if maps else "none"
+        raise WorldError(f"folder {world} must hold exactly one map yaml (found {found})")
+    raise WorldError(f"unknown world {world!r}: give one of {', '.join(WORLD_NAMES)}, a map yaml path or a folder "
+                     "holding one")
 
 
-def start_poses(world_name: str) -> list[Pose]:
-    """The start poses of ``starts.toml`` for ``world_name`` as ``(x_m, y_m, yaw_rad)`` (may be empty)."""
+def start_poses(world_name: str, starts_file: Path = STARTS_FILE) -> list[Pose]:
+    """The start poses of ``starts_file`` (the shipped one by default) for ``world_name`` (may be empty).
+
+    Returns:
+        ``(x_m, y_m, yaw_rad)`` tuples in the map frame.
+
+    Raises:
+        WorldError: the file cannot be read or parsed, or an entry is not ``[x, y, yaw]``.
+    """
     try:
-        table = tomllib.loads(STARTS_FILE.read_text())
+        table = tomllib.loads(starts_file.read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise WorldError(f"cannot read {STARTS_FILE}: {exc}") from exc
+        raise WorldError(f"cannot read {starts_file}: {exc}") from exc
     entry = table.get(world_name, {})
-    return [(float(s[0]), float(s[1]), float(s[2])) for s in entry.get("starts", [])]
+    try:
+        return [(float(s[0]), float(s[1]), float(s[2])) for s in entry.get("starts", [])]
+    except (TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise WorldError(f"{starts_file}: [{world_name}] starts must be [[x_m, y_m, yaw_rad], ...]: {exc}") from exc
 
 
 def default_start(world: World) -> Pose:
@@ -294,13 +316,20 @@ def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origi
         hull = obj.get("hull")
         if not obj.get("in_band") or obj.get("wall") or not hull or len(hull) < 3:
             continue
-        mask = np.zeros(tall_solid.shape, dtype=np.uint8)
-        cv2.fillPoly(mask, [_hull_pixels(hull, origin=origin, res=res, rows=rows)], 1)
-        cells = (mask > 0) & tall_solid & (labels == 0)
+        # Fill the hull in its bounding window only: generated worlds list thousands of objects.
+        pixels = _hull_pixels(hull, origin=origin, res=res, rows=rows)
+        c0, r0 = np.maximum(pixels.min(axis=0), 0)
+        c1, r1 = np.minimum(pixels.max(axis=0) + 1, (tall_solid.shape[1], tall_solid.shape[0]))
+        if c0 >= c1 or r0 >= r1:
+            continue
+        mask = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
+        cv2.fillPoly(mask, [pixels - np.array([c0, r0], dtype=np.int32)], 1)
+        window = (slice(r0, r1), slice(c0, c1))
+        cells = (mask > 0) & tall_solid[window] & (labels[window] == 0)
         if not np.any(cells):
             continue
         label = len(looks)
-        labels[cells] = label
+        labels[window][cells] = label
         looks.append(_appearance(label, str(obj.get("name", f"object {label}")), wall=False))
     if len(looks) > 1:
         distance, (near_r, near_c) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
@@ -318,10 +347,12 @@ def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origi
 
 
 def load_world(world: str) -> World:
-    """Load a world by shipped name or yaml path, with its tall band, object labels and starts.
+    """Load a world by shipped name, yaml path or folder, with its tall band, object labels and starts.
 
-    ``NAME_tall.yaml`` next to the yaml is the tall band (the low band is used otherwise); objects come
-    from ``NAME_objects.json`` (the large warehouse's list for its mini and small windows).
+    ``NAME_tall.yaml`` next to the yaml is the tall band (the low band is used otherwise, so cameras
+    render the low band); objects come from ``NAME_objects.json`` (the large warehouse's list for its
+    mini and small windows); start poses from the ``[NAME]`` entry of ``starts.toml`` next to the yaml
+    (the shipped ``starts.toml`` for shipped worlds; none if there is no such file).
 
     Raises:
         WorldError: files missing or inconsistent (the tall band must share the grid).
@@ -348,7 +379,8 @@ def load_world(world: str) -> World:
         except (OSError, json.JSONDecodeError) as exc:
             raise WorldError(f"cannot read {objects_file}: {exc}") from exc
     shipped = yaml_path.resolve().parent == WORLDS_DIR
-    starts = tuple(start_poses(name)) if shipped else ()
+    starts_file = STARTS_FILE if shipped else yaml_path.with_name(STARTS_NAME)
+    starts = tuple(start_poses(name, starts_file)) if starts_file.exists() else ()
     origin = _ORIGIN_FIXES.get(name, (info.origin_x_m, info.origin_y_m)) if shipped else (info.origin_x_m,
                                                                                           info.origin_y_m)
     return world_from_grid(solid, resolution_m=info.resolution_m, origin=origin,

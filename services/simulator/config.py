@@ -93,9 +93,9 @@ class OdometryConfig(_Model):
 class SimulatorConfig(_Model):
     """Configuration of the simulator service (``--set lidar.noise_std_m=0`` etc.).
 
-    ``world`` names a shipped world (``warehouse_mini``, ``warehouse_small``, ``warehouse_large``,
-    ``aws_small_warehouse_slam``) or is a path to a map_server yaml; a scenario that names its world
-    overrides it, and ``map_path`` overrides both.
+    ``world`` names a shipped world (``worlds.maps.WORLD_NAMES``: the warehouses, ``bookstore``,
+    ``depot``) or is a path to a map_server yaml or to a folder holding one (``cogmap world generate``);
+    a scenario that names its world overrides it, and ``map_path`` overrides both.
     ``start`` ``[x_m, y_m, yaw_rad]`` overrides ``start_index`` into the world's ``starts.toml`` entry.
     """
 

@@ -23,6 +23,8 @@ SOURCES_FREE_M2 = {
     "warehouse_small": 71.9,
     "warehouse_large": 237.5,
     "aws_small_warehouse_slam": 234.3,
+    "bookstore": 155.0,
+    "depot": 422.0,
 }
 
 
@@ -94,7 +96,7 @@ def test_unknown_world_is_a_world_error() -> None:
 
 
 def test_start_poses_are_free_with_clearance() -> None:
-    for name in ("warehouse_mini", "warehouse_small", "warehouse_large"):
+    for name in ("warehouse_mini", "warehouse_small", "warehouse_large", "bookstore", "depot"):
         world = load_world(name)
         starts = start_poses(name)
         assert len(starts) == 5 and world.starts == tuple(starts)
@@ -138,3 +140,60 @@ def test_slam_map_is_aligned_with_the_geometry_maps() -> None:
     rows, cols = np.nonzero(slam.free)
     pts = [slam.cell_center(int(r), int(c)) for r, c in zip(rows[::50], cols[::50], strict=True)]
     assert np.mean([large.is_free(x, y) for x, y in pts]) > 0.9
+
+
+@pytest.mark.parametrize("name", ["bookstore", "depot"])
+def test_worlds_without_a_tall_band_render_the_low_band(name: str) -> None:
+    from services.simulator.core import Simulator
+
+    world = load_world(name)
+    assert not (WORLDS_DIR / f"{name}_tall.yaml").exists()
+    assert np.array_equal(world.tall_solid, world.solid)
+    sim = Simulator.from_world(name, seed=0)
+    assert sim.true_pose == world.starts[0]
+    ranges = sim.scan_ranges()
+    assert np.count_nonzero(ranges > 0) > 300
+    images = sim.camera_images()
+    assert len(images) == 3 and all(im.ndim == 3 and im.shape[2] == 3 for im in images)
+    # Walls and shelves are drawn: the images are not one flat colour.
+    assert all(float(im.std()) > 5.0 for im in images)
+
+
+def _write_map(folder, name: str, solid: np.ndarray) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(folder / f"{name}.pgm"), np.where(solid, 0, 254).astype(np.uint8))
+    (folder / f"{name}.yaml").write_text(f"image: {name}.pgm\nresolution: 0.05\norigin: [1.0, 2.0, 0.0]\n")
+
+
+def test_a_folder_with_one_map_loads_with_its_tall_band_and_starts(tmp_path) -> None:
+    solid = np.zeros((60, 80), bool)
+    solid[[0, -1], :] = True
+    solid[:, [0, -1]] = True
+    tall = solid.copy()
+    tall[20:30, 20:30] = True
+    _write_map(tmp_path, "room", solid)
+    _write_map(tmp_path, "room_tall", tall)
+    (tmp_path / "starts.toml").write_text("[room]\nstarts = [[2.0, 3.5, 0.5], [3.0, 3.5, -1.0]]\n")
+    by_folder = load_world(str(tmp_path))
+    by_yaml = load_world(str(tmp_path / "room.yaml"))
+    for world in (by_folder, by_yaml):
+        assert world.name == "room" and world.starts == ((2.0, 3.5, 0.5), (3.0, 3.5, -1.0))
+        assert np.array_equal(world.tall_solid, tall) and np.array_equal(world.solid, solid)
+        assert (world.origin_x_m, world.origin_y_m) == (1.0, 2.0)
+
+
+def test_a_folder_must_hold_exactly_one_map(tmp_path) -> None:
+    with pytest.raises(WorldError, match="exactly one map yaml"):
+        load_world(str(tmp_path))
+    _write_map(tmp_path, "a", np.zeros((10, 10), bool))
+    _write_map(tmp_path, "b", np.zeros((10, 10), bool))
+    with pytest.raises(WorldError, match="exactly one map yaml .*a.yaml, b.yaml"):
+        load_world(str(tmp_path))
+
+
+def test_a_map_without_starts_file_has_no_starts_and_a_bad_entry_is_an_error(tmp_path) -> None:
+    _write_map(tmp_path, "room", np.zeros((10, 10), bool))
+    assert load_world(str(tmp_path)).starts == ()
+    (tmp_path / "starts.toml").write_text("[room]\nstarts = [[1.0]]\n")
+    with pytest.raises(WorldError, match="starts must be"):
+        load_world(str(tmp_path))
