@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "explore": ("evaluation.explore", "explore a world with the whole system and write a report"),
     "reach": ("evaluation.reach", "drive to a goal (image or pose) in an explored map"),
     "sim": ("cli.sim", "simulator tools: 'cogmap sim snapshot' draws what the robot sees"),
+    "world": ("cli.world", "worlds: 'cogmap world generate' writes an office, house or warehouse, 'show' draws one"),
     "bench": ("benchmarks", "benchmarks that print JSON: transport, sim, perception, motion, belief, planner, "
                             "explore, chaos"),
 }

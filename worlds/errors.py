@@ -13,3 +13,7 @@ class WorldError(WorldsError):
 
 class ScenarioError(WorldsError):
     """A scenario file is missing or invalid; the message names the bad entry."""
+
+
+class GenerationError(WorldsError):
+    """A world cannot be generated from the given kind, area and seed."""

@@ -298,11 +298,14 @@ def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origi
                   res: float) -> tuple[IntArray, tuple[Appearance, ...]]:
     """Label tall solid cells: one label per listed object (by hull), the rest by connected component.
 
-    Cells within 0.3 m of an object's hull (its upper parts, e.g. rack boards) take its label.
+    Cells within 0.3 m of an object's hull (its upper parts, e.g. rack boards) take its label, unless
+    the object is marked ``exact`` (generated worlds: the hull is the whole object, and the wall next
+    to a desk stays wall).
 
     Args:
         tall_solid: Tall-band solid mask, shape (rows, cols).
-        objects: Entries of a ``*_objects.json`` (``name``, ``in_band``, ``wall``, ``hull`` in metres).
+        objects: Entries of a ``*_objects.json`` (``name``, ``in_band``, ``wall``, ``hull`` in metres,
+            optional ``exact``).
         origin: World ``(x, y)`` of the grid's lower-left corner, metres.
         res: Cell size, metres.
 
@@ -312,6 +315,7 @@ def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origi
     rows = tall_solid.shape[0]
     labels = np.zeros(tall_solid.shape, dtype=np.int32)
     looks: list[Appearance] = [Appearance("free", (0.0, 0.0, 0.0), 0, 1.0)]
+    exact: set[int] = set()
     for obj in objects:
         hull = obj.get("hull")
         if not obj.get("in_band") or obj.get("wall") or not hull or len(hull) < 3:
@@ -330,9 +334,13 @@ def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origi
             continue
         label = len(looks)
         labels[window][cells] = label
+        if obj.get("exact"):
+            exact.add(label)
         looks.append(_appearance(label, str(obj.get("name", f"object {label}")), wall=False))
-    if len(looks) > 1:
-        distance, (near_r, near_c) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+    growing = [k for k in range(1, len(looks)) if k not in exact]
+    if growing:
+        sources = np.isin(labels, growing)
+        distance, (near_r, near_c) = ndimage.distance_transform_edt(~sources, return_indices=True)
         grow = tall_solid & (labels == 0) & (distance * res <= _LABEL_PROPAGATION_M)
         labels[grow] = labels[near_r[grow], near_c[grow]]
     count, components = cv2.connectedComponents((tall_solid & (labels == 0)).astype(np.uint8), connectivity=8)
@@ -474,3 +482,72 @@ def boundary_segments(solid: BoolArray, *, res: float, origin: tuple[float, floa
     if not out_segments:
         return np.zeros((0, 4)), np.zeros(0, np.int32)
     return np.concatenate(out_segments), np.concatenate(out_labels)
+
+
+def _pgm_bytes(solid: BoolArray) -> bytes:
+    """A binary PGM of a solid mask in the shipped maps' values: 0 occupied, 254 free."""
+    rows, cols = solid.shape
+    pixels = np.where(solid, 0, 254).astype(np.uint8)
+    return f"P5\n{cols} {rows}\n255\n".encode("ascii") + pixels.tobytes()
+
+
+def _yaml_text(image: str, *, resolution_m: float, origin: tuple[float, float]) -> str:
+    return (f"image: {image}\nmode: trinary\nresolution: {resolution_m:.6f}\n"
+            f"origin: [{origin[0]:.6f}, {origin[1]:.6f}, 0.000000]\nnegate: 0\noccupied_thresh: 0.65\n"
+            "free_thresh: 0.196\n")
+
+
+def save_world(folder: Path, name: str, *, solid: BoolArray, tall_solid: BoolArray, resolution_m: float,
+               origin: tuple[float, float] = (0.0, 0.0), starts: tuple[Pose, ...] = (),
+               objects: tuple[dict[str, Any], ...] = (), note: str = "") -> list[Path]:
+    """Write a world as ROS map_server files that ``load_world(folder)`` reads back.
+
+    Writes ``NAME.pgm``/``NAME.yaml`` (low band), ``NAME_tall.pgm``/``NAME_tall.yaml`` (tall band),
+    ``starts.toml`` (one ``[NAME]`` entry) and ``NAME_objects.json`` (if ``objects``). Pixel values
+    are 0 (solid) and 254 (free). The bytes depend only on the arguments.
+
+    Args:
+        folder: Output folder (created if missing).
+        name: Map name (file stem).
+        solid: Low band, shape (rows, cols), row 0 at the top.
+        tall_solid: Tall band, same shape.
+        resolution_m: Cell size, metres.
+        origin: World ``(x, y)`` of the image's lower-left corner, metres.
+        starts: Start poses ``(x_m, y_m, yaw_rad)``.
+        objects: Object list (``name``, ``kind``, ``in_band``, ``wall``, ``exact``, ``hull``).
+        note: One line saying where the world comes from (written into starts.toml and the object list).
+
+    Returns:
+        The paths written.
+
+    Raises:
+        WorldError: the folder cannot be written, or the bands' shapes differ.
+    """
+    if solid.shape != tall_solid.shape:
+        raise WorldError(f"tall band shape {tall_solid.shape} differs from {solid.shape}")
+    files: dict[str, bytes] = {
+        f"{name}.pgm": _pgm_bytes(np.asarray(solid, bool)),
+        f"{name}.yaml": _yaml_text(f"{name}.pgm", resolution_m=resolution_m, origin=origin).encode(),
+        f"{name}_tall.pgm": _pgm_bytes(np.asarray(tall_solid, bool) | np.asarray(solid, bool)),
+        f"{name}_tall.yaml": _yaml_text(f"{name}_tall.pgm", resolution_m=resolution_m, origin=origin).encode(),
+    }
+    lines = ["# Five start poses, each at least 0.5 m from any obstacle, in the main free area, spread apart.",
+             "# [x_m, y_m, yaw_rad] in the map frame."]
+    if note:
+        lines.append(f"# {note}")
+    poses = ", ".join(f"[{x:.2f}, {y:.2f}, {yaw:.2f}]" for x, y, yaw in starts)
+    lines += ["", f"[{name}]", f"starts = [{poses}]", ""]
+    files[STARTS_NAME] = "\n".join(lines).encode()
+    if objects:
+        payload = {"source": note, "objects": list(objects)}
+        files[f"{name}_objects.json"] = (json.dumps(payload, separators=(",", ":")) + "\n").encode()
+    paths = []
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        for file_name, data in files.items():
+            path = folder / file_name
+            path.write_bytes(data)
+            paths.append(path)
+    except OSError as exc:
+        raise WorldError(f"cannot write the world to {folder}: {exc}") from exc
+    return paths
