@@ -155,7 +155,8 @@ class SlicedBuilding:
         wc = min(_uniform(rng, spec.main_corridor_m), max(spec.branch_corridor_m[0], short_m - dmin))
         choices = ["spine"]
         weights = [1.0]
-        if long_m >= 2 * dmin + wc + 4.0 and short_m >= dmin + wc:
+        wx = _uniform(rng, spec.branch_corridor_m)
+        if long_m >= 2 * dmin + wx + 4.5 and short_m >= dmin + wc:
             choices.append("cross")
             weights.append(0.7)
         if short_m >= 2 * wc + 4 * dmin and long_m >= 2 * wc + 2 * dmin + 4.0:
@@ -202,7 +203,6 @@ class SlicedBuilding:
             self.corridors.append(spine)
             cuts = [(l0, l0 + long_m)]
             if topology == "cross":
-                wx = _uniform(rng, spec.branch_corridor_m)
                 p = l0 + float(rng.uniform(dmin + 2.0, long_m - dmin - 2.0 - wx))
                 self.corridors.append(strip(s0, s0 + short_m, p, p + wx))
                 cuts = [(l0, p), (p + wx, l0 + long_m)]
@@ -282,18 +282,21 @@ class SlicedBuilding:
         spec, rng = self.spec, self.rng
         dmin, dmax = spec.depth_m
         sides = sorted(access, key=lambda s: -(box.width if s in "SN" else box.height))
-        side = sides[0] if len(sides) == 1 or rng.random() < 0.7 else sides[1]
-        lo, hi = _side_span(box, side)
-        length = hi - lo
+        if len(sides) > 1 and rng.random() >= 0.7:
+            sides = [sides[1], sides[0], *sides[2:]]
         wc = _uniform(rng, spec.branch_corridor_m)
-        feasible = [k for k in range(1, int(length / wc) + 1) if dmin <= (length - k * wc) / (k + 1) <= 2 * dmax]
-        if not feasible:
-            feasible = [max(1, int(round(length / (2 * dmax + wc))))]
+        for side in sides:
+            lo, hi = _side_span(box, side)
+            length = hi - lo
+            feasible = [k for k in range(1, int(length / wc) + 1) if dmin <= (length - k * wc) / (k + 1) <= 2 * dmax]
+            if feasible:
+                break
+        else:
+            # No corridor fits: deeper rooms along the longest access side.
+            self.row(box, sides[0], access)
+            return
         k = int(feasible[0] if rng.random() < 0.6 else rng.choice(feasible[: max(1, min(3, len(feasible)))]))
         child = (length - k * wc) / (k + 1)
-        if child < dmin:
-            self.small_room(box, access)
-            return
         widths = np.full(k + 1, child) * rng.uniform(0.8, 1.2, size=k + 1)
         widths *= (length - k * wc) / widths.sum()
         widths = np.maximum(widths, dmin)
@@ -449,18 +452,22 @@ def _assign_office_kinds(rooms: list[Room], rng: Rng) -> None:
 
 
 def _assign_house_kinds(rooms: list[Room], rng: Rng) -> None:
+    """The largest room is the living room, the smallest are bathrooms, then a kitchen; the rest sleep."""
     order = sorted(range(len(rooms)), key=lambda i: -rooms[i].box.area)
-    n = len(rooms)
-    kinds = ["bedroom"] * n
-    if n:
-        kinds[order[0]] = "living"
-    rest = list(order[1:])
-    rng.shuffle(rest)
-    wanted = ["kitchen"] + ["bathroom"] * max(1, n // 4) + ["dining", "study", "storage"] * max(1, n // 12)
-    for i, kind in zip(rest, wanted, strict=False):
-        if kind == "bathroom" and rooms[i].box.area > 14.0:
-            continue
-        kinds[i] = kind
+    kinds = ["bedroom"] * len(rooms)
+    if not order:
+        return
+    kinds[order[0]] = "living"
+    rest = order[1:]
+    baths = max(1, len(rooms) // 5) if len(rest) >= 2 else 0
+    for i in rest[len(rest) - baths:]:
+        kinds[i] = "bathroom"
+    middle = rest[: len(rest) - baths]
+    if middle:
+        picks = [int(i) for i in rng.permutation(middle)]
+        extra = ["kitchen"] + ["dining", "study", "storage"] * (len(rooms) // 10)
+        for i, kind in zip(picks, extra, strict=False):
+            kinds[i] = kind
     for room, kind in zip(rooms, kinds, strict=True):
         room.kind = kind
 
