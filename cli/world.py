@@ -139,12 +139,17 @@ def draw_world(world: World, *, scale: int | None = None) -> np.ndarray:
                 cv2.LINE_AA)
     _, covered = reachable(world.solid, ROBOT_RADIUS_M, resolution_m=res)
     reach_m2 = float(np.count_nonzero(covered)) * res * res
-    caption = (f"{world.name}: {width_m:.1f} x {world.shape[0] * res:.1f} m, free {world.free_area_m2:.1f} m2 "
-               f"(robot-reachable {reach_m2:.1f} m2), {len(world.starts)} starts; dark: solid for robot and lidar, "
-               "light: only above 0.3 m")
-    font_scale = min(0.5, 0.5 * img.shape[1] / (len(caption) * 9.5))
-    band = np.full((_CAPTION_PX, img.shape[1], 3), 255, np.uint8)
-    cv2.putText(band, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (0, 0, 0), 1, cv2.LINE_AA)
+    lines = [f"{world.name}: {width_m:.1f} x {world.shape[0] * res:.1f} m, free {world.free_area_m2:.1f} m2 "
+             f"(robot-reachable {reach_m2:.1f} m2), {len(world.starts)} starts",
+             "dark: solid for the robot and its lidar; light: solid only above 0.3 m (cameras)"]
+    if cv2.getTextSize("; ".join(lines), cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)[0][0] + 16 <= img.shape[1]:
+        lines = ["; ".join(lines)]
+    widest = max(cv2.getTextSize(line, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)[0][0] for line in lines)
+    font_scale = min(0.5, 0.5 * (img.shape[1] - 16) / widest)
+    band = np.full((_CAPTION_PX * len(lines), img.shape[1], 3), 255, np.uint8)
+    for k, line in enumerate(lines):
+        cv2.putText(band, line, (8, 20 + k * _CAPTION_PX), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (0, 0, 0), 1,
+                    cv2.LINE_AA)
     return np.vstack([band, img, foot])
 
 

@@ -34,6 +34,7 @@ from worlds.furniture import (
 )
 
 MARGIN_M = 0.5
+_OPEN_MAX_M2 = 320.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -233,7 +234,8 @@ class SlicedBuilding:
         if box.width < 1.5 or box.height < 1.5:
             self.corridors.append(box)
             return
-        if (spec.open_prob > 0 and box.area >= 30.0 and min(box.width, box.height) >= 6.0 and depth < 3
+        if (spec.open_prob > 0 and 30.0 <= box.area <= _OPEN_MAX_M2 and min(box.width, box.height) >= 6.0
+                and max(box.width, box.height) <= 25.0 and depth < 4
                 and rng.random() < spec.open_prob * min(1.0, box.area / 60.0)):
             self.open_area(box, access)
             return

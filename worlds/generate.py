@@ -42,6 +42,7 @@ ROBOT_RADIUS_M = 0.22
 START_CLEARANCE_M = 0.5
 START_COUNT = 5
 _START_MARGIN_M = 0.05
+_START_TALL_CLEARANCE_M = 0.3
 _FIT_TOLERANCE = 0.03
 _FIT_ROUNDS = 8
 _FURNISHED_ROUNDS = 3
@@ -212,14 +213,20 @@ def _fit_bare(kind: str, seed: int, width_m: float, height_m: float, target_m2: 
     return best[1], best[2], best[3]
 
 
-def _choose_starts(free: BoolArray, centres: BoolArray, rng: np.random.Generator) -> tuple[Pose, ...]:
-    """Five start poses in the main free area, >= 0.5 m from obstacles (both distance measures), spread apart."""
+def _choose_starts(free: BoolArray, tall_free: BoolArray, centres: BoolArray,
+                   rng: np.random.Generator) -> tuple[Pose, ...]:
+    """Five start poses in the main free area, >= 0.5 m from obstacles (both distance measures), spread apart.
+
+    A start also keeps ``_START_TALL_CLEARANCE_M`` from the tall band, so that no robot starts under a
+    rack or a table, with its cameras inside it.
+    """
     res = RESOLUTION_M
     need = START_CLEARANCE_M + _START_MARGIN_M
     precise = clear_cells(~free, need, resolution_m=res)
     # The loader's clearance (worlds.maps.world_from_grid) uses OpenCV's 5x5 mask from cell centres.
     loose = cv2.distanceTransform(np.pad(free.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1] * res >= need
-    rows, cols = np.nonzero(centres & precise & loose)
+    above = clear_cells(~tall_free, _START_TALL_CLEARANCE_M, resolution_m=res)
+    rows, cols = np.nonzero(centres & precise & loose & above)
     if rows.size < START_COUNT:
         raise GenerationError(f"only {rows.size} cells have {need:.2f} m clearance for the start poses")
     if rows.size > 4000:
@@ -304,7 +311,7 @@ def generate_world(kind: str, area_m2: float, seed: int) -> GeneratedWorld:
     solid = _close_pockets(plan.canvas.low > 0, covered)
     tall = (plan.canvas.tall > 0) | solid
     reachable_m2 = float(np.count_nonzero(covered)) * RESOLUTION_M**2
-    starts = _choose_starts(~solid, centres, _rng(seed, kind, 3))
+    starts = _choose_starts(~solid, ~tall, centres, _rng(seed, kind, 3))
     for arr in (solid, tall):
         arr.setflags(write=False)
     return GeneratedWorld(name=world_name(kind, area_m2, seed), kind=kind, seed=seed, requested_area_m2=area_m2,

@@ -120,16 +120,16 @@ def furnish_open_floor(f: Furnisher, *, loading: bool) -> None:
         pick = rng.random()
         if pick < 0.45:
             n = int(rng.integers(2, 6))
-            length = n * 1.25 - 0.05
+            length = n * 1.2
 
             def lane(b: Box, count: int = n) -> Item:
                 long_x = b.width >= b.height
                 out: Item = []
                 for k in range(count):
                     if long_x:
-                        cell = Box(b.x0 + k * 1.25, b.y0, b.x0 + k * 1.25 + 1.2, b.y1)
+                        cell = Box(b.x0 + k * 1.2, b.y0, b.x0 + (k + 1) * 1.2, b.y1)
                     else:
-                        cell = Box(b.x0, b.y0 + k * 1.25, b.x1, b.y0 + k * 1.25 + 1.2)
+                        cell = Box(b.x0, b.y0 + k * 1.2, b.x1, b.y0 + (k + 1) * 1.2)
                     out.append(solid("pallet", cell))
                 return out
 
@@ -153,8 +153,8 @@ def furnish_loading(f: Furnisher, docks: Sequence[tuple[Frame, float]]) -> None:
         lanes = int(rng.integers(1, 3))
         for k in range(lanes):
             a = u - 1.25 + k * 1.4 if lanes == 2 else u - 0.5
-            pallets = [solid("pallet", frame.box(a, 1.3 + j * 1.3, a + 1.0, 1.3 + j * 1.3 + 1.2)) for j in range(count)]
-            f.commit(pallets, frame.box(a - 0.1, 1.2, a + 1.1, 1.3 + count * 1.3))
+            pallets = [solid("pallet", frame.box(a, 1.3 + j * 1.2, a + 1.0, 1.3 + (j + 1) * 1.2)) for j in range(count)]
+            f.commit(pallets, frame.box(a - 0.1, 1.2, a + 1.1, 1.4 + count * 1.2))
 
 
 def plan_warehouse(width_m: float, height_m: float, *, structure_rng: Rng, furniture_rng: Rng,

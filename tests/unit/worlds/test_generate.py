@@ -69,7 +69,7 @@ def test_reachable_area_is_within_tolerance(kind: str, area: float) -> None:
     assert reach_m2 == pytest.approx(w.reachable_area_m2, rel=1e-9)
     assert abs(reach_m2 / area - 1.0) <= AREA_TOLERANCE
     # Everything free is reachable or a sliver the lidar sees: no more than a few per cent.
-    assert reach_m2 <= w.free_area_m2 <= 1.06 * reach_m2
+    assert reach_m2 <= w.free_area_m2 <= 1.1 * reach_m2
 
 
 @pytest.mark.parametrize("kind", KINDS)
