@@ -95,18 +95,18 @@ def bounds(shapes: tuple[Shape, ...] | list[Shape]) -> Box:
     """The bounding box of some shapes (a zero box at the origin if there are none)."""
     if not shapes:
         return Box(0.0, 0.0, 0.0, 0.0)
-    xs0, ys0, xs1, ys1 = [], [], [], []
+    corners: list[tuple[float, float, float, float]] = []
     for s in shapes:
         match s:
             case Box():
-                xs0.append(s.x0), ys0.append(s.y0), xs1.append(s.x1), ys1.append(s.y1)
+                corners.append((s.x0, s.y0, s.x1, s.y1))
             case Disc():
-                xs0.append(s.x - s.r), ys0.append(s.y - s.r), xs1.append(s.x + s.r), ys1.append(s.y + s.r)
+                corners.append((s.x - s.r, s.y - s.r, s.x + s.r, s.y + s.r))
             case Bar():
                 h = s.width / 2.0
-                xs0.append(min(s.x0, s.x1) - h), ys0.append(min(s.y0, s.y1) - h)
-                xs1.append(max(s.x0, s.x1) + h), ys1.append(max(s.y0, s.y1) + h)
-    return Box(min(xs0), min(ys0), max(xs1), max(ys1))
+                corners.append((min(s.x0, s.x1) - h, min(s.y0, s.y1) - h, max(s.x0, s.x1) + h, max(s.y0, s.y1) + h))
+    return Box(min(c[0] for c in corners), min(c[1] for c in corners), max(c[2] for c in corners),
+               max(c[3] for c in corners))
 
 
 class Canvas:

@@ -224,8 +224,9 @@ class Furnisher:
         exits &= roi
         before = clear_cells(base[win], CHECK_RADIUS_M, resolution_m=res) & roi
         after = clear_cells(trial[win], CHECK_RADIUS_M, resolution_m=res) & roi
-        _, lab_before = cv2.connectedComponents(before.astype(np.uint8), connectivity=8)
-        count, lab_after, stats, _ = cv2.connectedComponentsWithStats(after.astype(np.uint8), connectivity=8)
+        lab_before = np.asarray(cv2.connectedComponents(before.astype(np.uint8), connectivity=8)[1], np.int64)
+        count, found, stats, _ = cv2.connectedComponentsWithStats(after.astype(np.uint8), connectivity=8)
+        lab_after = np.asarray(found, np.int64)
         both = exits & before & after
         pairs = np.unique(np.stack([lab_before[both], lab_after[both]]), axis=1)
         if pairs.shape[1] and np.unique(pairs[0]).size != pairs.shape[1]:

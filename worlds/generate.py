@@ -144,7 +144,8 @@ def reachable(solid: npt.NDArray[Any], radius_m: float, *, resolution_m: float) 
 
 def _close_pockets(solid: BoolArray, covered: BoolArray) -> BoolArray:
     """``solid`` with every free 4-connected piece that holds no covered cell made solid."""
-    count, labels = cv2.connectedComponents((~solid).astype(np.uint8), connectivity=4)
+    count, found = cv2.connectedComponents((~solid).astype(np.uint8), connectivity=4)
+    labels = np.asarray(found, np.int64)
     keep = np.zeros(count, bool)
     keep[np.unique(labels[covered])] = True
     keep[0] = False

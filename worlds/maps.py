@@ -340,7 +340,7 @@ def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origi
     growing = [k for k in range(1, len(looks)) if k not in exact]
     if growing:
         sources = np.isin(labels, growing)
-        distance, (near_r, near_c) = ndimage.distance_transform_edt(~sources, return_indices=True)
+        distance, (near_r, near_c) = ndimage.distance_transform_edt(~sources, return_indices=True)  # type: ignore[misc]
         grow = tall_solid & (labels == 0) & (distance * res <= _LABEL_PROPAGATION_M)
         labels[grow] = labels[near_r[grow], near_c[grow]]
     count, components = cv2.connectedComponents((tall_solid & (labels == 0)).astype(np.uint8), connectivity=8)
