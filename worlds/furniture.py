@@ -23,7 +23,6 @@ import numpy as np
 
 from worlds.canvas import Bar, Box, Canvas, Disc, Shape, U8Array, bounds, clear_cells, draw_shape
 
-ROBOT_RADIUS_M = 0.22
 CHECK_RADIUS_M = 0.26
 DOOR_RADIUS_M = 0.30
 POCKET_MAX_M2 = 0.5
