@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "record": ("evaluation.record", "record the key space to an MCAP file (raw messages + Foxglove channels)"),
     "replay": ("evaluation.replay", "publish a recording on zenoh again; --info describes it"),
     "sim": ("cli.sim", "simulator tools: 'cogmap sim snapshot' draws what the robot sees"),
+    "world": ("cli.world", "worlds: 'cogmap world generate' writes an office, house or warehouse, 'show' draws one"),
     "bench": ("benchmarks", "benchmarks that print JSON: transport, sim, perception, motion, belief, planner, "
                             "explore, chaos"),
 }

@@ -16,19 +16,21 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 import yaml
-from scipy import ndimage
 
 from worlds.errors import WorldError
+from worlds.looks import Appearance, label_objects
 
 WORLDS_DIR = Path(__file__).resolve().parent / "data"
-WORLD_NAMES = ("warehouse_mini", "warehouse_small", "warehouse_large", "aws_small_warehouse_slam")
+WORLD_NAMES = ("warehouse_mini", "warehouse_small", "warehouse_large", "aws_small_warehouse_slam", "bookstore",
+               "depot")
 STARTS_FILE = WORLDS_DIR / "starts.toml"
+STARTS_NAME = "starts.toml"
 # The mini and small warehouses are windows of the large one, in the same world frame.
 _OBJECT_FILES = {
     "warehouse_mini": "warehouse_large_objects.json",
@@ -39,7 +41,6 @@ _OBJECT_FILES = {
 # geometry maps' world frame.
 _ORIGIN_FIXES = {"aws_small_warehouse_slam": (-6.90, -10.35)}
 START_CLEARANCE_M = 0.5
-_LABEL_PROPAGATION_M = 0.3
 
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int32]
@@ -58,23 +59,6 @@ class MapInfo:
     negate: bool = False
     occupied_thresh: float = 0.65
     free_thresh: float = 0.196
-
-
-@dataclass(frozen=True)
-class Appearance:
-    """How one label looks in the cameras: a BGR colour in [0, 255] and a texture pattern.
-
-    Attributes:
-        name: Object name (``wall``, a model name, or ``component 7``).
-        colour_bgr: Base colour, shape (3,).
-        pattern: Texture kind: 0 plain panels, 1 vertical stripes, 2 horizontal bands, 3 checks.
-        period_m: Spatial period of the texture, metres.
-    """
-
-    name: str
-    colour_bgr: tuple[float, float, float]
-    pattern: int
-    period_m: float
 
 
 @dataclass(frozen=True)
@@ -248,27 +232,47 @@ def read_solid(info: MapInfo) -> BoolArray:
 
 
 def resolve_yaml(world: str) -> Path:
-    """The yaml path of a shipped world name, or ``world`` itself if it is a path.
+    """The yaml path of a shipped world name, a map yaml path, or a folder holding one map.
+
+    A folder (e.g. one written by ``cogmap world generate``) must hold exactly one map yaml besides
+    its ``*_tall.yaml`` tall band.
 
     Raises:
-        WorldError: neither a shipped name nor an existing file.
+        WorldError: neither a shipped name, an existing yaml, nor a folder with exactly one map.
     """
     if world in WORLD_NAMES or (WORLDS_DIR / f"{world}.yaml").exists():
         return WORLDS_DIR / f"{world}.yaml"
     path = Path(world)
-    if path.suffix in (".yaml", ".yml") and path.exists():
+    if path.suffix in (".yaml", ".yml") and path.is_file():
         return path
-    raise WorldError(f"unknown world {world!r}: give one of {', '.join(WORLD_NAMES)} or a map yaml path")
+    if path.is_dir():
+        maps = sorted(p for p in [*path.glob("*.yaml"), *path.glob("*.yml")] if not p.stem.endswith("_tall"))
+        if len(maps) == 1:
+            return maps[0]
+        found = ", ".join(p.name for p in maps) if maps else "none"
+        raise WorldError(f"folder {world} must hold exactly one map yaml (found {found})")
+    raise WorldError(f"unknown world {world!r}: give one of {', '.join(WORLD_NAMES)}, a map yaml path or a folder "
+                     "holding one")
 
 
-def start_poses(world_name: str) -> list[Pose]:
-    """The start poses of ``starts.toml`` for ``world_name`` as ``(x_m, y_m, yaw_rad)`` (may be empty)."""
+def start_poses(world_name: str, starts_file: Path = STARTS_FILE) -> list[Pose]:
+    """The start poses of ``starts_file`` (the shipped one by default) for ``world_name`` (may be empty).
+
+    Returns:
+        ``(x_m, y_m, yaw_rad)`` tuples in the map frame.
+
+    Raises:
+        WorldError: the file cannot be read or parsed, or an entry is not ``[x, y, yaw]``.
+    """
     try:
-        table = tomllib.loads(STARTS_FILE.read_text())
+        table = tomllib.loads(starts_file.read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise WorldError(f"cannot read {STARTS_FILE}: {exc}") from exc
+        raise WorldError(f"cannot read {starts_file}: {exc}") from exc
     entry = table.get(world_name, {})
-    return [(float(s[0]), float(s[1]), float(s[2])) for s in entry.get("starts", [])]
+    try:
+        return [(float(s[0]), float(s[1]), float(s[2])) for s in entry.get("starts", [])]
+    except (TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise WorldError(f"{starts_file}: [{world_name}] starts must be [[x_m, y_m, yaw_rad], ...]: {exc}") from exc
 
 
 def default_start(world: World) -> Pose:
@@ -294,75 +298,13 @@ def default_start(world: World) -> Pose:
     return (x, y, 0.0)
 
 
-def _appearance(label: int, name: str, *, wall: bool) -> Appearance:
-    """A deterministic, distinct look for a label (golden-ratio hues, pattern by label)."""
-    if wall:
-        return Appearance(name=name, colour_bgr=(150.0, 160.0, 170.0), pattern=0, period_m=1.0)
-    hue = (label * 0.618033988749895) % 1.0
-    hsv = np.array([[[hue * 180.0, 150 + 80 * ((label * 7) % 3) / 2, 210]]], dtype=np.float32)
-    bgr = cv2.cvtColor(hsv.astype(np.uint8), cv2.COLOR_HSV2BGR)[0, 0].astype(float)
-    return Appearance(name=name, colour_bgr=(bgr[0], bgr[1], bgr[2]), pattern=1 + label % 3,
-                      period_m=0.15 + 0.1 * (label % 4))
-
-
-def _hull_pixels(hull: list[list[float]], *, origin: tuple[float, float], res: float, rows: int) -> np.ndarray:
-    pts = np.asarray(hull, dtype=np.float64)
-    cols = (pts[:, 0] - origin[0]) / res
-    rws = rows - (pts[:, 1] - origin[1]) / res
-    return np.round(np.stack([cols, rws], axis=1) - 0.5).astype(np.int32)
-
-
-def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origin: tuple[float, float],
-                  res: float) -> tuple[IntArray, tuple[Appearance, ...]]:
-    """Label tall solid cells: one label per listed object (by hull), the rest by connected component.
-
-    Cells within 0.3 m of an object's hull (its upper parts, e.g. rack boards) take its label.
-
-    Args:
-        tall_solid: Tall-band solid mask, shape (rows, cols).
-        objects: Entries of a ``*_objects.json`` (``name``, ``in_band``, ``wall``, ``hull`` in metres).
-        origin: World ``(x, y)`` of the grid's lower-left corner, metres.
-        res: Cell size, metres.
-
-    Returns:
-        ``(labels, appearances)``: int32 labels (0 on free cells) and one ``Appearance`` per label.
-    """
-    rows = tall_solid.shape[0]
-    labels = np.zeros(tall_solid.shape, dtype=np.int32)
-    looks: list[Appearance] = [Appearance("free", (0.0, 0.0, 0.0), 0, 1.0)]
-    for obj in objects:
-        hull = obj.get("hull")
-        if not obj.get("in_band") or obj.get("wall") or not hull or len(hull) < 3:
-            continue
-        mask = np.zeros(tall_solid.shape, dtype=np.uint8)
-        cv2.fillPoly(mask, [_hull_pixels(hull, origin=origin, res=res, rows=rows)], 1)
-        cells = (mask > 0) & tall_solid & (labels == 0)
-        if not np.any(cells):
-            continue
-        label = len(looks)
-        labels[cells] = label
-        looks.append(_appearance(label, str(obj.get("name", f"object {label}")), wall=False))
-    if len(looks) > 1:
-        distance, (near_r, near_c) = cast(tuple[np.ndarray, np.ndarray],
-                                          ndimage.distance_transform_edt(labels == 0, return_indices=True))
-        grow = tall_solid & (labels == 0) & (distance * res <= _LABEL_PROPAGATION_M)
-        labels[grow] = labels[near_r[grow], near_c[grow]]
-    count, components = cv2.connectedComponents((tall_solid & (labels == 0)).astype(np.uint8), connectivity=8)
-    sizes = np.bincount(components.ravel(), minlength=count)
-    biggest = int(np.argmax(sizes[1:]) + 1) if count > 1 else 0
-    for comp in range(1, count):
-        label = len(looks)
-        labels[components == comp] = label
-        wall = comp == biggest
-        looks.append(_appearance(label, "wall" if wall else f"component {comp}", wall=wall))
-    return labels, tuple(looks)
-
-
 def load_world(world: str) -> World:
-    """Load a world by shipped name or yaml path, with its tall band, object labels and starts.
+    """Load a world by shipped name, yaml path or folder, with its tall band, object labels and starts.
 
-    ``NAME_tall.yaml`` next to the yaml is the tall band (the low band is used otherwise); objects come
-    from ``NAME_objects.json`` (the large warehouse's list for its mini and small windows).
+    ``NAME_tall.yaml`` next to the yaml is the tall band (the low band is used otherwise, so cameras
+    render the low band); objects come from ``NAME_objects.json`` (the large warehouse's list for its
+    mini and small windows); start poses from the ``[NAME]`` entry of ``starts.toml`` next to the yaml
+    (the shipped ``starts.toml`` for shipped worlds; none if there is no such file).
 
     Raises:
         WorldError: files missing or inconsistent (the tall band must share the grid).
@@ -389,7 +331,8 @@ def load_world(world: str) -> World:
         except (OSError, json.JSONDecodeError) as exc:
             raise WorldError(f"cannot read {objects_file}: {exc}") from exc
     shipped = yaml_path.resolve().parent == WORLDS_DIR
-    starts = tuple(start_poses(name)) if shipped else ()
+    starts_file = STARTS_FILE if shipped else yaml_path.with_name(STARTS_NAME)
+    starts = tuple(start_poses(name, starts_file)) if starts_file.exists() else ()
     origin = _ORIGIN_FIXES.get(name, (info.origin_x_m, info.origin_y_m)) if shipped else (info.origin_x_m,
                                                                                           info.origin_y_m)
     return world_from_grid(solid, resolution_m=info.resolution_m, origin=origin,
@@ -483,3 +426,5 @@ def boundary_segments(solid: BoolArray, *, res: float, origin: tuple[float, floa
     if not out_segments:
         return np.zeros((0, 4)), np.zeros(0, np.int32)
     return np.concatenate(out_segments), np.concatenate(out_labels)
+
+

@@ -1,0 +1,193 @@
+"""``cogmap world``: generate an office, house or warehouse as map files, and draw any world to a PNG.
+
+Usage::
+
+    cogmap world generate --kind office --area-m2 400 --seed 3 --out worlds/office
+    cogmap world show worlds/office                  # writes worlds/office/office_400_s3.png
+    cogmap explore --map worlds/office               # explore it
+
+``generate`` writes ROS map_server maps at 0.05 m/px into the folder: ``NAME.pgm``/``.yaml`` (low
+band, 0.05–0.30 m: what the robot body and lidar meet), ``NAME_tall.pgm``/``.yaml`` (0.05–2.0 m: what
+the cameras see), ``starts.toml`` (five start poses) and ``NAME_objects.json`` (one look per object).
+The same arguments write the same bytes. ``show`` draws a world (a generated folder, a map yaml or a
+shipped name): the low band dark, cells solid only in the tall band lighter, the start poses as
+numbered arrows, a scale bar, and the free area in the caption. OpenCV only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
+
+import cv2
+import numpy as np
+
+from runtime.files import write_atomic
+from schemas.errors import CogmapError
+from worlds.generate import AREA_LIMITS_M2, KINDS, ROBOT_RADIUS_M, generate_world, reachable, world_name
+from worlds.maps import World, load_world, resolve_yaml
+from worlds.save import world_files
+
+_FREE = (250, 250, 250)
+_LOW = (45, 45, 45)
+_TALL_ONLY = (185, 185, 185)
+_START = (30, 30, 220)
+_CAPTION_PX = 30
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit 2), with no usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    parser = _Parser(prog="cogmap world", description="Generated worlds: build one, or draw any world.")
+    sub = parser.add_subparsers(dest="tool", metavar="TOOL", required=True)
+    gen = sub.add_parser("generate", help="write a deterministic office, house or warehouse as map files",
+                         description="Generate a building and write it as ROS map_server files (low band, tall "
+                                     "band, starts.toml, objects) into a folder. Same arguments, same bytes.")
+    gen.add_argument("--kind", choices=KINDS, required=True,
+                     help="office (rooms off corridors, desks, open plan), house (rooms off a hall, furniture) "
+                          "or warehouse (racks and aisles, pillars, pallets, loading docks)")
+    gen.add_argument("--area-m2", type=float, required=True, metavar="A",
+                     help=f"free floor a robot can reach, m² ({AREA_LIMITS_M2[0]:g} to {AREA_LIMITS_M2[1]:g}; "
+                          "the result is within 15 %%, usually 3 %%)")
+    gen.add_argument("--seed", type=int, required=True, metavar="S", help="seed (>= 0): another seed, another building")
+    gen.add_argument("--out", type=Path, required=True, metavar="DIR",
+                     help="output folder (created; must not hold another map)")
+    show = sub.add_parser("show", help="draw a world to a PNG: bands, start poses, scale bar, free area",
+                          description="Draw a world: the low band dark, cells solid only in the tall band lighter, "
+                                      "start poses as numbered arrows, a scale bar and the free area.")
+    show.add_argument("world", help="a folder holding one map (e.g. from 'cogmap world generate'), a map yaml, "
+                                    "or a shipped world name")
+    show.add_argument("--out", type=Path, default=None, metavar="PNG",
+                      help="output PNG (default: NAME.png in the world's folder, or here for a shipped world)")
+    show.add_argument("--scale", type=int, default=None, metavar="N",
+                      help="pixels per map cell (default: about 1,000 pixels across)")
+    return parser, {"generate": gen, "show": show}
+
+
+def _generate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    lo, hi = AREA_LIMITS_M2
+    if not (math.isfinite(args.area_m2) and lo <= args.area_m2 <= hi):
+        parser.error(f"--area-m2 must be between {lo:g} and {hi:g}")
+    if args.seed < 0:
+        parser.error("--seed must be >= 0")
+    name = world_name(args.kind, args.area_m2, args.seed)
+    if args.out.exists() and not args.out.is_dir():
+        parser.error(f"--out {args.out} is a file, not a folder")
+    if args.out.is_dir():
+        others = sorted(p.name for p in args.out.glob("*.yaml") if p.stem != name and not p.stem.endswith("_tall"))
+        if others:
+            parser.error(f"--out {args.out} already holds another map ({', '.join(others)}); choose another folder")
+    world = generate_world(args.kind, args.area_m2, args.seed)
+    note = (f"Generated by: cogmap world generate --kind {args.kind} --area-m2 {args.area_m2:g} "
+            f"--seed {args.seed}")
+    files = world_files(name, solid=world.solid, tall_solid=world.tall_solid, resolution_m=world.resolution_m,
+                        starts=world.starts, objects=world.objects, note=note)
+    try:
+        for file_name, data in files.items():
+            write_atomic(args.out / file_name, data)
+    except OSError as exc:
+        sys.stderr.write(f"cogmap world generate: error: cannot write {args.out}: {exc.strerror or exc}\n")
+        return 1
+    width, height = world.size_m
+    sys.stdout.write(f"{args.out / (name + '.yaml')}: {args.kind}, {width:.1f} x {height:.1f} m, reachable free area "
+                     f"{world.reachable_area_m2:.1f} m² (requested {args.area_m2:g}), {len(world.spaces)} spaces, "
+                     f"{len(world.objects)} objects\n")
+    return 0
+
+
+def _scale_bar_m(width_m: float) -> float:
+    """A round length near a fifth of the map width."""
+    for length in (1.0, 2.0, 5.0, 10.0, 20.0, 50.0):
+        if length >= width_m / 6:
+            return length
+    return 100.0
+
+
+def draw_world(world: World, *, scale: int | None = None) -> np.ndarray:
+    """The picture of ``cogmap world show``: map, start arrows, scale bar and caption, BGR uint8."""
+    if scale is None:
+        scale = max(1, int(round(1000 / max(world.shape))))
+    res = world.resolution_m
+    img = np.empty((*world.shape, 3), np.uint8)
+    img[:] = _FREE
+    img[world.tall_solid & ~world.solid] = _TALL_ONLY
+    img[world.solid] = _LOW
+    img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+
+    def to_px(x: float, y: float) -> tuple[int, int]:
+        return (int(round((x - world.origin_x_m) / res * scale)),
+                int(round((world.shape[0] - (y - world.origin_y_m) / res) * scale)))
+
+    arrow_m = max(0.6, max(world.shape) * res / 40)
+    for k, (x, y, yaw) in enumerate(world.starts, start=1):
+        tail, tip = to_px(x, y), to_px(x + arrow_m * math.cos(yaw), y + arrow_m * math.sin(yaw))
+        cv2.circle(img, tail, max(3, int(0.15 / res * scale)), _START, -1, cv2.LINE_AA)
+        cv2.arrowedLine(img, tail, tip, _START, 2, cv2.LINE_AA, tipLength=0.35)
+        cv2.putText(img, str(k), (tail[0] + 6, tail[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 3,
+                    cv2.LINE_AA)
+        cv2.putText(img, str(k), (tail[0] + 6, tail[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.6, _START, 1, cv2.LINE_AA)
+    width_m = world.shape[1] * res
+    bar_m = _scale_bar_m(width_m)
+    bar_px = int(round(bar_m / res * scale))
+    foot = np.full((_CAPTION_PX, img.shape[1], 3), 255, np.uint8)
+    x0, y0 = 12, _CAPTION_PX // 2 + 4
+    cv2.rectangle(foot, (x0, y0 - 3), (x0 + bar_px, y0 + 3), (0, 0, 0), -1)
+    for tick in (x0, x0 + bar_px):
+        cv2.line(foot, (tick, y0 - 9), (tick, y0 + 3), (0, 0, 0), 2)
+    cv2.putText(foot, f"{bar_m:g} m", (x0 + bar_px + 8, y0 + 5), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1,
+                cv2.LINE_AA)
+    _, covered = reachable(world.solid, ROBOT_RADIUS_M, resolution_m=res)
+    reach_m2 = float(np.count_nonzero(covered)) * res * res
+    lines = [f"{world.name}: {width_m:.1f} x {world.shape[0] * res:.1f} m, free {world.free_area_m2:.1f} m2 "
+             f"(robot-reachable {reach_m2:.1f} m2), {len(world.starts)} starts",
+             "dark: solid for the robot and its lidar; light: solid only above 0.3 m (cameras)"]
+    if cv2.getTextSize("; ".join(lines), cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)[0][0] + 16 <= img.shape[1]:
+        lines = ["; ".join(lines)]
+    widest = max(cv2.getTextSize(line, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)[0][0] for line in lines)
+    font_scale = min(0.5, 0.5 * (img.shape[1] - 16) / widest)
+    band = np.full((_CAPTION_PX * len(lines), img.shape[1], 3), 255, np.uint8)
+    for k, line in enumerate(lines):
+        cv2.putText(band, line, (8, 20 + k * _CAPTION_PX), cv2.FONT_HERSHEY_SIMPLEX, font_scale, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    return np.vstack([band, img, foot])
+
+
+def _show(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    world = load_world(args.world)
+    out = args.out
+    if out is None:
+        source = Path(args.world)
+        out = (resolve_yaml(args.world).parent / f"{world.name}.png") if source.exists() else Path(f"{world.name}.png")
+    if args.scale is not None and args.scale < 1:
+        parser.error("--scale must be >= 1")
+    image = draw_world(world, scale=args.scale)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), image):
+        parser.error(f"cannot write {out}")
+    sys.stdout.write(f"{out}: {image.shape[1]}x{image.shape[0]}\n")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``cogmap world``; ``argv`` starts with the tool (``generate`` or ``show``)."""
+    parser, tools = _parser()
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    sub = tools[args.tool]
+    try:
+        return _generate(args, sub) if args.tool == "generate" else _show(args, sub)
+    except CogmapError as exc:
+        sys.stderr.write(f"cogmap world {args.tool}: error: {exc}\n")
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
