@@ -17,7 +17,7 @@ import zenoh
 from runtime.zconfig import ZenohSettings, zenoh_config
 from schemas.base import Message
 from schemas.codec import CodecError, SchemaMismatch, decode, encode, encoding_for
-from schemas.keys import alive_key, alive_prefix, robot_keyspace
+from schemas.keys import alive_key, alive_prefix
 
 log = logging.getLogger(__name__)
 
@@ -242,10 +242,6 @@ class ZenohBus:
         """True while at least one router (client mode) or peer is connected."""
         info = self.session.info
         return bool(info.routers_zid()) or bool(info.peers_zid())
-
-    def keyspace(self) -> str:
-        """Key expression of this robot's whole key space."""
-        return robot_keyspace(self.robot_id)
 
 
 def key_matches(key_expr: str, key: str) -> bool:

@@ -13,10 +13,6 @@ class UnknownPlace(PlannerError):
     """A place id the planner's map mirror does not hold."""
 
 
-class MapOutOfDate(PlannerError):
-    """The map mirror is behind the belief and no snapshot could be had."""
-
-
 class UnknownStrategy(PlannerError):
     """The configured planning strategy is not registered."""
 

@@ -181,7 +181,3 @@ class Physics:
             body.position = (x + dx, y + dy)
             self.space.reindex_shapes_for_body(body)
         return touched
-
-    def overlaps(self) -> bool:
-        """Whether the robot disc currently overlaps any geometry."""
-        return bool(self.space.shape_query(self.shape))

@@ -59,11 +59,6 @@ class OccupancyGrid:
         return (int(math.floor((y_m - self.origin_y_m) / self.resolution_m)),
                 int(math.floor((x_m - self.origin_x_m) / self.resolution_m)))
 
-    def centre_of(self, row: int, col: int) -> tuple[float, float]:
-        """``(x_m, y_m)`` of a cell centre."""
-        return (self.origin_x_m + (col + 0.5) * self.resolution_m,
-                self.origin_y_m + (row + 0.5) * self.resolution_m)
-
     def integrate(self, ranges_m: np.ndarray, angles_rad: np.ndarray, pose: Pose2D, *, range_min_m: float,
                   range_max_m: float) -> None:
         """Ray-trace one scan taken at ``pose`` (odom frame).
