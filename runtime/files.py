@@ -41,10 +41,11 @@ def write_atomic(path: Path | str, data: bytes | Writer, *, mode: int = 0o644, d
 
     Examples:
         >>> import tempfile, pathlib
-        >>> target = pathlib.Path(tempfile.mkdtemp()) / "state.json"
-        >>> write_atomic(target, b"{}")
-        >>> target.read_bytes(), [p.name for p in target.parent.iterdir()]
-        (b'{}', ['state.json'])
+        >>> with tempfile.TemporaryDirectory() as folder:
+        ...     target = pathlib.Path(folder) / "state.json"
+        ...     write_atomic(target, b"{}")
+        ...     print(target.read_bytes(), [p.name for p in target.parent.iterdir()])
+        b'{}' ['state.json']
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -25,9 +25,10 @@ def decide(ctx: PlanContext, config: PlannerConfig) -> Plan:
         UnknownStrategy: ``config.strategy`` names no registered strategy.
 
     Examples:
-        >>> from schemas.belief import BeliefState
-    from schemas.geometry import sector_toward
         >>> from schemas.base import Pose2D
+        >>> from schemas.belief import BeliefState
+        >>> from services.planner.graph import PlaceGraph
+        >>> from services.planner.plan import Goal
         >>> g = PlaceGraph(3)
         >>> b = BeliefState(seq=0, step=1, map_seq=0, current_place_id=0, confidence=1.0, entropy_nats=0.0,
         ...                 believed=Pose2D(x_m=0.0, y_m=0.0), localised=True, place_count=0, view_count=0)
