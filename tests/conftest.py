@@ -16,9 +16,11 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-settings.register_profile("ci", derandomize=True, deadline=None, max_examples=60)
+# ci: the same examples on every run (a CI failure reproduces locally with HYPOTHESIS_PROFILE=ci), and the
+# failing example's blob printed; dev: fresh random examples each run. .ci/run sets CI.
+settings.register_profile("ci", derandomize=True, deadline=None, max_examples=60, print_blob=True)
 settings.register_profile("dev", deadline=None, max_examples=40)
-settings.load_profile("ci" if os.environ.get("CI") else "dev")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI") else "dev"))
 
 REPO = Path(__file__).resolve().parent.parent
 WORLDS = REPO.parent / "shared" / "worlds"

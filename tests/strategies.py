@@ -1,23 +1,47 @@
-"""Hypothesis strategies for every wire message, written by hand from the golden examples.
+"""Hypothesis strategies for every wire message: valid by construction, of every schema.
 
-pydantic v2 has no hypothesis plugin, so each strategy starts from the message's example and redraws
-its scalar fields within the field's own constraints (ge/gt/le/lt), recursing into nested records.
-Byte arrays keep their example size so that size validators still hold.
+pydantic v2 has no hypothesis plugin, so ``models(cls)`` derives a strategy from each field's
+annotation and its own constraints (``ge``/``gt``/``le``/``lt``, ``min_length``/``max_length``,
+``Literal``, enums, optional and nested records, lists, dicts). A record whose model validator ties
+fields together (byte sizes, shapes, ordered bounds) gets a strategy written by hand below
+(``_BY_HAND``), as does a field whose validator constrains its items (``_FIELDS``); every draw is
+validated, so a new cross-field validator without a strategy here fails loudly (``InvalidDraw``)
+instead of being skipped.
 """
 
 from __future__ import annotations
 
+import enum
+import functools
 import math
-from typing import Any
+import struct
+import types
+import typing
+from collections.abc import Callable
+from typing import Any, Literal
 
 import annotated_types as at
 from hypothesis import strategies as st
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
+from pydantic.fields import FieldInfo
 
-from tests.contract.examples import EXAMPLES
+from schemas.base import DTYPE_ITEMSIZE, ArrayData, Image
+from schemas.belief import OccupancyGrid
+from schemas.perception import Observation
+from schemas.simulator import LaserScan
+
+MAX_LIST = 5
+"""Extra items drawn above a list's minimum length (keeps messages small)."""
+MAX_TEXT = 40
+MAX_SIDE = 6
+"""Largest image and grid side drawn, pixels or cells."""
 
 
-def _bounds(info: Any) -> tuple[float | None, float | None, bool, bool]:
+class InvalidDraw(AssertionError):
+    """A strategy drew a message its schema rejects: the strategy is wrong, not the codec."""
+
+
+def _bounds(info: FieldInfo) -> tuple[Any, Any, bool, bool]:
     lo = hi = None
     lo_open = hi_open = False
     for m in info.metadata:
@@ -32,47 +56,165 @@ def _bounds(info: Any) -> tuple[float | None, float | None, bool, bool]:
     return lo, hi, lo_open, hi_open
 
 
-def _scalar(value: Any, info: Any) -> st.SearchStrategy[Any]:
+def _lengths(info: FieldInfo) -> tuple[int, int | None]:
+    lo = next((m.min_length for m in info.metadata if isinstance(m, at.MinLen)), 0)
+    hi = next((m.max_length for m in info.metadata if isinstance(m, at.MaxLen)), None)
+    return lo, hi
+
+
+def _floats(info: FieldInfo) -> st.SearchStrategy[float]:
     lo, hi, lo_open, hi_open = _bounds(info)
-    if isinstance(value, bool):
-        return st.booleans()
-    if isinstance(value, int) and not isinstance(value, bool):
-        low = int(lo) + (1 if lo_open else 0) if lo is not None else -(2**31)
-        high = int(hi) - (1 if hi_open else 0) if hi is not None else 2**31
-        return st.integers(min_value=low, max_value=high)
-    if isinstance(value, float):
-        return st.floats(
-            min_value=lo if lo is not None else -1e6, max_value=hi if hi is not None else 1e6,
-            exclude_min=lo_open, exclude_max=hi_open, allow_nan=False, allow_infinity=False,
-        ).filter(math.isfinite)
-    if isinstance(value, str) and not hasattr(value, "value"):
-        min_len = next((m.min_length for m in info.metadata if isinstance(m, at.MinLen)), 0)
-        max_len = next((m.max_length for m in info.metadata if isinstance(m, at.MaxLen)), 40)
-        return st.text(min_size=max(min_len, 1 if min_len else 0), max_size=min(max_len, 40))
-    return st.just(value)
+    return st.floats(min_value=lo, max_value=hi, exclude_min=lo_open and lo is not None,
+                     exclude_max=hi_open and hi is not None, allow_nan=False, allow_infinity=False)
 
 
-def perturbed(model: BaseModel) -> st.SearchStrategy[BaseModel]:
-    """Models like ``model`` with every scalar field redrawn within its constraints."""
-    cls = type(model)
+def _integers(info: FieldInfo) -> st.SearchStrategy[int]:
+    lo, hi, lo_open, hi_open = _bounds(info)
+    low = -(2**63) if lo is None else int(lo) + int(lo_open)
+    high = 2**63 - 1 if hi is None else int(hi) - int(hi_open)
+    return st.integers(min_value=low, max_value=high)
+
+
+def _sized(info: FieldInfo) -> tuple[int, int]:
+    lo, hi = _lengths(info)
+    top = lo + MAX_LIST if hi is None else min(hi, lo + MAX_LIST)
+    return lo, top
+
+
+def for_type(annotation: Any, info: FieldInfo) -> st.SearchStrategy[Any]:
+    """A strategy of values of ``annotation`` within the constraints of field ``info``."""
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return st.one_of(*[st.none() if a is type(None) else for_type(a, info) for a in args])
+    if origin is Literal:
+        return st.sampled_from(args)
+    if origin is list:
+        lo, hi = _sized(info)
+        return st.lists(for_type(args[0], FieldInfo()), min_size=lo, max_size=hi)
+    if origin is dict:
+        lo, hi = _sized(info)
+        return st.dictionaries(for_type(args[0], FieldInfo()), for_type(args[1], FieldInfo()), min_size=lo,
+                               max_size=hi)
+    if isinstance(annotation, type):
+        if issubclass(annotation, BaseModel):
+            return models(annotation)
+        if issubclass(annotation, enum.Enum):
+            return st.sampled_from(list(annotation))
+        if annotation is bool:
+            return st.booleans()
+        if annotation is int:
+            return _integers(info)
+        if annotation is float:
+            return _floats(info)
+        if annotation is str:
+            lo, hi = _lengths(info)
+            return st.text(min_size=lo, max_size=MAX_TEXT if hi is None else min(hi, MAX_TEXT))
+        if annotation is bytes:
+            lo, hi = _lengths(info)
+            return st.binary(min_size=lo, max_size=lo + 64 if hi is None else min(hi, lo + 64))
+    raise TypeError(f"no strategy for the annotation {annotation!r}: add one to tests/strategies.py")
+
+
+def _validated(cls: type[BaseModel]) -> Callable[[dict[str, Any]], BaseModel]:
+    def build(values: dict[str, Any]) -> BaseModel:
+        try:
+            return cls.model_validate(values)
+        except ValidationError as exc:
+            raise InvalidDraw(f"the strategy of {cls.__name__} drew an invalid record (a cross-field validator? "
+                              f"write its strategy in tests/strategies.py): {exc}") from exc
+    return build
+
+
+def fields_of(cls: type[BaseModel], **overrides: st.SearchStrategy[Any]) -> st.SearchStrategy[BaseModel]:
+    """Records of ``cls`` from each field's derived strategy (``overrides`` by field name first)."""
     parts: dict[str, st.SearchStrategy[Any]] = {}
     for name, info in cls.model_fields.items():
-        value = getattr(model, name)
-        if isinstance(value, BaseModel):
-            parts[name] = perturbed(value)
-        elif isinstance(value, list) and value and isinstance(value[0], BaseModel):
-            parts[name] = st.tuples(*[perturbed(v) for v in value]).map(list)
-        elif isinstance(value, list) and value and isinstance(value[0], float):
-            parts[name] = st.lists(st.floats(0, 100, allow_nan=False), min_size=len(value), max_size=len(value))
-        else:
-            parts[name] = _scalar(value, info)
+        field = _FIELDS.get((cls, name))
+        parts[name] = overrides.get(name) or (field() if field else for_type(info.annotation, info))
+    return st.fixed_dictionaries(parts).map(_validated(cls))
 
-    def build(values: dict[str, Any]) -> BaseModel:
-        return cls.model_validate({**model.model_dump(), **{k: v for k, v in values.items()}})
 
-    return st.fixed_dictionaries(parts).map(build)
+@functools.cache
+def models(cls: type[BaseModel]) -> st.SearchStrategy[BaseModel]:
+    """Valid records of ``cls`` (messages and the records inside them)."""
+    by_hand = _BY_HAND.get(cls)
+    return by_hand() if by_hand is not None else fields_of(cls)
 
 
 def message_strategy(cls: type[BaseModel]) -> st.SearchStrategy[BaseModel]:
-    """A strategy of ``cls`` messages (a model validator may still reject a draw: filter on it)."""
-    return perturbed(EXAMPLES[cls])
+    """A strategy of valid ``cls`` messages; every draw passes the schema's validators."""
+    return models(cls)
+
+
+def single_valued(info: FieldInfo) -> bool:
+    """Whether a field admits one value only (``Literal["teleport"]``): it cannot vary between draws."""
+    return typing.get_origin(info.annotation) is Literal and len(typing.get_args(info.annotation)) == 1
+
+
+# --- records whose validators tie fields together, by hand -----------------------------------------------
+
+
+@st.composite
+def _images(draw: st.DrawFn) -> Image:
+    encoding = draw(st.sampled_from(["bgr8", "mono8"]))
+    w, h = draw(st.integers(1, MAX_SIDE)), draw(st.integers(1, MAX_SIDE))
+    data = draw(st.binary(min_size=w * h * (3 if encoding == "bgr8" else 1),
+                          max_size=w * h * (3 if encoding == "bgr8" else 1)))
+    return Image(width_px=w, height_px=h, encoding=encoding, data=data)
+
+
+@st.composite
+def _arrays(draw: st.DrawFn) -> ArrayData:
+    dtype = draw(st.sampled_from(sorted(DTYPE_ITEMSIZE)))
+    shape = tuple(draw(st.lists(st.integers(0, 4), min_size=0, max_size=3)))
+    count = math.prod(shape)
+    if dtype.startswith("float"):
+        width = 32 if dtype == "float32" else 64
+        values = draw(st.lists(st.floats(allow_nan=False, allow_infinity=False, width=width), min_size=count,
+                               max_size=count))
+        data = struct.pack(f"<{count}{'f' if width == 32 else 'd'}", *values)
+    else:
+        data = draw(st.binary(min_size=count * DTYPE_ITEMSIZE[dtype], max_size=count * DTYPE_ITEMSIZE[dtype]))
+    return ArrayData(dtype=dtype, shape=shape, data=data)  # type: ignore[arg-type]
+
+
+def _scans() -> st.SearchStrategy[BaseModel]:
+    @st.composite
+    def ranges(draw: st.DrawFn) -> dict[str, Any]:
+        beams = draw(st.integers(1, 64))
+        lo = draw(st.floats(0.0, 1e3))
+        hi = lo + draw(st.floats(1e-3, 1e3))
+        values = draw(st.lists(st.floats(width=32), min_size=beams, max_size=beams))  # NaN, inf: the bytes are opaque
+        return {"beam_count": beams, "range_min_m": lo, "range_max_m": hi,
+                "ranges_m": struct.pack(f"<{beams}f", *values)}
+
+    parts = {name: for_type(info.annotation, info) for name, info in LaserScan.model_fields.items()
+             if name not in ("beam_count", "range_min_m", "range_max_m", "ranges_m")}
+    return st.tuples(st.fixed_dictionaries(parts), ranges()).map(lambda p: _validated(LaserScan)({**p[0], **p[1]}))
+
+
+def _grids() -> st.SearchStrategy[BaseModel]:
+    @st.composite
+    def cells(draw: st.DrawFn) -> dict[str, Any]:
+        w, h = draw(st.integers(0, MAX_SIDE)), draw(st.integers(0, MAX_SIDE))
+        data = draw(st.lists(st.sampled_from([255, 0, 100]), min_size=w * h, max_size=w * h))  # -1, 0, 100 as int8
+        return {"width_cells": w, "height_cells": h, "data": bytes(data)}
+
+    parts = {name: for_type(info.annotation, info) for name, info in OccupancyGrid.model_fields.items()
+             if name not in ("width_cells", "height_cells", "data")}
+    return st.tuples(st.fixed_dictionaries(parts), cells()).map(lambda p: _validated(OccupancyGrid)({**p[0], **p[1]}))
+
+
+_BY_HAND: dict[type[BaseModel], Callable[[], st.SearchStrategy[Any]]] = {
+    Image: _images,
+    ArrayData: _arrays,
+    LaserScan: _scans,
+    OccupancyGrid: _grids,
+}
+"""Records whose model validator relates several fields."""
+
+_FIELDS: dict[tuple[type[BaseModel], str], Callable[[], st.SearchStrategy[Any]]] = {
+    (Observation, "sector_free_m"): lambda: st.lists(st.floats(0.0, 1e3), min_size=1, max_size=1 + MAX_LIST),
+}
+"""Fields whose items a model validator constrains (``sector_free_m`` must be non-negative)."""
