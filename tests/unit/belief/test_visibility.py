@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from services.belief.novelty import expected_novelty, ray_fan
 from services.belief.visibility import VisibilityGrid, integrate_scan, match_scan
@@ -46,10 +47,46 @@ def test_novelty_is_an_area_bounded_by_the_disc():
     assert abs(v - math.pi * 9.0) < 0.5
 
 
-def test_the_sweep_corrects_a_small_pose_error():
-    scan = _room_scan(0.5, -0.3, 3.0)
-    g = _grid_after([(0.5, -0.3, scan)])
-    dx, dy, dyaw = match_scan(g, scan, ANGLES, x_m=0.6, y_m=-0.4, yaw_rad=0.0, range_max_m=12.0,
-                              max_shift_m=0.2, shift_step_m=0.1, max_turn_rad=0.05, turn_step_rad=0.0125,
-                              min_gain=0.03)
-    assert abs(0.6 + dx - 0.5) < 0.11 and abs(-0.4 + dy + 0.3) < 0.11
+MATCH = {"range_max_m": 12.0, "max_shift_m": 0.2, "shift_step_m": 0.1, "max_turn_rad": 0.05,
+         "turn_step_rad": 0.0125, "min_gain": 0.03}
+TRUE_POSE = (0.5, -0.3, 0.0)
+TOL_M = 0.06  # below the lattice step (0.1 m): the match must land on the right cell
+TOL_RAD = 0.009  # below the turn step (0.0125 rad)
+ERRORS = [  # believed - true (dx_m, dy_m, dyaw_rad), each far outside the tolerance
+    (0.2, -0.2, 0.0),  # the largest shift tried, no turn
+    (-0.15, 0.0, 0.0),  # off the lattice, one axis
+    (0.2, 0.1, 0.0375),  # shift and turn
+    (-0.17, 0.13, -0.03),  # off both lattices
+    (0.0, 0.0, 0.05),  # turn only, the largest tried
+]
+
+
+def _zero_matcher(*_args, **_kwargs):
+    return 0.0, 0.0, 0.0
+
+
+def _residual(matcher, error):
+    """Pose error left after correcting a believed pose that is ``error`` off the true one."""
+    x, y, yaw = TRUE_POSE
+    scan = _room_scan(x, y, 3.0, door=True)
+    g = _grid_after([(x, y, scan)])
+    ex, ey, eyaw = error
+    dx, dy, dyaw = matcher(g, scan, ANGLES, x_m=x + ex, y_m=y + ey, yaw_rad=yaw + eyaw, **MATCH)
+    return math.hypot(ex + dx, ey + dy), abs(eyaw + dyaw)
+
+
+@pytest.mark.parametrize("error", ERRORS, ids=str)
+def test_the_sweep_corrects_a_pose_error(error):
+    err_m, err_rad = _residual(match_scan, error)
+    assert err_m < TOL_M and err_rad < TOL_RAD
+
+
+@pytest.mark.parametrize("error", ERRORS, ids=str)
+def test_without_a_correction_every_case_is_out_of_tolerance(error):
+    """The test above cannot pass with a matcher that returns zeros."""
+    err_m, err_rad = _residual(_zero_matcher, error)
+    assert err_m > 2 * TOL_M or err_rad > 4 * TOL_RAD
+
+
+def test_a_right_pose_is_left_alone():
+    assert _residual(match_scan, (0.0, 0.0, 0.0)) == (0.0, 0.0)
