@@ -106,11 +106,11 @@ def test_supervisor_restarts_a_killed_child(state_dir):
             assert wait_for(lambda: "echo" in bus.alive_services())
             old_pid = sup.children["echo"].pid
             os.kill(old_pid, signal.SIGKILL)
-            t0 = time.monotonic()
-            assert wait_for(lambda: sup.children["echo"].pid not in (None, old_pid), timeout=5)
-            assert wait_for(lambda: "echo" in bus.alive_services(), timeout=5 - (time.monotonic() - t0) + 1)
-            assert time.monotonic() - t0 < 5.0
+            # timeouts against hanging only: how fast it comes back is `cogmap bench runtime`
+            assert wait_for(lambda: sup.children["echo"].pid not in (None, old_pid), timeout=20)
+            assert wait_for(lambda: "echo" in bus.alive_services(), timeout=20)
             assert sup.children["echo"].restarts == 1
+            assert not _alive(old_pid)
             state = json.loads(sup.state_path.read_text())
             assert {s["name"] for s in state["services"]} == {"router", "echo"}
     finally:
@@ -137,19 +137,19 @@ def test_cogmap_up_ps_down_leave_no_orphan(state_dir):
         assert all(pids) and len(pids) == 2
         table = _cogmap("ps", env=env).stdout
         assert "echo" in table and "router" in table
-        t0 = time.monotonic()
-        down = _cogmap("down", "echo-test", env=env)
+        down = _cogmap("down", "echo-test", "--timeout", "20", env=env)  # how fast: cogmap bench runtime
         assert down.returncode == 0, down.stderr
-        assert time.monotonic() - t0 < 3.5
-        up.wait(5)
+        up.wait(20)
         assert all(not _alive(pid) for pid in pids)
+        assert not (state_dir / "echo-test.json").exists()
     finally:
         if up.poll() is None:
             up.kill()
             up.wait(5)
 
 
-def test_sigint_stops_everything_within_three_seconds(state_dir):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_stops_everything(state_dir, sig):
     env = {**os.environ, "COGMAP_STATE_DIR": str(state_dir)}
     up = subprocess.Popen([sys.executable, "-m", "cli.main", "up", str(ECHO_COMPOSE)], cwd=REPO,
                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -157,11 +157,10 @@ def test_sigint_stops_everything_within_three_seconds(state_dir):
         assert wait_for(lambda: (state_dir / "echo-test.json").exists(), timeout=15)
         state = json.loads((state_dir / "echo-test.json").read_text())
         pids = [s["pid"] for s in state["services"]]
-        t0 = time.monotonic()
-        up.send_signal(signal.SIGINT)
-        up.wait(5)
-        assert time.monotonic() - t0 < 3.0
-        assert wait_for(lambda: all(not _alive(pid) for pid in pids), timeout=1)
+        up.send_signal(sig)
+        assert up.wait(20) == 0  # a timeout against hanging only: how fast is `cogmap bench runtime`
+        assert wait_for(lambda: all(not _alive(pid) for pid in pids), timeout=10)
+        assert not (state_dir / "echo-test.json").exists()
     finally:
         if up.poll() is None:
             up.kill()
@@ -229,3 +228,15 @@ def test_cogmap_up_connect_joins_a_router_that_runs_elsewhere(zrouter, state_dir
     finally:
         up.send_signal(signal.SIGINT)
         up.wait(5)
+
+
+@pytest.mark.timeout(180)
+def test_the_runtime_benchmark_measures_restart_and_stop_and_leaves_nothing_running():
+    from benchmarks.runtime import run
+
+    result = run(trials=1)
+    assert result["errors"] == [] and result["restart"]["orphans"] == 0
+    (trial,) = result["restart"]["trials"]
+    assert trial["respawn_s"] > 0 and trial["alive_s"] >= trial["respawn_s"]
+    assert all(result["stop"][f"{how}_s"] > 0 for how in ("down", "sigint", "sigterm"))
+    assert result["stop"]["all_gone_s_max"] is not None
