@@ -1,4 +1,8 @@
-"""Properties of the belief core: normalised, finite, non-negative, deterministic, input untouched."""
+"""Properties of the belief core: normalised, finite, non-negative, deterministic, input untouched.
+
+The first tests feed hand-made observations without a scan; the last ones real observations with
+lidar scans from the simulator core (``tests/lidar_run.py``): visibility grid, frontiers, novelty.
+"""
 
 import math
 
@@ -11,6 +15,7 @@ from schemas.motion import MoveResult, MoveStatus
 from schemas.perception import Observation
 from services.belief import core
 from services.belief.config import BeliefConfig
+from tests.lidar_run import LIDAR_SETTINGS, LidarRun
 
 CFG = BeliefConfig()
 
@@ -67,3 +72,70 @@ def test_step_is_deterministic_and_never_mutates_its_input(sequence, last):
     two, r2 = core.step(b, obs, CFG)
     assert fingerprint(b) == before
     assert fingerprint(one) == fingerprint(two) and r1 == r2
+
+
+# --- with lidar: real observations from the simulator core, through the production explore path -------------
+
+
+lidar_runs = st.tuples(st.integers(0, 4), st.integers(0, 3),
+                       st.lists(st.integers(0, CFG.body.sector_count - 1), min_size=1, max_size=3))
+
+
+def lidar_fingerprint(b):
+    grid = b.grid
+    return (fingerprint(b), b.believed_yaw_rad, b.last_odom, b.frontier_links, b.view_count,
+            None if b.novelty_m2 is None else b.novelty_m2.tobytes(),
+            None if grid is None else (grid.seen.tobytes(), grid.occ.tobytes(), grid.origin_x_m, grid.origin_y_m,
+                                       grid.scans))
+
+
+def check_map_invariants(b, config=CFG):
+    """The posterior, the map's geometry and counts, and the novelty: what every step must leave true."""
+    assert np.all(np.isfinite(b.q_probs)) and np.all(b.q_probs >= 0)
+    assert abs(b.q_probs.sum() - 1.0) < 1e-9
+    assert 0 <= b.current_place_id < b.places.place_count
+    xy = b.places.xy
+    assert np.all(np.isfinite(xy))
+    gaps = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    np.fill_diagonal(gaps, np.inf)
+    assert gaps.min() >= config.influence_radius_m - 1e-9, "two places closer than the influence radius"
+    for rows in b.places.rows:
+        for row in rows.values():
+            assert all(c >= 0 and math.isfinite(c) for _, c in row)
+            assert all(-1 <= t < b.places.place_count for t, _ in row)
+    nov = b.novelty_m2
+    assert nov is not None and b.grid is not None, "a step with a scan estimates novelty"
+    assert len(nov) <= b.places.place_count
+    estimated = nov[np.isfinite(nov)]
+    assert estimated.size > 0 and np.all(estimated >= 0)
+    assert not np.isinf(nov).any()  # NaN means "not estimated yet", never infinity
+    assert b.novelty_of(b.current_place_id) is not None
+
+
+@LIDAR_SETTINGS
+@given(lidar_runs)
+def test_steps_with_scans_keep_the_posterior_the_map_and_the_novelty_valid(case):
+    start, seed, actions = case
+    run = LidarRun.start(start_index=start, seed=seed)
+    check_map_invariants(run.belief)
+    for action in actions:
+        run.believe(run.move_and_observe(run.sector_move(action)))
+        check_map_invariants(run.belief)
+    assert all(o.scan is not None and len(o.sector_free_m) == CFG.body.sector_count for o in run.observations)
+
+
+@LIDAR_SETTINGS
+@given(lidar_runs)
+def test_a_step_with_a_scan_is_deterministic_and_never_mutates_its_input(case):
+    start, seed, actions = case
+    run = LidarRun.start(start_index=start, seed=seed)
+    for action in actions[:-1]:
+        run.believe(run.move_and_observe(run.sector_move(action)))
+    b = run.belief
+    before = lidar_fingerprint(b)
+    obs = run.move_and_observe(run.sector_move(actions[-1]))
+    one, r1 = core.step(b, obs, CFG)
+    two, r2 = core.step(b, obs, CFG)
+    assert lidar_fingerprint(b) == before
+    assert lidar_fingerprint(one) == lidar_fingerprint(two) and r1 == r2
+    assert one.grid is not None and one.grid.scans == b.grid.scans + (1 if one.localised else 0)

@@ -1,12 +1,19 @@
-"""Planner properties: the chosen action is in the action set; same seed and inputs, same decision."""
+"""Planner properties: the chosen action is in the action set; same seed and inputs, same decision.
+
+The first test plans on hand-built lattice maps without novelty; the last on the belief's map built
+from real lidar scans (``tests/lidar_run.py``), where exploring takes the path-policy stage.
+"""
 
 from hypothesis import given
 from hypothesis import strategies as st
 
+from schemas.planner import DecisionStage
 from services.planner.config import PlannerConfig
 from services.planner.core import decide
+from services.planner.efe import novelty_known
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
+from tests.lidar_run import LIDAR_SETTINGS, LidarRun
 from tests.unit.planner.maps import ACTIONS, belief_at, lattice_map
 
 cells_st = st.dictionaries(
@@ -45,3 +52,47 @@ def test_action_in_set_and_deterministic(cells, data, reach, seed, step, p_move,
         assert abs(sum(c.probability for c in a.candidates) - 1.0) < 1e-6
     else:
         assert not a.waypoints
+
+
+# --- with lidar novelty: the belief's map from real scans, through the path-policy stage ------------------
+
+PATH_STAGES = {DecisionStage.EXPLORE_PATH, DecisionStage.EXPLORE_COMPLETE}
+
+# before the checked decision: up to three moves, each a sector (0..11) or the planner's own (-1)
+lidar_runs = st.tuples(st.integers(0, 4), st.integers(0, 3), st.lists(st.integers(-1, 11), max_size=3))
+
+
+def check_path_decision(plan, graph):
+    """An exploration decision on a map with lidar novelty: the path-policy stage, a valid action."""
+    assert plan.diagnostics is not None and plan.diagnostics.stage in PATH_STAGES, plan.reason
+    if plan.done:
+        assert not plan.waypoints and plan.diagnostics.stage is DecisionStage.EXPLORE_COMPLETE
+        return
+    assert 0 <= plan.action < graph.action_count and plan.action != graph.stay_action
+    assert len(plan.waypoints) == 1 and graph.has_place(plan.target_place_id)
+    assert graph.has_place(plan.diagnostics.goal_place_id) and plan.goal_place_id == plan.diagnostics.goal_place_id
+    assert plan.diagnostics.info_gain_nats is not None and plan.diagnostics.info_gain_nats > 0
+    assert plan.diagnostics.path_steps is not None and plan.diagnostics.path_steps > 0
+    assert all(0 <= c.action < graph.action_count for c in plan.candidates)
+    assert abs(sum(c.probability for c in plan.candidates) - 1.0) < 1e-6
+
+
+@LIDAR_SETTINGS
+@given(lidar_runs)
+def test_with_lidar_novelty_exploration_takes_the_path_policy_stage_deterministically(case):
+    start, seed, moves = case
+    run = LidarRun.start(start_index=start, seed=seed)
+    for move in moves:
+        if move < 0:
+            run.explore(1)
+        else:
+            run.believe(run.move_and_observe(run.sector_move(move)))
+    ctx = run.context()
+    assert novelty_known(ctx.graph), "the snapshot carries the belief's lidar novelty"
+    assert any((p.novelty_m2 or 0.0) > 0 for p in run.snapshot().places)
+    one = decide(ctx, PlannerConfig())
+    two = decide(run.context(), PlannerConfig())  # a fresh graph from the same snapshot
+    assert one == two
+    check_path_decision(one, ctx.graph)
+    for plan in run.decisions:  # the planner's own moves along the way
+        assert plan.diagnostics is not None and plan.diagnostics.stage in PATH_STAGES
