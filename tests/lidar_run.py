@@ -69,7 +69,8 @@ class LidarRun:
         belief: The belief after the last observation.
         observations: Every observation made, in order.
         steps: ``core.step`` reports, one per observation.
-        decisions: Every plan the planner made (``decide_and_move``), in order.
+        decisions: Every plan the planner made (``decide``), in order.
+        decided_on: The ``BeliefState`` each of those plans was made on.
     """
 
     sim: Simulator
@@ -81,6 +82,7 @@ class LidarRun:
     observations: list[Observation] = field(default_factory=list)
     steps: list[core.StepReport] = field(default_factory=list)
     decisions: list[Plan] = field(default_factory=list)
+    decided_on: list[BeliefState] = field(default_factory=list)
     _views: dict[tuple[int, int], int] = field(default_factory=dict)
     _goal_id: int = 0
     _previous_goal_place: int = -1
@@ -143,8 +145,10 @@ class LidarRun:
 
     def decide(self, goal: Goal | None = None) -> Plan:
         """The planner's decision now (recorded; its target is the next decision's commitment)."""
-        plan = decide(self.context(goal), self.planner_config)
+        ctx = self.context(goal)
+        plan = decide(ctx, self.planner_config)
         self.decisions.append(plan)
+        self.decided_on.append(ctx.belief)
         self._previous_goal_place = plan.goal_place_id
         return plan
 

@@ -109,7 +109,8 @@ def check_map_invariants(b, config=CFG):
     estimated = nov[np.isfinite(nov)]
     assert estimated.size > 0 and np.all(estimated >= 0)
     assert not np.isinf(nov).any()  # NaN means "not estimated yet", never infinity
-    assert b.novelty_of(b.current_place_id) is not None
+    if b.localised:
+        assert b.novelty_of(b.current_place_id) is not None
 
 
 @LIDAR_SETTINGS

@@ -4,7 +4,8 @@ The first test plans on hand-built lattice maps without novelty; the last on the
 from real lidar scans (``tests/lidar_run.py``), where exploring takes the path-policy stage.
 """
 
-from hypothesis import given
+import pytest
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from schemas.planner import DecisionStage
@@ -57,14 +58,20 @@ def test_action_in_set_and_deterministic(cells, data, reach, seed, step, p_move,
 # --- with lidar novelty: the belief's map from real scans, through the path-policy stage ------------------
 
 PATH_STAGES = {DecisionStage.EXPLORE_PATH, DecisionStage.EXPLORE_COMPLETE}
+LOST_STAGES = PATH_STAGES | {DecisionStage.RELOCALISE}  # nearly localised: explore on
 
 # before the checked decision: up to three moves, each a sector (0..11) or the planner's own (-1)
 lidar_runs = st.tuples(st.integers(0, 4), st.integers(0, 3), st.lists(st.integers(-1, 11), max_size=3))
 
 
-def check_path_decision(plan, graph):
-    """An exploration decision on a map with lidar novelty: the path-policy stage, a valid action."""
-    assert plan.diagnostics is not None and plan.diagnostics.stage in PATH_STAGES, plan.reason
+def check_path_decision(plan, graph, localised=True):
+    """An exploration decision on a map with lidar novelty: the path-policy stage (or re-localising
+    when lost), a valid action."""
+    assert plan.diagnostics is not None and plan.diagnostics.stage in (PATH_STAGES if localised else LOST_STAGES), \
+        plan.reason
+    if plan.diagnostics.stage is DecisionStage.RELOCALISE:
+        assert 0 <= plan.action < graph.action_count and plan.waypoints
+        return
     if plan.done:
         assert not plan.waypoints and plan.diagnostics.stage is DecisionStage.EXPLORE_COMPLETE
         return
@@ -79,6 +86,7 @@ def check_path_decision(plan, graph):
 
 @LIDAR_SETTINGS
 @given(lidar_runs)
+@example((4, 0, [9, 2, 3]))  # the belief is lost after these moves: the planner re-localises
 def test_with_lidar_novelty_exploration_takes_the_path_policy_stage_deterministically(case):
     start, seed, moves = case
     run = LidarRun.start(start_index=start, seed=seed)
@@ -93,6 +101,17 @@ def test_with_lidar_novelty_exploration_takes_the_path_policy_stage_deterministi
     one = decide(ctx, PlannerConfig())
     two = decide(run.context(), PlannerConfig())  # a fresh graph from the same snapshot
     assert one == two
-    check_path_decision(one, ctx.graph)
-    for plan in run.decisions:  # the planner's own moves along the way
-        assert plan.diagnostics is not None and plan.diagnostics.stage in PATH_STAGES
+    check_path_decision(one, ctx.graph, ctx.belief.localised)
+    for plan, state in zip(run.decisions, run.decided_on, strict=True):  # the planner's own moves on the way
+        assert plan.diagnostics is not None
+        assert plan.diagnostics.stage in (PATH_STAGES if state.localised else LOST_STAGES), plan.reason
+
+
+@pytest.mark.parametrize("start", range(5))
+def test_the_first_decision_on_a_lidar_map_is_a_path_policy(start):
+    run = LidarRun.start(start_index=start, seed=start)
+    ctx = run.context()
+    assert ctx.belief.localised
+    plan = decide(ctx, PlannerConfig())
+    assert plan.diagnostics is not None and plan.diagnostics.stage is DecisionStage.EXPLORE_PATH
+    check_path_decision(plan, ctx.graph)
