@@ -184,19 +184,25 @@ def test_monitor_and_graph_show_the_key_space(zrouter):
     with service_process("tests.integration.echo_service", zrouter.endpoint), client_bus(zrouter.endpoint) as bus:
         assert wait_for(lambda: "echo" in bus.alive_services())
         mon = subprocess.Popen([sys.executable, "-m", "cli.main", "monitor", "--connect",
-                                zrouter.endpoint, "--duration", "2.5", "--json"], cwd=REPO, stdout=subprocess.PIPE,
+                                zrouter.endpoint, "--duration", "3.0", "--json"], cwd=REPO, stdout=subprocess.PIPE,
                                text=True)
-        time.sleep(1.0)
-        bus.put_raw(Twist.key("tb3"), b"junk", "application/msgpack;motion.Twist/1")
-        for tick in range(10):
+        # Its window opens once it has started, which takes seconds on a busy machine (a fixed sleep
+        # before publishing missed it): publish, with a junk payload now and then, until it closes.
+        tick = junk = 0
+        deadline = time.monotonic() + 60
+        while mon.poll() is None and time.monotonic() < deadline:
+            if tick % 10 == 0:
+                bus.put_raw(Twist.key("tb3"), b"junk", "application/msgpack;motion.Twist/1")
+                junk += 1
             bus.publish(Twist(tick=tick, v_mps=0.1, w_radps=0.0))
+            tick += 1
             time.sleep(0.05)
         out, _ = mon.communicate(timeout=15)
         snap = json.loads(out)
         assert snap["keys"]["cogmap/tb3/sim/odom/v1"]["count"] >= 10
         assert snap["keys"]["cogmap/tb3/sim/odom/v1"]["rate_hz"] > 0
-        assert snap["keys"]["cogmap/tb3/motion/cmd_vel/v1"]["undecodable"] == 1
-        assert snap["health"]["echo"]["rejected_total"] == 1
+        assert 1 <= snap["keys"]["cogmap/tb3/motion/cmd_vel/v1"]["undecodable"] <= junk
+        assert 1 <= snap["health"]["echo"]["rejected_total"] <= junk
         graph = _cogmap("graph", "--connect", zrouter.endpoint, "--json", "--listen-s", "1.2")
         services = json.loads(graph.stdout)["services"]
         assert "echo" in services
