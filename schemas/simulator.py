@@ -108,9 +108,18 @@ class TruthState(Message):
     belief's frame) began: a viewer that joins mid-run places believed poses in the world frame by
     ``start ∘ believed``.
 
+    Coverage is measured over the area reachable from the start (``reachable_area_m2``: where a disc
+    of the robot's radius can go, plus the free cells within its radius): ``covered_m2`` is the part
+    of it the lidar has seen, ``coverage_fraction`` their ratio. ``coverage_ceiling`` is the share of
+    that area scans from every reachable point would see (None until computed); coverage never
+    exceeds it.
+
     Change log:
         v1 (rev 1): ``start_x_m``, ``start_y_m``, ``start_yaw_rad`` (optional, default 0; a rev-0
         payload still decodes).
+        v1 (rev 2): ``reachable_area_m2`` (optional, default 0) and ``coverage_ceiling`` (optional,
+        default None); ``covered_m2`` and ``coverage_fraction`` count the reachable area only (before:
+        every free cell of the map).
     """
 
     SERVICE = "sim"
@@ -129,6 +138,10 @@ class TruthState(Message):
     start_x_m: float = Field(default=0.0, description="True start pose (origin of the odom frame), world x.")
     start_y_m: float = 0.0
     start_yaw_rad: float = 0.0
+    reachable_area_m2: float = Field(default=0.0, ge=0, description="Area reachable from the start, m² "
+                                     "(0: a rev-1 sender, coverage over all free cells).")
+    coverage_ceiling: float | None = Field(default=None, ge=0, le=1, description="Share of the reachable area "
+                                           "scans from every reachable point would see (None: not computed yet).")
 
 
 class SimCommand(Message):

@@ -16,6 +16,8 @@ import time
 from collections.abc import Iterable
 from pathlib import Path
 
+import numpy as np
+
 from runtime.bus import Bus
 from runtime.service import ServiceSpec
 from schemas.base import Message
@@ -25,6 +27,7 @@ from services.simulator import checkpoint
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
 from services.simulator.errors import PoseError
+from worlds.visibility import CeilingBuilder
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +61,51 @@ class SimulatorAdapter:
         self._seen_commands: set[int] = set()
         self.ignored_twists = 0
         self.state_dir = Path(config.state_dir) if config.state_dir else None
+        self.cache_dir = Path(config.ceiling_cache_dir) if config.ceiling_cache_dir else None
+        self._ceiling: CeilingBuilder | None = None
+        self._ceiling_key: str | None = None
+
+    def prepare_ceiling(self) -> None:
+        """Load the coverage ceiling from the checkpoint or the cache, else start computing it (``on_idle``)."""
+        key = self.sim.ceiling_key()
+        if not self.config.ceiling_enabled or key is None:
+            return
+        self._ceiling_key = key
+        for directory in (self.state_dir, self.cache_dir):
+            mask = checkpoint.load_ceiling(directory, key, self.sim.world.shape) if directory is not None else None
+            if mask is not None:
+                self.sim.set_ceiling(mask)
+                self._keep_ceiling(mask)
+                log.info("simulator: coverage ceiling %s loaded from %s", key, directory)
+                return
+        self._ceiling = self.sim.ceiling_builder()
+        if self._ceiling is not None:
+            log.info("simulator: computing the coverage ceiling from %d lattice points", len(self._ceiling.points))
+
+    def _keep_ceiling(self, mask: np.ndarray) -> None:
+        assert self._ceiling_key is not None
+        for directory in (self.state_dir, self.cache_dir):
+            if directory is not None and not checkpoint.ceiling_path(directory, self._ceiling_key).exists():
+                try:
+                    checkpoint.save_ceiling(directory, self._ceiling_key, mask)
+                except OSError as exc:
+                    log.error("simulator: could not keep the coverage ceiling in %s: %s", directory, exc)
+
+    def _advance_ceiling(self) -> None:
+        """Scan lattice points for ``ceiling_budget_ms``; report and keep the ceiling once complete."""
+        builder = self._ceiling
+        if builder is None:
+            return
+        deadline = time.perf_counter() + self.config.ceiling_budget_ms / 1000.0
+        while not builder.advance(4) and time.perf_counter() < deadline:
+            pass
+        if builder.done:
+            mask = builder.mask()
+            self.sim.set_ceiling(mask)
+            self._keep_ceiling(mask)
+            self._ceiling = None
+            log.info("simulator: coverage ceiling %.4f of %.1f m² reachable", self.sim.truth_message().coverage_ceiling
+                     or 0.0, self.sim.truth_message().reachable_area_m2)
 
     def _checkpoint(self, *, force: bool = False) -> None:
         if self.state_dir is None:
@@ -119,7 +167,11 @@ class SimulatorAdapter:
         return self.sim.camera_frames()
 
     def on_idle(self, now_s: float) -> Iterable[Message]:
-        """Realtime: step when due. Lockstep: re-publish the current tick once per period."""
+        """Realtime: step when due. Lockstep: re-publish the current tick once per period.
+
+        Either way, a coverage ceiling still being computed advances by ``ceiling_budget_ms``.
+        """
+        self._advance_ceiling()
         if not self.realtime:
             if self._last_publish_s is None or now_s - self._last_publish_s >= self.config.republish_period_s:
                 return self._publish_tick()
@@ -155,7 +207,9 @@ def build(config: SimulatorConfig, bus: Bus) -> tuple[ServiceSpec, SimulatorAdap
                 log.info("simulator: resumed at tick %d, pose %s", sim.tick, tuple(round(v, 3) for v in sim.true_pose))
             except (PoseError, KeyError, TypeError, ValueError) as exc:
                 log.error("simulator: checkpoint does not fit this world (%s): starting afresh", exc)
+    adapter = SimulatorAdapter(sim, config)
+    adapter.prepare_ceiling()
     spec = SPEC
     if config.clock == "realtime":
         spec = dataclasses.replace(SPEC, idle_period_s=min(0.1, config.tick_s / config.speed_factor / 4.0))
-    return spec, SimulatorAdapter(sim, config)
+    return spec, adapter

@@ -22,9 +22,9 @@ import pymunk
 from schemas.base import Image
 from schemas.simulator import CameraExtrinsics, CameraFrames, CameraImage, CameraIntrinsics
 from services.simulator.config import CameraRigConfig
-from services.simulator.raycast import RayCaster, shape_key
 from worlds.looks import Appearance
 from worlds.maps import FloatArray, World, boundary_segments
+from worlds.raycast import RayCaster, shape_key
 
 _FLOOR_BGR = np.array([95.0, 105.0, 112.0])
 _FLOOR_DARK_BGR = np.array([78.0, 86.0, 92.0])

@@ -54,3 +54,32 @@ def load(directory: Path) -> dict[str, object] | None:
     except (OSError, ValueError, json.JSONDecodeError) as exc:
         log.error("simulator checkpoint in %s is unreadable (%s): starting afresh", directory, exc)
         return None
+
+
+def ceiling_path(directory: Path, key: str) -> Path:
+    """Where the ceiling named ``key`` is kept in ``directory``."""
+    return directory / f"ceiling-{key}.npy"
+
+
+def save_ceiling(directory: Path, key: str, mask: np.ndarray) -> None:
+    """Keep a coverage ceiling (bit-packed, with its shape) as ``ceiling-<key>.npy`` in ``directory``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    packed = np.concatenate([np.asarray(mask.shape, dtype=np.uint32).view(np.uint8),
+                             np.packbits(np.asarray(mask, dtype=bool))])
+    write_atomic(ceiling_path(directory, key), lambda f: np.save(f, packed))
+
+
+def load_ceiling(directory: Path, key: str, shape: tuple[int, int]) -> np.ndarray | None:
+    """The ceiling named ``key`` in ``directory`` if it is there, readable and of ``shape``; else None."""
+    path = ceiling_path(directory, key)
+    if not path.is_file():
+        return None
+    try:
+        packed = np.load(path)
+        dims = tuple(int(n) for n in packed[:8].view(np.uint32))
+        if dims != tuple(shape):
+            return None
+        return np.unpackbits(packed[8:])[:dims[0] * dims[1]].reshape(dims).astype(bool)
+    except (OSError, ValueError) as exc:
+        log.warning("coverage ceiling %s is unreadable (%s): computing it again", path, exc)
+        return None

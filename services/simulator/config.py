@@ -112,6 +112,15 @@ class SimulatorConfig(_Model):
     republish_period_s: float = Field(default=1.0, gt=0)
     command_timeout_s: float = Field(default=1.0, gt=0, description="Realtime: stop after this silence.")
     coverage_enabled: bool = True
+    ceiling_enabled: bool = Field(default=True, description="Compute the coverage ceiling (what scans from every "
+                                  "reachable point would see) in the background at start, or load it from "
+                                  "the checkpoint or ceiling_cache_dir.")
+    ceiling_spacing_m: float = Field(default=0.5, gt=0, le=5, description="Lattice of the ceiling's scan points "
+                                     "(0.5 m equals 0.125 m on the measured worlds, ARCHITECTURE.md).")
+    ceiling_cache_dir: str | None = Field(default=None, description="Folder of computed ceilings shared by runs "
+                                          "(one file per world and reachable area).")
+    ceiling_budget_ms: float = Field(default=40.0, gt=0, description="Wall time spent on the ceiling per idle "
+                                     "period while it is computed.")
     scenario: str | None = Field(default=None, description="Path of a scenario TOML file.")
     state_dir: str | None = Field(default=None, description="Checkpoint folder: a restarted simulator goes on "
                                   "from the saved tick, poses and coverage (None: start afresh).")

@@ -13,6 +13,7 @@ Public API (stable; other services' benchmarks use it in-process)::
     sim.scan_message()            # LaserScan of tick k (cached: same object until the state changes)
     sim.odometry_message()        # Odometry of tick k
     sim.truth_message()           # TruthState of tick k (pose, distance, lidar coverage, contacts)
+    sim.ceiling_builder()         # computes the coverage ceiling; sim.set_ceiling(builder.mask()) reports it
     sim.camera_frames()           # CameraFrames of tick k (black images if a blackout is active)
     sim.camera_images()           # the same as a list of (h, w, 3) uint8 BGR arrays
     sim.tick_messages()           # [scan, odom, truth]: what the service publishes for tick k
@@ -39,13 +40,14 @@ from schemas.geometry import wrap_angle
 from schemas.simulator import CameraFrames, LaserScan, Odometry, TruthState
 from services.simulator.camera import CameraRig
 from services.simulator.config import OdometryConfig, SimulatorConfig
-from services.simulator.coverage import Coverage
+from services.simulator.coverage import Coverage, ceiling_key
 from services.simulator.errors import PoseError
 from services.simulator.lidar import Lidar
 from services.simulator.odometry import WheelOdometry
 from services.simulator.physics import Physics
 from worlds.maps import FloatArray, Pose, World, default_start, load_world
 from worlds.scenario import Scenario, load_scenario
+from worlds.visibility import CeilingBuilder
 
 _STREAM_LIDAR = 1
 _STREAM_ODOM = 2
@@ -96,7 +98,8 @@ class Simulator:
         self.lidar = Lidar(config.lidar)
         self.cameras = CameraRig(world, config.camera)
         self.odometry = WheelOdometry(config.odometry)
-        self.coverage = Coverage(world, config.lidar.range_max_m) if config.coverage_enabled else None
+        self.coverage = Coverage(world, config.lidar.range_max_m, start_xy_m=start[:2],
+                                 radius_m=config.body.radius_m) if config.coverage_enabled else None
         self.tick = 0
         self.distance_m = 0.0
         self.contacts = 0
@@ -247,6 +250,33 @@ class Simulator:
         x, y, yaw = self.physics.pose
         self.coverage.add_scan(x, y, np.asarray(self.lidar.angles_rad + yaw, dtype=np.float64), self.true_ranges())
 
+    # --- coverage ceiling ------------------------------------------------------------------------
+
+    def ceiling_key(self) -> str | None:
+        """The cache name of this world's and start's coverage ceiling (None without coverage)."""
+        if self.coverage is None:
+            return None
+        lidar = self.config.lidar
+        return ceiling_key(self.world, self.coverage.reach, spacing_m=self.config.ceiling_spacing_m,
+                           beam_count=lidar.beam_count, range_max_m=lidar.range_max_m)
+
+    def ceiling_builder(self) -> CeilingBuilder | None:
+        """A builder of the coverage ceiling (advance it, then ``set_ceiling(builder.mask())``).
+
+        None without coverage.
+        """
+        if self.coverage is None:
+            return None
+        lidar = self.config.lidar
+        return CeilingBuilder(self.world, self.coverage.reach, spacing_m=self.config.ceiling_spacing_m,
+                              beam_count=lidar.beam_count, range_max_m=lidar.range_max_m)
+
+    def set_ceiling(self, mask: np.ndarray) -> None:
+        """Report ``mask`` (cells a lattice scan saw, the map's shape) as the coverage ceiling from now on."""
+        if self.coverage is not None:
+            self.coverage.set_ceiling(mask.astype(bool))
+            self._truth = None
+
     # --- persistence ---------------------------------------------------------------------------
 
     def state(self) -> dict[str, object]:
@@ -284,6 +314,8 @@ class Simulator:
         self.contacts = int(state["contacts"])  # type: ignore[arg-type]
         if "start_pose" in state:  # older checkpoints lack it: the configured start stands
             sx, sy, syaw = (float(v) for v in state["start_pose"])  # type: ignore[union-attr]
+            if self.coverage is not None and (sx, sy) != self.start_pose[:2]:
+                self.coverage.set_start(sx, sy)
             self.start_pose = (sx, sy, syaw)
         seen = state.get("coverage_seen")
         if self.coverage is not None and isinstance(seen, np.ndarray):
@@ -329,7 +361,8 @@ class Simulator:
                 true_yaw_rad=yaw, distance_m=self.distance_m, covered_m2=cov.covered_m2 if cov else 0.0,
                 coverage_fraction=min(1.0, cov.fraction) if cov else 0.0, free_area_m2=self.world.free_area_m2,
                 contacts=self.contacts, start_x_m=self.start_pose[0], start_y_m=self.start_pose[1],
-                start_yaw_rad=self.start_pose[2])
+                start_yaw_rad=self.start_pose[2], reachable_area_m2=cov.reachable_m2 if cov else 0.0,
+                coverage_ceiling=cov.ceiling_fraction if cov else None)
         return self._truth
 
     def tick_messages(self) -> list[LaserScan | Odometry | TruthState]:

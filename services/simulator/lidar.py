@@ -17,8 +17,8 @@ import pymunk
 from schemas.simulator import LaserScan
 from services.simulator.config import LidarConfig
 from services.simulator.physics import LIDAR_FILTER
-from services.simulator.raycast import RayCaster
 from worlds.maps import FloatArray
+from worlds.raycast import RayCaster
 
 
 class Lidar:

@@ -48,7 +48,8 @@ def test_truth_coverage_grows_and_stays_a_fraction() -> None:
         sim.step(0.26, 0.4)
     last = sim.truth_message()
     assert last.covered_m2 >= first.covered_m2
-    assert last.coverage_fraction == pytest.approx(last.covered_m2 / last.free_area_m2)
+    assert 0 < last.reachable_area_m2 <= last.free_area_m2
+    assert last.coverage_fraction == pytest.approx(last.covered_m2 / last.reachable_area_m2)
     assert last.distance_m == pytest.approx(40 * 0.1 * 0.26, rel=0.1)
     assert last.sim_time_s == pytest.approx(4.0)
 
