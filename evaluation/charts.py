@@ -26,7 +26,7 @@ from matplotlib.ticker import PercentFormatter
 from worlds.maps import World
 
 GUIDES = (0.90, 0.95, 0.99)
-PLANNER_COLOURS = {"aif": "tab:blue", "frontier": "tab:red"}
+PLANNER_COLOURS = {"aif": "tab:blue", "frontier": "tab:red", "oracle": "tab:green"}
 DPI = 110
 
 
@@ -36,7 +36,8 @@ class Curve:
 
     Attributes:
         distance_m: Distance travelled at each sample, metres, non-decreasing.
-        coverage: Covered fraction of the free area at each sample, in [0, 1]; same length.
+        coverage: Covered fraction (of the reachable area, or of its ceiling) at each sample, in [0, 1];
+            same length.
         label: Legend entry; empty for a curve that shares the entry of an earlier one (same colour).
         colour: A matplotlib colour.
         style: Line style (``"-"``, ``"--"``, ...).
@@ -81,7 +82,8 @@ def _guides(ax: Axes, guides: Sequence[float]) -> None:
 
 def coverage_figure(curves: Sequence[Curve], *, title: str, x_max: float | None = None,
                     guides: Sequence[float] = GUIDES, mark_guides: bool = False,
-                    marks: Sequence[tuple[float, str]] = ()) -> Figure:
+                    marks: Sequence[tuple[float, str]] = (), ylabel: str = "lidar coverage of the reachable area"
+                    ) -> Figure:
     """Coverage against distance travelled (the paper's Fig. 6), one line per curve.
 
     The legend sits outside the axes, right of them, so it never covers a curve.
@@ -93,6 +95,7 @@ def coverage_figure(curves: Sequence[Curve], *, title: str, x_max: float | None 
         guides: Coverage levels drawn as dotted horizontal lines (90, 95, 99 %).
         mark_guides: Mark where the first labelled curve first reaches each guide (legend says where).
         marks: Vertical lines ``(distance_m, label)``, e.g. where the way home began.
+        ylabel: Label of the coverage axis.
     """
     figure = new_figure()
     ax = figure.add_subplot()
@@ -116,7 +119,7 @@ def coverage_figure(curves: Sequence[Curve], *, title: str, x_max: float | None 
     ax.set_ylim(0.0, 1.02)
     ax.yaxis.set_major_formatter(PercentFormatter(xmax=1.0))
     ax.set_xlabel("distance travelled (m)")
-    ax.set_ylabel("lidar coverage of the free area")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, color="0.92", zorder=0)
     if ax.get_legend_handles_labels()[0]:

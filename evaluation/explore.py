@@ -42,6 +42,21 @@ from worlds.scenario import load_scenario
 
 log = logging.getLogger(__name__)
 AGENT_SERVICES = ("simulator", "perception", "belief", "planner", "motion")
+PLANNERS = ("aif", "frontier", "oracle")
+STARTUP_S = 30.0
+"""How long the services may take to come up; the oracle gets ``ORACLE_STARTUP_S`` (it casts its views first)."""
+ORACLE_STARTUP_S = 300.0
+
+
+def cache_dir(given: Path | None = None) -> Path:
+    """The folder of shared caches (coverage ceilings).
+
+    ``given``, else ``$COGMAP_CACHE_DIR``, else ``~/.cache/cogmap``.
+    """
+    if given is not None:
+        return given
+    env = os.environ.get("COGMAP_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "cogmap"
 
 
 def parse_pose(text: str) -> tuple[float, float, float]:
@@ -64,7 +79,9 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed of the simulator and planner")
     parser.add_argument("--start", type=parse_pose, help="start pose X,Y,YAW (default: the world's first start)")
     parser.add_argument("--start-index", type=int, default=0, help="which start of starts.toml (0-4)")
-    parser.add_argument("--planner", choices=["aif", "frontier"], default="aif", help="planning strategy")
+    parser.add_argument("--planner", choices=PLANNERS, default="aif",
+                        help="aif (the agent), frontier (the explore_lite-like baseline) or oracle (next-best-view "
+                        "on the true map: a lower bound, evaluation only; open profile only)")
     parser.add_argument("--scenario", type=Path, help="scenario TOML (moved obstacles, faults, drift)")
     limits = Limits()
     parser.add_argument("--max-distance", type=float, default=limits.max_distance_m, metavar="M",
@@ -77,6 +94,9 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
                         help="override a service parameter, e.g. --set planner.mcts.num_simulations=60")
     parser.add_argument("--compose", default="sim",
                         help="base composition: sim (default) or secure (authentication, access control)")
+    parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
+                        help="folder of computed coverage ceilings shared by runs (default $COGMAP_CACHE_DIR, "
+                        "else ~/.cache/cogmap)")
 
 
 def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
@@ -104,21 +124,39 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
     services["simulator"].params["state_dir"] = str((out / "state" / "simulator").resolve())
     services["perception"].params["state_dir"] = str((out / "state" / "perception").resolve())
     services["belief"].params["checkpoint_dir"] = str((out / "state" / "belief").resolve())
-    services["planner"].params["strategy"] = args.planner
-    services["planner"].params["seed"] = args.seed
+    sim["ceiling_cache_dir"] = str((cache_dir(getattr(args, "cache", None)) / "ceilings").resolve())
+    planner = services["planner"]
+    if args.planner == "oracle":
+        if compose.security.enabled:
+            raise ConfigError("--planner oracle reads the ground truth, which the secure profile's access control "
+                              "keeps from the planner: run it with --compose sim")
+        planner.module = "evaluation.oracle"
+        planner.params["world"] = _world_param(sim)
+    else:
+        planner.params["strategy"] = args.planner
+    planner.params["seed"] = args.seed
     return compose.model_copy(update={
         "name": name, "services": services,
         "router": compose.router.model_copy(update={"listen": ["tcp/127.0.0.1:0"]}),
     })
 
 
+def _world_param(sim: dict[str, Any]) -> str:
+    """The world a simulator with these parameters loads (a scenario's own world wins)."""
+    if sim.get("scenario"):
+        scenario = load_scenario(sim["scenario"])
+        if scenario.world:
+            return scenario.world
+    return str(sim.get("map_path") or sim["world"])
+
+
 @contextmanager
-def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]] | None = None
-                ) -> Iterator[tuple[Supervisor, ZenohBus]]:
+def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]] | None = None,
+                startup_s: float = STARTUP_S) -> Iterator[tuple[Supervisor, ZenohBus]]:
     """Run ``compose`` under a supervisor (logs in ``out/logs``) and open a bus to it as the operator.
 
     Raises:
-        ConfigError: a service did not come up within 30 s.
+        ConfigError: a service did not come up within ``startup_s``.
     """
     stop = threading.Event()
     supervisor = Supervisor(compose, run_dir=out, extra_args=extra_args)
@@ -132,11 +170,12 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
     watcher.start()
     try:
         with ZenohBus.open(supervisor.client_settings(), robot_id=compose.robot_id) as bus:
-            deadline = time.monotonic() + 30.0
+            deadline = time.monotonic() + startup_s
             while (missing := set(AGENT_SERVICES) - bus.alive_services()) and time.monotonic() < deadline:
                 time.sleep(0.1)
             if missing:
-                raise ConfigError(f"services did not come up: {sorted(missing)} (logs in {out / 'logs'})")
+                raise ConfigError(f"services did not come up within {startup_s:.0f} s: {sorted(missing)} "
+                                  f"(logs in {out / 'logs'})")
             yield supervisor, bus
     finally:
         stop.set()
@@ -146,12 +185,7 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
 
 def world_of(compose: Compose) -> str:
     """The world the simulator will load: a scenario's own world wins over the configured one."""
-    params = compose.services["simulator"].params
-    if params.get("scenario"):
-        scenario = load_scenario(params["scenario"])
-        if scenario.world:
-            return scenario.world
-    return str(params["world"])
+    return _world_param(compose.services["simulator"].params)
 
 
 def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool, resume: bool = False,
@@ -185,7 +219,9 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
     limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
     display = ProgressDisplay("explore") if show_progress else None
     try:
-        with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus), \
+        startup_s = ORACLE_STARTUP_S if args.planner == "oracle" else STARTUP_S
+        with composition(compose, out, extra_args=parse_service_sets(args.set), startup_s=startup_s) as \
+                (supervisor, bus), \
                 attached_view(bus, world, port=getattr(args, "view_port", None)), \
                 recording(bus, free_path(out / "run.mcap") if record_run else None):
             harness = Harness(bus, record, limits=limits, progress=display,
@@ -227,6 +263,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = args.resume or args.out
     if args.resume is not None and not (out / "state").is_dir():
         parser.error(f"--resume {out}: no checkpoints in {out / 'state'}")
+    if args.planner == "oracle" and args.return_home:
+        parser.error("--return-home needs a planner that reaches goals: the oracle only explores")
     signal.signal(signal.SIGTERM, _interrupt)
     try:
         metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None,

@@ -303,11 +303,13 @@ class Harness:
                 self.health[msg.service] = msg
 
     def _on_truth(self, t: TruthState) -> None:
-        if self.truth is not None and t.tick <= self.truth.tick and t.distance_m == self.truth.distance_m:
+        if self.truth is not None and t.tick <= self.truth.tick and t.distance_m == self.truth.distance_m and \
+                t.coverage_ceiling == self.truth.coverage_ceiling:
             return
         self.truth = t
         self.record.truth.append(TruthSample(t.tick, t.sim_time_s, t.true_x_m, t.true_y_m, t.true_yaw_rad,
-                                             t.distance_m, t.coverage_fraction, t.covered_m2))
+                                             t.distance_m, t.coverage_fraction, t.covered_m2, t.coverage_ceiling))
+        self.record.reachable_area_m2 = t.reachable_area_m2
         if t.distance_m >= self._distance_limit_m:
             self.done_reason = "max_distance_m"
         if self.anchor is None or math.hypot(t.true_x_m - self.anchor[0], t.true_y_m - self.anchor[1]) >= \

@@ -49,6 +49,7 @@ class TruthSample:
     distance_m: float
     coverage_fraction: float
     covered_m2: float
+    coverage_ceiling: float | None = None
 
 
 @dataclass
@@ -123,6 +124,7 @@ class RunRecord:
     home_from_steps: int | None = None
     home_finished: str = ""
     grid: OccupancyGrid | None = None
+    reachable_area_m2: float = 0.0
 
 
 def save_record(path: Path, record: RunRecord) -> None:
@@ -161,6 +163,36 @@ def distance_to_coverage(truth: list[TruthSample], fraction: float) -> float | N
         if sample.coverage_fraction >= fraction:
             return round(sample.distance_m, 3)
     return None
+
+
+def coverage_ceiling(truth: list[TruthSample]) -> float | None:
+    """The run's coverage ceiling: the largest the simulator reported (None if it never did).
+
+    The simulator reports it once computed, and it can only grow (by what the robot saw that the
+    ceiling's lattice missed), so the largest is the final one.
+    """
+    values = [t.coverage_ceiling for t in truth if t.coverage_ceiling is not None]
+    return max(values) if values else None
+
+
+def coverage_metrics(truth: list[TruthSample]) -> dict[str, Any]:
+    """Coverage reached, the ceiling, their ratio and the distances to 90/95/99 % of the ceiling.
+
+    Without a ceiling (a simulator that did not compute one) the thresholds are of the reachable
+    area itself, and ``coverage_ceiling`` is None.
+    """
+    last = truth[-1] if truth else None
+    ceiling = coverage_ceiling(truth)
+    target = ceiling if ceiling else 1.0
+    reached = last.coverage_fraction if last else 0.0
+    return {
+        "coverage_fraction": round(reached, 4),
+        "coverage_ceiling": round(ceiling, 5) if ceiling is not None else None,
+        "coverage_of_ceiling": round(min(1.0, reached / target), 4),
+        "distance_to_90_m": distance_to_coverage(truth, 0.90 * target),
+        "distance_to_95_m": distance_to_coverage(truth, 0.95 * target),
+        "distance_to_99_m": distance_to_coverage(truth, 0.99 * target),
+    }
 
 
 def view_coverage_fraction(free: np.ndarray, points: list[tuple[int, int]], *, radius_cells: float) -> float:
@@ -218,13 +250,12 @@ def compute_metrics(record: RunRecord, world: World) -> dict[str, Any]:
     cells = [world.cell_of(x, y) for x, y in record.observation_points]
     return {
         "world": record.world,
-        "coverage_fraction": round(last.coverage_fraction, 4) if last else 0.0,
+        **coverage_metrics(record.truth),
         "covered_m2": round(last.covered_m2, 2) if last else 0.0,
+        "reachable_area_m2": round(record.reachable_area_m2, 2),
         "free_area_m2": round(world.free_area_m2, 2),
         "distance_m": round(last.distance_m, 3) if last else 0.0,
-        "distance_to_90_m": distance_to_coverage(record.truth, 0.90),
-        "distance_to_95_m": distance_to_coverage(record.truth, 0.95),
-        "distance_to_99_m": distance_to_coverage(record.truth, 0.99),
+        "ended_by_itself": record.finished == "complete",
         "view_coverage_fraction": round(view_coverage_fraction(world.free, cells,
                                                                radius_cells=2.0 / world.resolution_m), 4),
         "sim_time_s": round(last.sim_time_s, 1) if last else 0.0,
@@ -357,9 +388,10 @@ def draw_drift(record: RunRecord, world: World) -> np.ndarray:
 
 
 def draw_coverage(record: RunRecord) -> Figure:
-    """Lidar coverage against distance travelled, where it crossed 90/95/99 %, and the way home if any."""
+    """Coverage of the ceiling against distance, where it crossed 90/95/99 %, and the way home if any."""
     xs = [t.distance_m for t in record.truth]
-    ys = [t.coverage_fraction for t in record.truth]
+    ceiling = coverage_ceiling(record.truth) or 1.0
+    ys = [t.coverage_fraction / ceiling for t in record.truth]
     split = len(xs)
     marks: list[tuple[float, str]] = []
     if record.home_from_distance_m is not None:
@@ -369,7 +401,7 @@ def draw_coverage(record: RunRecord) -> Figure:
     if split < len(xs):
         curves.append(Curve(xs[max(0, split - 1):], ys[max(0, split - 1):], "way home", colour="0.45", style="--"))
     return coverage_figure(curves, title=f"{record.world}: lidar coverage against distance", mark_guides=True,
-                           marks=marks)
+                           marks=marks, ylabel=f"coverage of the ceiling ({ceiling * 100:.2f} % of the reachable area)")
 
 
 def write_image(path: Path, image: np.ndarray) -> None:
@@ -423,9 +455,11 @@ def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, An
               ["step", "tick", "sim_time_s", "true_x_m", "true_y_m", "true_yaw_rad", "believed_x_m", "believed_y_m",
                "believed_yaw_rad", "believed_world_x_m", "believed_world_y_m", "place_id", "localised", "confidence"],
               _trajectory_rows(record))
-    write_csv(out_dir / "coverage.csv", ["tick", "sim_time_s", "distance_m", "coverage_fraction", "covered_m2"],
+    write_csv(out_dir / "coverage.csv", ["tick", "sim_time_s", "distance_m", "coverage_fraction", "covered_m2",
+                                         "coverage_ceiling"],
               ([t.tick, f"{t.sim_time_s:.2f}", f"{t.distance_m:.3f}", f"{t.coverage_fraction:.5f}",
-                f"{t.covered_m2:.3f}"] for t in record.truth))
+                f"{t.covered_m2:.3f}", "" if t.coverage_ceiling is None else f"{t.coverage_ceiling:.5f}"]
+               for t in record.truth))
     write_decisions(out_dir / "decisions.csv", record)
     write_image(out_dir / "map.png", draw_map(record, world))
     write_figure(out_dir / "coverage.png", draw_coverage(record))

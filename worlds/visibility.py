@@ -117,8 +117,14 @@ def polygon_window(shape: tuple[int, int], polygon: np.ndarray) -> tuple[int, in
     return r0, c0, cells
 
 
-def lattice(centres: BoolArray, spacing_cells: int) -> np.ndarray:
+def lattice(centres: BoolArray, spacing_cells: int, prefer: np.ndarray | None = None) -> np.ndarray:
     """One centre cell per ``spacing_cells`` block: the one nearest the block's middle.
+
+    Args:
+        centres: Cells that may be chosen, shape (rows, cols).
+        spacing_cells: Block side, cells.
+        prefer: Optional score per cell, same shape: a block's cells of the highest score win, then
+            the one nearest the middle.
 
     Returns:
         Shape (n, 2) int64 ``(row, col)``, in block order (row-major).
@@ -130,7 +136,8 @@ def lattice(centres: BoolArray, spacing_cells: int) -> np.ndarray:
     mid = (k - 1) / 2.0
     block = (rows // k) * (centres.shape[1] // k + 1) + cols // k
     off = (rows % k - mid) ** 2 + (cols % k - mid) ** 2
-    order = np.lexsort((cols, rows, off, block))
+    rank = -np.asarray(prefer)[rows, cols] if prefer is not None else np.zeros(rows.size)
+    order = np.lexsort((cols, rows, off, rank, block))
     first = np.ones(order.size, bool)
     first[1:] = block[order][1:] != block[order][:-1]
     pick = order[first]

@@ -128,7 +128,8 @@ class FrontierConfig(_Section):
 
     Attributes:
         resolution_m: Cell size.
-        extent_m: Side of the square grid, centred on the first odometry pose.
+        extent_m: Side of the square grid at first, centred on the first odometry pose.
+        grow_m: The grid grows by at least this on a side a scan could reach beyond (no building is too big).
         planning_resolution_m: Cell size of the planning grid (blocks of mapping cells) on which
             paths are searched, obstacles inflated by ``body.radius_m``.
         body: The robot (``schemas.robot``): obstacles are inflated by its radius for path search.
@@ -154,6 +155,7 @@ class FrontierConfig(_Section):
 
     resolution_m: float = Field(default=0.05, gt=0)
     extent_m: float = Field(default=60.0, gt=1)
+    grow_m: float = Field(default=10.0, gt=0)
     planning_resolution_m: float = Field(default=0.1, gt=0)
     body: RobotBody = Field(default_factory=RobotBody)
     clearance_m: float = Field(default=0.6, ge=0)

@@ -28,7 +28,10 @@ HOLE_MAX_M2 = 0.05
 
 
 class OccupancyGrid:
-    """A square log-odds grid centred on ``(centre_x_m, centre_y_m)`` (odom frame).
+    """A log-odds grid (odom frame), first a square of ``extent_m`` centred on ``(centre_x_m, centre_y_m)``.
+
+    It grows, as a SLAM map does, whenever a scan could reach beyond it: by at least ``grow_m`` on
+    each side that needs it, so a building of any size fits and a growth is rare.
 
     Attributes:
         log_odds: Shape ``(cells, cells)``, float32, row = y, column = x.
@@ -59,6 +62,32 @@ class OccupancyGrid:
         return (int(math.floor((y_m - self.origin_y_m) / self.resolution_m)),
                 int(math.floor((x_m - self.origin_x_m) / self.resolution_m)))
 
+    def cover(self, x0_m: float, y0_m: float, x1_m: float, y1_m: float) -> bool:
+        """Grow the grid (keeping every cell) so that it holds the box ``[x0, x1] x [y0, y1]``.
+
+        Returns:
+            Whether it grew.
+        """
+        res = self.resolution_m
+        rows, cols = self.shape
+        grow = max(1, int(math.ceil(self.config.grow_m / res)))
+        below = max(0, int(math.ceil((self.origin_y_m - y0_m) / res)))
+        left = max(0, int(math.ceil((self.origin_x_m - x0_m) / res)))
+        above = max(0, int(math.ceil((y1_m - self.origin_y_m) / res)) - rows)
+        right = max(0, int(math.ceil((x1_m - self.origin_x_m) / res)) - cols)
+        if not (below or left or above or right):
+            return False
+        below, left, above, right = (max(n, grow) if n else 0 for n in (below, left, above, right))
+        self.log_odds = np.pad(self.log_odds, ((below, above), (left, right)))
+        self.origin_x_m -= left * res
+        self.origin_y_m -= below * res
+        if self._hi[0] < 0:  # nothing touched yet
+            self._lo = np.array(self.shape)
+        else:
+            self._lo = self._lo + [below, left]
+            self._hi = self._hi + [below, left]
+        return True
+
     def integrate(self, ranges_m: np.ndarray, angles_rad: np.ndarray, pose: Pose2D, *, range_min_m: float,
                   range_max_m: float) -> None:
         """Ray-trace one scan taken at ``pose`` (odom frame).
@@ -76,6 +105,8 @@ class OccupancyGrid:
         ok = np.isfinite(r) & (r >= range_min_m) & (r > 0)
         r, a = r[ok], np.asarray(angles_rad, dtype=np.float64)[ok] + pose.yaw_rad
         limit = min(range_max_m, cfg.max_range_m)
+        reach = limit + res
+        self.cover(pose.x_m - reach, pose.y_m - reach, pose.x_m + reach, pose.y_m + reach)
         hit = r < limit - 1e-6
         r = np.minimum(r, limit)
         c, s = np.cos(a), np.sin(a)

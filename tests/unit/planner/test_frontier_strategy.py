@@ -197,3 +197,18 @@ def test_scan_integration_marks_free_and_occupied_cells():
     opened.integrate(far, angles, Pose2D(x_m=0.0, y_m=0.0), range_min_m=0.12, range_max_m=12.0)
     ranked, _ = rank_frontiers(FrontierState(grid=opened, pose=Pose2D(x_m=0.0, y_m=0.0)), opened.config)
     assert ranked and ranked[0].target_xy_m[0] > 2.5  # the open sector, beyond the ring
+
+
+def test_the_grid_grows_when_a_scan_reaches_beyond_it_and_keeps_what_it_knew() -> None:
+    config = FrontierConfig(extent_m=4.0, grow_m=2.0, max_range_m=3.0)
+    grid = OccupancyGrid(0.0, 0.0, config)
+    angles = np.linspace(0.0, 2.0 * np.pi, 90, endpoint=False)
+    grid.integrate(np.full(90, 1.0), angles, Pose2D(x_m=0.0, y_m=0.0), range_min_m=0.1, range_max_m=3.0)
+    known = grid.log_odds.copy()
+    before = grid.cell_of(0.5, 0.0)
+    grid.integrate(np.full(90, 2.5), angles, Pose2D(x_m=10.0, y_m=-6.0), range_min_m=0.1, range_max_m=3.0)
+    assert grid.shape[1] * grid.resolution_m >= 14.0 and grid.origin_y_m <= -9.0
+    after = grid.cell_of(0.5, 0.0)
+    assert grid.log_odds[after] == known[before] < 0  # the first scan's free cell is still free
+    rows, cols = grid.window(margin=0)
+    assert grid.cell_of(0.0, 0.0)[1] >= cols.start and grid.cell_of(12.4, -6.0)[1] < cols.stop
