@@ -1,198 +1,259 @@
-"""``cogmap bench explore``: the paper's comparison (Table 2, Fig. 6, Fig. 7) in one harness.
+"""``cogmap bench explore``: planners against each other on many worlds, in one harness.
 
-For every world, planner and start it runs a whole ``cogmap explore`` (same robot, sensors, motion
-service and simulator for both planners) and writes, under ``--out``:
+Either a suite (``--suite dev``: ``benchmarks/suites/dev.toml``, see ``benchmarks/suite.py``) or
+shipped worlds (``--worlds warehouse_large,bookstore --starts 5``). For every world, start and
+planner (``aif``, ``frontier``, ``oracle``) it runs a whole ``cogmap explore`` (same robot, sensors,
+motion, simulator) and writes, under ``--out``:
 
 - ``runs/<world>/<planner>/start<k>/``: each run's report folder;
-- ``summary.json``: per world and planner the median, min and max of each metric over the starts;
-- ``table.md``: distance to 95 % coverage, coverage reached and interventions, like Table 2;
-- ``coverage_<world>.png``: coverage against distance of every run, both planners (Fig. 6);
-- ``goals.json`` and ``goals_<world>.png``: after each aif run, ``cogmap reach`` to places the run
-  took a panorama at, one nearer and one farther than 14 m along the shortest path from where the
-  exploration ended: path driven against the shortest path (Fig. 7).
+- ``summary.json``: every run's key metrics; per world and planner the distance to 90/95/99 % of
+  the coverage ceiling (median, a run that never got there counting as infinity: ``null`` and a
+  ``failed`` count), runs that ended by themselves, interventions (total), coverage of the
+  ceiling; per world the ratios aif/frontier, aif/oracle, frontier/oracle of those medians, and
+  the median of each ratio over the worlds (``benchmarks/suite_report.py``);
+- ``table.md``: the same as one Markdown table, the ratios and the overall figures;
+- ``coverage_<world>.png``: coverage of the ceiling against distance, every run, one colour per planner;
+- with goals (default for ``--worlds``, ``--goals`` for a suite): after each aif run, ``cogmap reach``
+  to a near and a far place of the run (``goals.json``, ``goals_<world>.png``; Fig. 7).
 
-Targets (issue 7): on warehouse_large, median distance to 95 % <= 50 m and <= 0.8 x frontier's.
+Before the runs, generated worlds are written into the cache folder and the coverage ceiling of
+every world and start is computed there once. Runs go one at a time by default (``--jobs``).
+
+Targets (issue 12): median over worlds of aif d95 / frontier d95 <= 0.8 and no world above 1.0;
+aif d95 / oracle d95 <= 1.5; every run ends by itself at >= 97 % of its ceiling, 0 interventions;
+frontier >= 97 % and the oracle >= 99 % of the ceiling everywhere; a dev suite run in 45 minutes.
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
+import csv
 import json
-import statistics
+import multiprocessing
 import sys
+import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from evaluation.charts import PLANNER_COLOURS, Curve, coverage_figure, goals_figure, write_figure
-from evaluation.explore import add_run_args, run_exploration
-from evaluation.paths import grid_distances, inflate
-from evaluation.reach import run_reach
-from evaluation.report import load_record
-from schemas.errors import ConfigError
-from schemas.robot import RobotBody
-from worlds.maps import load_world
+from benchmarks.goals import goal_chart, goal_runs
+from benchmarks.suite import PLANNERS, RunLimits, WorldRun, adhoc_suite, load_suite, prepare, suite_names
+from benchmarks.suite_report import summarise, table, to_json
+from evaluation.charts import PLANNER_COLOURS, Curve, coverage_figure, write_figure
+from evaluation.explore import add_run_args, build_compose, cache_dir, run_exploration
+from schemas.errors import CogmapError
+from services.simulator.checkpoint import ensure_ceiling
+from services.simulator.config import SimulatorConfig
+from worlds.maps import WORLD_NAMES, Pose, load_world
 
-METRICS = ("distance_to_90_m", "distance_to_95_m", "distance_to_99_m", "coverage_fraction", "distance_m",
-           "interventions", "wall_s", "decision_ms_p50", "decision_ms_p99", "places", "steps",
-           "view_coverage_fraction")
-
-
-def spread(values: list[float | None]) -> dict[str, float | None]:
-    """Median, min and max of the values that exist, and how many runs lacked one."""
-    have = [v for v in values if v is not None]
-    if not have:
-        return {"median": None, "min": None, "max": None, "missing": len(values)}
-    return {"median": round(statistics.median(have), 3), "min": round(min(have), 3), "max": round(max(have), 3),
-            "missing": len(values) - len(have)}
+KEPT = ("world", "planner", "start_index", "coverage_fraction", "coverage_ceiling", "coverage_of_ceiling",
+        "distance_to_90_m", "distance_to_95_m", "distance_to_99_m", "distance_m", "ended_by_itself", "finished",
+        "interventions", "stall_kicks", "wall_s", "steps", "decision_ms_p50", "decision_ms_p99", "error")
 
 
-def summarise(results: dict[str, dict[str, list[dict[str, Any]]]]) -> dict[str, Any]:
-    """Per world and planner, the spread of every metric."""
-    return {world: {planner: {m: spread([r.get(m) for r in runs]) for m in METRICS} | {"runs": len(runs)}
-                    for planner, runs in by_planner.items()} for world, by_planner in results.items()}
+@dataclass(frozen=True)
+class Task:
+    """One run of the bench."""
+
+    world: WorldRun
+    start_index: int
+    pose: Pose
+    planner: str
+
+    @property
+    def label(self) -> str:
+        """``world planner start k``."""
+        return f"{self.world.label} {self.planner} start {self.start_index}"
 
 
-def table(summary: dict[str, Any]) -> str:
-    """A Markdown table like the paper's Table 2."""
-    lines = ["| world | planner | runs | distance to 95 % (m), median [min-max] | distance to 99 % (m) | "
-             "coverage reached | interventions (total) |", "|---|---|---|---|---|---|---|"]
-
-    def fmt(s: dict[str, Any], pct: bool = False) -> str:
-        if s["median"] is None:
-            return "not reached"
-        k = 100 if pct else 1
-        text = f"{s['median'] * k:.1f} [{s['min'] * k:.1f}-{s['max'] * k:.1f}]"
-        return text + (f" ({s['missing']} not reached)" if s["missing"] else "")
-
-    for world, by_planner in summary.items():
-        for planner, s in by_planner.items():
-            total = s["interventions"]["median"]
-            lines.append(f"| {world} | {planner} | {s['runs']} | {fmt(s['distance_to_95_m'])} | "
-                         f"{fmt(s['distance_to_99_m'])} | {fmt(s['coverage_fraction'], pct=True)} % | "
-                         f"{s['interventions']['max'] if total is not None else '-'} max |")
-    return "\n".join(lines) + "\n"
+def run_args(base: argparse.Namespace, task: Task) -> argparse.Namespace:
+    """The ``cogmap explore`` flags of one task (the bench's own flags with the task's world and start)."""
+    limits = task.world.limits.over(RunLimits(max_distance_m=base.max_distance, max_steps=base.max_steps,
+                                              max_wall_s=base.max_wall_s))
+    world = task.world
+    return argparse.Namespace(**{
+        **vars(base), "world": None if world.generated else world.world,
+        "map": Path(world.world) if world.generated else None, "planner": task.planner, "start_index": 0,
+        "start": task.pose, "max_distance": limits.max_distance_m, "max_steps": limits.max_steps,
+        "max_wall_s": limits.max_wall_s, "return_home": False, "view_port": None})
 
 
-def coverage_curves(world: str, runs: dict[str, list[Path]], out: Path) -> None:
-    """All coverage-against-distance curves of one world (Fig. 6), one colour per planner."""
-    import csv
+def run_task(base: argparse.Namespace, task: Task, run_dir: Path) -> dict[str, Any]:
+    """Run one task into ``run_dir``; a run that could not be made is a failed run with its ``error``."""
+    t0 = time.monotonic()
+    try:
+        metrics = run_exploration(run_args(base, task), run_dir, show_progress=False)
+    except CogmapError as exc:
+        metrics = {"error": str(exc), "coverage_fraction": 0.0, "coverage_of_ceiling": 0.0, "distance_m": 0.0,
+                   "distance_to_90_m": None, "distance_to_95_m": None, "distance_to_99_m": None,
+                   "ended_by_itself": False, "interventions": 0, "wall_s": time.monotonic() - t0}
+    return {**metrics, "world": task.world.label, "planner": task.planner, "start_index": task.start_index}
 
+
+def precompute_ceilings(base: argparse.Namespace, tasks: list[Task], cache: Path) -> dict[str, list[float]]:
+    """The coverage ceiling of every world and start, computed into ``cache/ceilings`` unless there."""
+    ceilings: dict[str, list[float]] = {}
+    seen: set[tuple[str, int]] = set()
+    for task in tasks:
+        if (task.world.label, task.start_index) in seen:
+            continue
+        seen.add((task.world.label, task.start_index))
+        compose = build_compose(run_args(base, task), Path("unused"), name="ceiling")
+        config = SimulatorConfig.model_validate(compose.params_of("simulator"))
+        t0 = time.monotonic()
+        _, value = ensure_ceiling(load_world(task.world.world), task.pose[:2], config, cache / "ceilings")
+        ceilings.setdefault(task.world.label, []).append(round(value, 5))
+        sys.stderr.write(f"bench explore: ceiling of {task.world.label} from start {task.start_index}: "
+                         f"{value * 100:.3f} % ({time.monotonic() - t0:.1f} s)\n")
+    return ceilings
+
+
+def coverage_curves(world: str, runs: list[tuple[str, Path, dict[str, Any]]], out: Path) -> None:
+    """Coverage of the ceiling against distance for every run of one world, one colour per planner."""
     curves = []
     settled = 0.0  # where the slowest run came within 0.5 % of its final coverage: the chart ends past it
-    for planner, dirs in runs.items():
-        for k, run_dir in enumerate(dirs):
-            path = run_dir / "coverage.csv"
-            if not path.exists():
-                continue
-            with open(path) as f:
-                rows = list(csv.DictReader(f))
-            xs, ys = [float(r["distance_m"]) for r in rows], [float(r["coverage_fraction"]) for r in rows]
-            if xs:
-                settled = max(settled, next(x for x, y in zip(xs, ys, strict=True) if y >= ys[-1] - 0.005))
-            label = f"{planner} ({len(dirs)} starts)" if k == 0 else ""
-            curves.append(Curve(xs, ys, label, colour=PLANNER_COLOURS.get(planner, "tab:green")))
+    counts = {p: sum(q == p for q, _, _ in runs) for p, _, _ in runs}
+    labelled: set[str] = set()
+    for planner, run_dir, metrics in runs:
+        path = run_dir / "coverage.csv"
+        if not path.exists():
+            continue
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        ceiling = float(metrics.get("coverage_ceiling") or 1.0)
+        xs = [float(r["distance_m"]) for r in rows]
+        ys = [float(r["coverage_fraction"]) / ceiling for r in rows]
+        if xs:
+            settled = max(settled, next(x for x, y in zip(xs, ys, strict=True) if y >= ys[-1] - 0.005))
+        label = "" if planner in labelled else f"{planner} ({counts[planner]} runs)"
+        labelled.add(planner)
+        curves.append(Curve(xs, ys, label, colour=PLANNER_COLOURS.get(planner, "tab:purple")))
     figure = coverage_figure(curves, title=f"{world}: coverage against distance, every run",
-                             x_max=max(1.0, 1.2 * settled))
+                             x_max=max(1.0, 1.2 * settled), ylabel="coverage of the ceiling")
     write_figure(out / f"coverage_{world}.png", figure)
 
 
-def pick_goals(run_dir: Path, *, near_m: float = 7.0, far_m: float = 20.0) -> list[tuple[float, float, float]]:
-    """Two goals of an explored run: ``(x, y, shortest_m)`` near ``near_m`` and near ``far_m`` (> 14 m)."""
-    record = load_record(run_dir / "state" / "harness.json")
-    if record is None or not record.truth or not record.observation_points:
-        return []
-    world = load_world(record.world)
-    free = inflate(world.free, radius_cells=RobotBody().radius_m / world.resolution_m)
-    last = record.truth[-1]
-    dist = grid_distances(free, world.cell_of(last.x_m, last.y_m), resolution_m=world.resolution_m)
-    options = []
-    for x, y in record.observation_points:
-        r, c = world.cell_of(x, y)
-        if 0 <= r < dist.shape[0] and 0 <= c < dist.shape[1] and dist[r, c] < float("inf"):
-            options.append((x, y, float(dist[r, c])))
-    goals = []
-    near = [o for o in options if 2.0 <= o[2] < 14.0]
-    far = [o for o in options if o[2] >= 14.0]
-    if near:
-        goals.append(min(near, key=lambda o: abs(o[2] - near_m)))
-    if far:
-        goals.append(min(far, key=lambda o: abs(o[2] - far_m)))
-    return goals
+def _parse_list(text: str, what: str, allowed: Sequence[str], parser: argparse.ArgumentParser) -> list[str]:
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in items if x not in allowed]
+    if not items or bad:
+        parser.error(f"--{what}: {', '.join(bad) or 'empty'}: choose from {', '.join(allowed)}")
+    return items
 
 
-def goal_runs(run_dir: Path, out: Path, *, max_wall_s: float) -> list[dict[str, Any]]:
-    """``cogmap reach`` from the end of one exploration to its near and far goals."""
-    results = []
-    for k, (x, y, shortest) in enumerate(pick_goals(run_dir)):
-        try:
-            result = run_reach(run_dir, out / f"goal{k}", goal_pose=(x, y), max_wall_s=max_wall_s)
-        except ConfigError as exc:
-            result = {"success": False, "error": str(exc)}
-        results.append({**result, "band": "near" if shortest < 14.0 else "far", "grid_shortest_m": round(shortest, 2)})
-    return results
-
-
-def goal_chart(world: str, goals: list[dict[str, Any]], out: Path) -> None:
-    """Goal poses and where each reach run ended over the map, and path driven against shortest (Fig. 7)."""
-    from worlds.maps import load_world
-
-    figure = goals_figure(load_world(world), goals, title=f"{world}: goal reaching after exploration "
-                          f"({sum(bool(g.get('success')) for g in goals)} of {len(goals)} reached)")
-    write_figure(out / f"goals_{world}.png", figure)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the comparison and print the summary JSON."""
+def make_parser() -> argparse.ArgumentParser:
+    """The flags of ``cogmap bench explore``."""
     parser = argparse.ArgumentParser(prog="cogmap bench explore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_run_args(parser)
-    parser.add_argument("--worlds", default="warehouse_large", help="comma-separated worlds")
-    parser.add_argument("--starts", type=int, default=5, help="how many starts of starts.toml per world (1-5)")
-    parser.add_argument("--planners", default="aif,frontier", help="comma-separated planners")
+    parser.add_argument("--suite", help=f"run a suite: {', '.join(suite_names())}, or a suite TOML file")
+    parser.add_argument("--worlds", help="comma-separated shipped worlds instead of a suite (default warehouse_large)")
+    parser.add_argument("--starts", type=int, help="starts per world, 1-5 (default: the suite's; 5 with --worlds)")
+    parser.add_argument("--planners", help=f"comma-separated, of {', '.join(PLANNERS)} (default: the suite's; "
+                        "aif,frontier with --worlds)")
+    parser.add_argument("--jobs", type=int, default=1, help="runs at once (default 1; each run is five processes)")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_explore"), help="output folder")
     parser.add_argument("--json", action="store_true", help="print the summary JSON to stdout (default)")
-    parser.add_argument("--goals", action="store_true", default=True, help=argparse.SUPPRESS)
-    parser.add_argument("--no-goals", dest="goals", action="store_false",
-                        help="skip the goal-reaching runs after each aif exploration")
+    parser.add_argument("--goals", action="store_true", default=None,
+                        help="after each aif run, reach a near and a far goal (default with --worlds)")
+    parser.add_argument("--no-goals", dest="goals", action="store_false", help="no goal-reaching runs")
     parser.add_argument("--quick", action="store_true", help="one short run per planner on warehouse_mini (tests)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the comparison, write the reports and print the summary JSON."""
+    parser = make_parser()
     args = parser.parse_args(argv)
-    worlds = args.worlds.split(",")
-    planners = args.planners.split(",")
-    starts = range(args.starts)
-    if args.quick:
-        worlds, starts, args.max_steps, args.max_wall_s = ["warehouse_mini"], range(1), 15, 120.0
-    results: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    if args.suite and args.worlds:
+        parser.error("give either --suite or --worlds, not both")
+    if args.starts is not None and not 1 <= args.starts <= 5:
+        parser.error(f"--starts must be 1 to 5, got {args.starts}")
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
+    planners = _parse_list(args.planners, "planners", PLANNERS, parser) if args.planners else None
+    try:
+        if args.suite:
+            suite = load_suite(args.suite)
+        else:
+            worlds = ["warehouse_mini"] if args.quick else _parse_list(args.worlds or "warehouse_large", "worlds",
+                                                                       WORLD_NAMES, parser)
+            suite = adhoc_suite(worlds, starts=1 if args.quick else args.starts or 5,
+                                planners=planners or ["aif", "frontier"])
+        if args.quick:
+            args.max_steps, args.max_wall_s = 15, 120.0
+        cache = cache_dir(args.cache)
+        worlds_ready = prepare(suite, cache, starts=1 if args.quick else args.starts)
+    except CogmapError as exc:
+        parser.exit(2, f"cogmap bench explore: error: {exc}\n")
+    planners = planners or list(suite.planners)
+    goals_on = args.goals if args.goals is not None else not args.suite
+    args.seed = suite.seed if args.suite else args.seed
+    tasks = [Task(w, k, pose, p) for w in worlds_ready for k, pose in enumerate(w.poses) for p in planners]
+    t_suite = time.monotonic()
+    try:
+        ceilings = precompute_ceilings(args, tasks, cache)
+    except CogmapError as exc:
+        parser.exit(2, f"cogmap bench explore: error: {exc}\n")
+    results = _run_all(args, tasks)
+    by_world: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    curves: dict[str, list[tuple[str, Path, dict[str, Any]]]] = {}
     goals: dict[str, list[dict[str, Any]]] = {}
-    dirs: dict[str, dict[str, list[Path]]] = {}
-    for world in worlds:
-        for planner in planners:
-            for k in starts:
-                run_dir = args.out / "runs" / world / planner / f"start{k}"
-                run_args = argparse.Namespace(**{**vars(args), "world": world, "map": None, "planner": planner,
-                                                 "start_index": k, "start": None})
-                sys.stderr.write(f"bench explore: {world} {planner} start {k}\n")
-                metrics = run_exploration(run_args, run_dir, show_progress=False)
-                results.setdefault(world, {}).setdefault(planner, []).append(metrics)
-                dirs.setdefault(world, {}).setdefault(planner, []).append(run_dir)
-                if planner == "aif" and args.goals:
-                    sys.stderr.write(f"bench explore: {world} goal reaching from start {k}\n")
-                    goals.setdefault(world, []).extend(goal_runs(run_dir, args.out / "goals" / world / f"start{k}",
-                                                                 max_wall_s=min(args.max_wall_s, 300.0)))
-        coverage_curves(world, dirs[world], args.out)
-        if goals.get(world):
-            goal_chart(world, goals[world], args.out)
-    summary = summarise(results)
-    for world, items in goals.items():
-        summary[world]["goal_reaching"] = {
-            band: {"goals": len(g), "success_rate": round(sum(bool(x.get("success")) for x in g) / len(g), 3),
-                   "path_ratio": spread([x.get("path_ratio") for x in g if x.get("success")])}
-            for band in ("near", "far") if (g := [x for x in items if x["band"] == band])
-        }
+    for task, metrics in zip(tasks, results, strict=True):
+        by_world.setdefault(task.world.label, {}).setdefault(task.planner, []).append(metrics)
+        run_dir = _run_dir(args.out, task)
+        curves.setdefault(task.world.label, []).append((task.planner, run_dir, metrics))
+        if goals_on and task.planner == "aif" and "error" not in metrics:
+            sys.stderr.write(f"bench explore: {task.world.label} goal reaching from start {task.start_index}\n")
+            goals.setdefault(task.world.label, []).extend(goal_runs(
+                run_dir, args.out / "goals" / task.world.label / f"start{task.start_index}",
+                max_wall_s=min(args.max_wall_s, 300.0), world_path=task.world.world))
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (args.out / "table.md").write_text(table({w: {p: s for p, s in v.items() if p != "goal_reaching"}
-                                              for w, v in summary.items()}))
-    (args.out / "goals.json").write_text(json.dumps(goals, indent=1) + "\n")
-    sys.stdout.write(json.dumps(summary) + "\n")
+    for world, runs in curves.items():
+        coverage_curves(world, runs, args.out)
+    for w in worlds_ready:
+        if goals.get(w.label):
+            goal_chart(w.label, goals[w.label], args.out, world_path=w.world)
+    summary = summarise(by_world)
+    out = {"suite": args.suite or "worlds", "planners": planners,
+           "starts": {w.label: len(w.poses) for w in worlds_ready}, "ceilings": ceilings,
+           "wall_s": round(time.monotonic() - t_suite, 1),
+           "runs": [{k: m.get(k) for k in KEPT if k in m} for m in results], **to_json(summary)}
+    if goals:
+        out["goal_reaching"] = goals
+    (args.out / "summary.json").write_text(json.dumps(out, indent=1) + "\n")
+    (args.out / "table.md").write_text(table(summary))
+    if goals:
+        (args.out / "goals.json").write_text(json.dumps(goals, indent=1) + "\n")
+    sys.stdout.write(json.dumps(out) + "\n")
     return 0
+
+
+def _run_dir(out: Path, task: Task) -> Path:
+    return out / "runs" / task.world.label / task.planner / f"start{task.start_index}"
+
+
+def _run_all(args: argparse.Namespace, tasks: list[Task]) -> list[dict[str, Any]]:
+    """Every task's metrics, in task order, ``args.jobs`` at a time."""
+    def report(i: int, task: Task, metrics: dict[str, Any]) -> None:
+        d95 = metrics.get("distance_to_95_m")
+        sys.stderr.write(f"bench explore: [{i + 1}/{len(tasks)}] {task.label}: "
+                         f"{(metrics.get('coverage_of_ceiling') or 0.0) * 100:.1f} % of the ceiling in "
+                         f"{metrics.get('distance_m') or 0.0:.1f} m, d95 {'-' if d95 is None else f'{d95:.1f} m'}, "
+                         f"{metrics.get('finished') or metrics.get('error')}, {metrics.get('wall_s') or 0.0:.0f} s\n")
+
+    if args.jobs == 1:
+        results = []
+        for i, task in enumerate(tasks):
+            sys.stderr.write(f"bench explore: [{i + 1}/{len(tasks)}] {task.label}\n")
+            results.append(run_task(args, task, _run_dir(args.out, task)))
+            report(i, task, results[-1])
+        return results
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
+        futures = [pool.submit(run_task, args, task, _run_dir(args.out, task)) for task in tasks]
+        for i, (task, future) in enumerate(zip(tasks, futures, strict=True)):
+            report(i, task, future.result())
+        return [f.result() for f in futures]

@@ -4,8 +4,11 @@ It listens to everything (ground truth included: it is the evaluator, not an age
 a ``RunRecord`` for the report, and ends the run when the planner says exploration is complete or a
 limit is hit. Interventions follow the paper: when the robot makes no progress for
 ``no_progress_s`` of simulated time, one intervention is counted and the robot is put back at the
-last place it reached. If the loop goes quiet for ``kick_after_s`` of wall time (a lost message), the
-mission is re-sent so perception looks again; those kicks are counted too.
+last place it reached. If the loop goes quiet for ``kick_after_s`` of wall time (a lost message: no
+event and no simulated tick), the mission is re-sent so perception looks again; those kicks are
+counted too. A robot that drives is not quiet: a long move under a loaded machine used to be
+kicked, and the kick's second observation then kept two decisions in flight for the whole run,
+each move cancelling the other.
 """
 
 from __future__ import annotations
@@ -78,6 +81,7 @@ class Harness:
         self.done_reason = ""
         self._seen_events: set[tuple[str, int]] = set()
         self._last_new = False
+        self._ticked = False  # a new simulated tick arrived since the loop last looked: the robot drives
         self._subs = [bus.subscribe(cls, self.inbox.put, self._reject) for cls in
                       (TruthState, BeliefState, Decision, MoveResult, Observation)]
         self._subs.append(bus.subscribe(Health, self.inbox.put, self._reject, service="*"))
@@ -192,8 +196,9 @@ class Harness:
         last_activity = time.monotonic()
         next_progress = next_save = 0.0
         while not self.done_reason:
-            if self._drain(0.1):
+            if self._drain(0.1) or self._ticked:
                 last_activity = time.monotonic()
+                self._ticked = False
             now = time.monotonic()
             returned = self._take_returned()
             if returned:
@@ -306,6 +311,8 @@ class Harness:
         if self.truth is not None and t.tick <= self.truth.tick and t.distance_m == self.truth.distance_m and \
                 t.coverage_ceiling == self.truth.coverage_ceiling:
             return
+        if self.truth is None or t.tick > self.truth.tick:
+            self._ticked = True
         self.truth = t
         self.record.truth.append(TruthSample(t.tick, t.sim_time_s, t.true_x_m, t.true_y_m, t.true_yaw_rad,
                                              t.distance_m, t.coverage_fraction, t.covered_m2, t.coverage_ceiling))

@@ -14,6 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from runtime.files import write_atomic
+from services.simulator.config import SimulatorConfig
+from services.simulator.coverage import Coverage, ceiling_key
+from worlds.maps import World
+from worlds.visibility import CeilingBuilder
 
 log = logging.getLogger(__name__)
 
@@ -83,3 +87,28 @@ def load_ceiling(directory: Path, key: str, shape: tuple[int, int]) -> np.ndarra
     except (OSError, ValueError) as exc:
         log.warning("coverage ceiling %s is unreadable (%s): computing it again", path, exc)
         return None
+
+
+def ensure_ceiling(world: World, start_xy_m: tuple[float, float], config: SimulatorConfig, directory: Path
+                   ) -> tuple[str, float]:
+    """The coverage ceiling of one world and start in ``directory``: loaded if there, else computed and kept.
+
+    What a simulator with ``config`` started at ``start_xy_m`` would compute in the background, done
+    now (benchmarks run it before their runs, so every run reports the ceiling from its first tick).
+
+    Returns:
+        ``(key, ceiling)``: the cache name and the ceiling as a fraction of the reachable area.
+    """
+    lidar = config.lidar
+    coverage = Coverage(world, lidar.range_max_m, start_xy_m=start_xy_m, radius_m=config.body.radius_m)
+    key = ceiling_key(world, coverage.reach, spacing_m=config.ceiling_spacing_m, beam_count=lidar.beam_count,
+                      range_max_m=lidar.range_max_m)
+    mask = load_ceiling(directory, key, world.shape)
+    if mask is None:
+        builder = CeilingBuilder(world, coverage.reach, spacing_m=config.ceiling_spacing_m,
+                                 beam_count=lidar.beam_count, range_max_m=lidar.range_max_m)
+        builder.advance()
+        mask = builder.mask()
+        save_ceiling(directory, key, mask)
+    coverage.set_ceiling(mask)
+    return key, coverage.ceiling_fraction or 0.0
