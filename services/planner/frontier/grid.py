@@ -8,8 +8,8 @@ see the package docstring for the rules.
 from __future__ import annotations
 
 import math
-from typing import cast
 
+import cv2
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import csr_matrix
@@ -165,10 +165,15 @@ def coarsen(free: np.ndarray, occupied: np.ndarray, factor: int) -> tuple[np.nda
         return free & ~occupied, occupied.copy()
     rows, cols = free.shape
     pr, pc = -rows % factor, -cols % factor
-    f = np.pad(free, ((0, pr), (0, pc))).reshape((rows + pr) // factor, factor, (cols + pc) // factor, factor)
-    o = np.pad(occupied, ((0, pr), (0, pc))).reshape(f.shape)
-    occ = np.asarray(o.any(axis=(1, 3)), dtype=bool)
-    return np.asarray(f.any(axis=(1, 3)), dtype=bool) & ~occ, occ
+    f = np.pad(free, ((0, pr), (0, pc)))
+    o = np.pad(occupied, ((0, pr), (0, pc)))
+    anyf = np.zeros(((rows + pr) // factor, (cols + pc) // factor), dtype=bool)
+    occ = np.zeros_like(anyf)
+    for dr in range(factor):  # strided ORs: several times faster than any() over block axes
+        for dc in range(factor):
+            anyf |= f[dr::factor, dc::factor]
+            occ |= o[dr::factor, dc::factor]
+    return anyf & ~occ, occ
 
 
 def clearance_map(occupied: np.ndarray, resolution_m: float) -> np.ndarray:
@@ -289,13 +294,17 @@ def significant_unknown(free: np.ndarray, occupied: np.ndarray, config: Frontier
     seen space. A morphological closing of the free mask (gaps up to ``2 * HOLE_CLOSING`` cells)
     and dropping enclosed unknown pockets smaller than ``HOLE_MAX_M2`` removes them.
     """
-    closed = ndimage.binary_closing(free, structure=np.ones((3, 3), dtype=bool), iterations=HOLE_CLOSING,
-                                    border_value=0)
+    # HOLE_CLOSING closings by a 3 x 3 square are one by a (2k+1) square; outside the window is not free
+    side = 2 * HOLE_CLOSING + 1
+    kernel = np.ones((side, side), np.uint8)
+    closed = cv2.morphologyEx(free.astype(np.uint8), cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_CONSTANT,
+                              borderValue=0) > 0
     unknown = ~(free | closed) & ~occupied
-    labels, count = cast(tuple[np.ndarray, int], ndimage.label(unknown))
-    if count == 0:
+    count, found = cv2.connectedComponents(unknown.astype(np.uint8), connectivity=4)
+    if count <= 1:
         return unknown
-    sizes = np.bincount(labels.reshape(-1), minlength=count + 1)
+    labels = np.asarray(found, dtype=np.int64)
+    sizes = np.bincount(labels.reshape(-1), minlength=count)
     small = sizes * config.resolution_m ** 2 < HOLE_MAX_M2
     small[0] = False
     # a pocket touching the window's border is open to the unexplored rest of the grid
@@ -317,16 +326,19 @@ def frontier_clusters(free: np.ndarray, occupied: np.ndarray,
     near_unknown[:, 1:] |= unknown[:, :-1]
     near_unknown[:, :-1] |= unknown[:, 1:]
     cells = free & near_unknown
-    labels, count = cast(tuple[np.ndarray, int], ndimage.label(cells, structure=np.ones((3, 3), dtype=bool)))
-    if count == 0:
+    count, found = cv2.connectedComponents(cells.astype(np.uint8), connectivity=8)
+    if count <= 1:
         return []
+    labels = np.asarray(found, dtype=np.int64)
     min_cells = config.min_frontier_size_m / config.resolution_m
-    sizes = np.bincount(labels.reshape(-1), minlength=count + 1)
+    sizes = np.bincount(labels.reshape(-1), minlength=count)
     keep = np.flatnonzero(sizes >= max(min_cells, 1))
     keep = keep[keep > 0]
     if keep.size == 0:
         return []
-    rr, cc = np.nonzero(np.isin(labels, keep))
+    wanted = np.zeros(count, dtype=bool)
+    wanted[keep] = True
+    rr, cc = np.nonzero(wanted[labels])
     lab = labels[rr, cc]
     order = np.argsort(lab, kind="stable")
     rr, cc, lab = rr[order], cc[order], lab[order]

@@ -78,6 +78,8 @@ class FrontierState:
         best_distance_m: Lowest path cost to that target seen so far.
         odometry: Recent odometry (to find the pose each scan was taken at).
         last_scan_tick: Tick of the last scan integrated (-1 for none).
+        pending: The newest scan whose tick no odometry has reached yet (integrated once one has).
+        config: The configuration the last scan came with (for a pending scan).
     """
 
     grid: OccupancyGrid | None = None
@@ -89,24 +91,57 @@ class FrontierState:
     best_distance_m: float = math.inf
     odometry: deque[Odometry] = field(default_factory=lambda: deque(maxlen=ODOMETRY_KEPT))
     last_scan_tick: int = -1
+    pending: LaserScan | None = None
+    config: FrontierConfig | None = None
 
     def observe_odometry(self, odom: Odometry) -> None:
-        """Remember an odometry sample; the latest is the robot's pose."""
+        """Remember an odometry sample (the latest is the robot's pose); integrate a scan that waited for it."""
         self.odometry.append(odom)
         self.pose = Pose2D(x_m=odom.odom_x_m, y_m=odom.odom_y_m, yaw_rad=odom.odom_yaw_rad)
+        if self.pending is not None and self.config is not None and odom.tick >= self.pending.tick:
+            scan, self.pending = self.pending, None
+            self.observe_scan(scan, self.config)
+
+    def pose_at(self, tick: int) -> Pose2D | None:
+        """The odometry pose at ``tick``: its own sample, else interpolated between the samples around it.
+
+        None while no sample at or after ``tick`` has arrived: the simulator publishes a tick's scan
+        before its odometry, and a scan placed at the previous tick's pose is off by a whole tick of
+        motion (0.18 rad while turning in place: 1.8 m at 10 m), which smeared free space into the
+        shadows behind obstacles and hid their frontiers.
+        """
+        before = after = None
+        for o in self.odometry:
+            if o.tick == tick:
+                return Pose2D(x_m=o.odom_x_m, y_m=o.odom_y_m, yaw_rad=o.odom_yaw_rad)
+            if o.tick < tick and (before is None or o.tick > before.tick):
+                before = o
+            if o.tick > tick and (after is None or o.tick < after.tick):
+                after = o
+        if after is None:
+            return None
+        if before is None:
+            return Pose2D(x_m=after.odom_x_m, y_m=after.odom_y_m, yaw_rad=after.odom_yaw_rad)
+        t = (tick - before.tick) / (after.tick - before.tick)
+        turn = math.atan2(math.sin(after.odom_yaw_rad - before.odom_yaw_rad),
+                          math.cos(after.odom_yaw_rad - before.odom_yaw_rad))
+        return Pose2D(x_m=before.odom_x_m + t * (after.odom_x_m - before.odom_x_m),
+                      y_m=before.odom_y_m + t * (after.odom_y_m - before.odom_y_m),
+                      yaw_rad=before.odom_yaw_rad + t * turn)
 
     def observe_scan(self, scan: LaserScan, config: FrontierConfig) -> bool:
-        """Integrate ``scan`` at the odometry pose of its tick (the latest one at or before it).
+        """Integrate ``scan`` at the odometry pose of its tick (``pose_at``), or keep it until that is known.
 
         Returns:
-            Whether the scan was integrated (not a repeat, and a pose was known for it).
+            Whether the scan was integrated now (not a repeat, and the pose of its tick was known).
         """
+        self.config = config
         if scan.tick == self.last_scan_tick:
             return False
-        odom = next((o for o in reversed(self.odometry) if o.tick <= scan.tick), None)
-        if odom is None:
+        pose = self.pose_at(scan.tick)
+        if pose is None:
+            self.pending = scan
             return False
-        pose = Pose2D(x_m=odom.odom_x_m, y_m=odom.odom_y_m, yaw_rad=odom.odom_yaw_rad)
         if self.grid is None:
             self.grid = OccupancyGrid(pose.x_m, pose.y_m, config)
         ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)

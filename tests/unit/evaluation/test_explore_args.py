@@ -45,3 +45,33 @@ def test_world_help_lists_every_shipped_world() -> None:
     text = " ".join(parser.format_help().split())
     for name in ("warehouse_large", "bookstore", "depot"):
         assert name in text
+
+
+def test_the_oracle_takes_the_planners_place_in_the_open_profile_only(tmp_path) -> None:
+    compose = build_compose(_args(["--world", "bookstore", "--planner", "oracle", "--cache", str(tmp_path)]),
+                            tmp_path / "out", name="t")
+    planner = compose.services["planner"]
+    assert compose.module_of("planner") == "evaluation.oracle" and planner.params["world"] == "bookstore"
+    assert compose.services["simulator"].params["ceiling_cache_dir"] == str((tmp_path / "ceilings").resolve())
+    frontier = build_compose(_args(["--planner", "frontier"]), tmp_path / "out", name="t")
+    assert frontier.module_of("planner") == "services.planner"
+    assert frontier.services["planner"].params["strategy"] == "frontier"
+    with pytest.raises(ConfigError, match="open profile|--compose sim"):
+        build_compose(_args(["--planner", "oracle", "--compose", "secure"]), tmp_path / "out", name="t")
+
+
+def test_coverage_thresholds_are_fractions_of_the_ceiling() -> None:
+    from evaluation.report import TruthSample, coverage_metrics
+
+    def sample(d: float, cov: float, ceiling: float | None) -> TruthSample:
+        return TruthSample(0, 0.0, 0.0, 0.0, 0.0, d, cov, 0.0, ceiling)
+
+    truth = [sample(0.0, 0.5, None), sample(10.0, 0.85, 0.9), sample(20.0, 0.87, 0.9), sample(30.0, 0.891, 0.9)]
+    m = coverage_metrics(truth)
+    assert m["coverage_ceiling"] == 0.9 and m["coverage_of_ceiling"] == pytest.approx(0.99)
+    assert m["distance_to_90_m"] == 10.0  # 0.85 >= 0.9 * 0.9
+    assert m["distance_to_95_m"] == 20.0  # 0.87 >= 0.855
+    assert m["distance_to_99_m"] == 30.0  # 0.891 >= 0.891
+    no_ceiling = coverage_metrics([sample(0.0, 0.5, None), sample(5.0, 0.96, None)])
+    assert no_ceiling["coverage_ceiling"] is None and no_ceiling["distance_to_95_m"] == 5.0
+    assert no_ceiling["distance_to_99_m"] is None

@@ -7,6 +7,7 @@ from schemas.base import Pose2D
 from schemas.belief import BeliefState
 from schemas.planner import DecisionStage, PlannerMode
 from schemas.robot import RobotBody
+from schemas.simulator import LaserScan, Odometry
 from services.planner.config import FrontierConfig, PlannerConfig
 from services.planner.core import decide
 from services.planner.errors import NoPathFound
@@ -212,3 +213,33 @@ def test_the_grid_grows_when_a_scan_reaches_beyond_it_and_keeps_what_it_knew() -
     assert grid.log_odds[after] == known[before] < 0  # the first scan's free cell is still free
     rows, cols = grid.window(margin=0)
     assert grid.cell_of(0.0, 0.0)[1] >= cols.start and grid.cell_of(12.4, -6.0)[1] < cols.stop
+
+
+def _scan(tick: int, range_m: float = 1.0) -> LaserScan:
+    return LaserScan(tick=tick, angle_min_rad=0.0, angle_increment_rad=2 * math.pi / 8, range_min_m=0.1,
+                     range_max_m=12.0, beam_count=8, ranges_m=np.full(8, range_m, "<f4").tobytes())
+
+
+def _odom(tick: int, x: float, yaw: float = 0.0) -> Odometry:
+    return Odometry(tick=tick, odom_x_m=x, odom_y_m=0.0, odom_yaw_rad=yaw, v_mps=0.0, w_radps=0.0)
+
+
+def test_a_scan_waits_for_the_odometry_of_its_tick() -> None:
+    state = FrontierState()
+    config = FrontierConfig(extent_m=8.0)
+    state.observe_odometry(_odom(4, 0.0))
+    assert not state.observe_scan(_scan(5), config)  # the simulator sends tick 5's scan before its odometry
+    assert state.grid is None and state.pending is not None
+    state.observe_odometry(_odom(5, 1.0, yaw=0.5))
+    assert state.pending is None and state.last_scan_tick == 5
+    assert state.grid is not None and state.grid.log_odds[state.grid.cell_of(1.0, 0.0)] < 0  # at x = 1, not 0
+
+
+def test_the_pose_of_a_tick_between_two_samples_is_interpolated() -> None:
+    state = FrontierState()
+    state.observe_odometry(_odom(2, 0.0, yaw=3.0))
+    state.observe_odometry(_odom(6, 2.0, yaw=-3.0))  # the yaw wraps through pi
+    pose = state.pose_at(4)
+    assert pose is not None and pose.x_m == pytest.approx(1.0)
+    assert abs(math.remainder(pose.yaw_rad - math.pi, 2 * math.pi)) < 1e-9
+    assert state.pose_at(7) is None and state.pose_at(6) == state.pose
