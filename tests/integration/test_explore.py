@@ -18,7 +18,8 @@ def test_explore_a_small_world_and_write_the_report(tmp_path, monkeypatch):
     proc = subprocess.run([sys.executable, "-m", "cli.main", "explore", "--world", "warehouse_mini",
                            "--max-steps", "12", "--out", str(out), "--json", "--quiet", "--max-wall-s", "120"],
                           cwd=REPO, capture_output=True, text=True, timeout=170,
-                          env={**__import__("os").environ, "COGMAP_STATE_DIR": str(env_state)})
+                          env={**__import__("os").environ, "COGMAP_STATE_DIR": str(env_state),
+                               "COGMAP_CACHE_DIR": str(tmp_path / "cache")})
     assert proc.returncode == 0, proc.stderr[-2000:]
     metrics = json.loads(proc.stdout)
     assert metrics == json.loads((out / "metrics.json").read_text())
