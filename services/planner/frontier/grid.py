@@ -183,11 +183,32 @@ def clearance_map(occupied: np.ndarray, resolution_m: float) -> np.ndarray:
     return np.asarray(ndimage.distance_transform_edt(~occupied), dtype=np.float64) * resolution_m
 
 
+def block_clearance(occupied: np.ndarray, resolution_m: float, factor: int) -> np.ndarray:
+    """Clearance (m) of each planning block: the mean of its mapping cells' ``clearance_map``.
+
+    The mean of the distances at the block's cells is about the distance at its centre; padding
+    cells (a window not a multiple of ``factor``) count as far from obstacles.
+    """
+    fine = clearance_map(occupied, resolution_m)
+    if factor == 1:
+        return fine
+    rows, cols = fine.shape
+    pr, pc = -rows % factor, -cols % factor
+    padded = np.pad(fine, ((0, pr), (0, pc)), constant_values=np.inf)
+    padded = np.where(np.isinf(padded), 1e6, padded)
+    total = np.zeros(((rows + pr) // factor, (cols + pc) // factor))
+    for dr in range(factor):
+        for dc in range(factor):
+            total += padded[dr::factor, dc::factor]
+    out = total / (factor * factor)
+    return np.where(out >= 1e5, np.inf, out)
+
+
 def passable_mask(free: np.ndarray, occupied: np.ndarray, resolution_m: float, robot_radius_m: float,
                   clearance: np.ndarray | None = None) -> np.ndarray:
     """Free cells whose centre is at least ``robot_radius_m + resolution_m / 2`` from every occupied centre.
 
-    The half cell covers an obstacle anywhere inside a coarse occupied block.
+    The half cell covers an obstacle anywhere inside an occupied cell of ``resolution_m``.
     """
     if robot_radius_m <= 0 or not occupied.any():
         return free & ~occupied

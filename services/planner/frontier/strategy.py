@@ -22,8 +22,8 @@ from services.planner.config import FrontierConfig, PlannerConfig
 from services.planner.frontier.grid import (
     OccupancyGrid,
     _escape,
+    block_clearance,
     classify,
-    clearance_map,
     clearance_penalty,
     coarsen,
     extract_path,
@@ -211,10 +211,13 @@ def rank_frontiers(state: FrontierState, config: FrontierConfig) -> tuple[list[F
     free, occupied = classify(lo, config)
     cfree, cocc = coarsen(free, occupied, factor)
     robot = ((rr_ - r0) // factor, (rc_ - c0) // factor)
-    clearance = clearance_map(cocc, pres)
-    passable = passable_mask(cfree, cocc, pres, config.body.radius_m, clearance)
+    # clearance from the mapping cells, not from the coarse blocks: a block is occupied when any of its
+    # cells is, which narrowed 0.8 m doors that run diagonally through the grid (the odom frame is
+    # the start's heading) until the robot, standing in one, had no way out
+    clearance = block_clearance(occupied, res, factor)
+    passable = passable_mask(cfree, cocc, res, config.body.radius_m, clearance)
     passable = _escape(passable, cocc, robot, int(math.ceil(config.body.radius_m / pres)) + 1)
-    distance, predecessor = path_costs(passable, robot, pres, clearance_penalty(clearance, config, pres))
+    distance, predecessor = path_costs(passable, robot, pres, clearance_penalty(clearance, config, res))
     search = Search(passable, distance, predecessor, (r0, c0), factor, robot)
     # every planning cell's nearest reachable cell: a frontier is approached from there if it is
     # within approach_m (the lidar sees past it without standing on it)

@@ -243,3 +243,24 @@ def test_the_pose_of_a_tick_between_two_samples_is_interpolated() -> None:
     assert pose is not None and pose.x_m == pytest.approx(1.0)
     assert abs(math.remainder(pose.yaw_rad - math.pi, 2 * math.pi)) < 1e-9
     assert state.pose_at(7) is None and state.pose_at(6) == state.pose
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 30.0, 45.0])
+def test_a_passage_of_0_6_m_is_passable_whichever_way_it_runs_through_the_grid(angle_deg: float) -> None:
+    # The odom frame is the start's heading, so a building's passages run at any angle through the
+    # grid; clearance from coarse blocks (any occupied cell makes a block occupied) closed 0.6 m
+    # passages at 30 and 45 degrees, between furniture and wall in a house, with the robot inside.
+    config = FrontierConfig(extent_m=6.0, min_frontier_size_m=0.3)
+    grid = OccupancyGrid(0.0, 0.0, config)
+    n = grid.shape[0]
+    centres = (np.arange(n) + 0.5) * config.resolution_m
+    x, y = grid.origin_x_m + centres[None, :], grid.origin_y_m + centres[:, None]
+    a = math.radians(angle_deg)
+    across = -math.sin(a) * x + math.cos(a) * y
+    wall = (np.abs(across) > 0.3) & (np.abs(across) <= 0.4)
+    grid.mark(np.where(wall, OCC, np.where(np.abs(across) <= 0.3, FREE, 0.0)).astype(np.float32))
+    state = FrontierState(grid=grid, pose=Pose2D(x_m=0.0, y_m=0.0))
+    _, search = rank_frontiers(state, config)
+    r, c = grid.cell_of(1.5 * math.cos(a), 1.5 * math.sin(a))
+    block = ((r - search.origin[0]) // search.factor, (c - search.origin[1]) // search.factor)
+    assert np.isfinite(search.distance[block])
