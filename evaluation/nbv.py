@@ -11,7 +11,9 @@ ceiling is computed from; each holds the polygon a scan from it would see. A dec
    inflation would, so that paths keep to the middle of passages where motion drives well;
 2. the *gain* of a candidate: the reachable area its polygon holds that no scan has seen yet, m²;
 3. the target maximises ``gain / (cost + distance_offset_m)``: newly seen area per metre;
-   candidates of less than ``min_gain_m2`` are ignored, and exploration is done when none is left.
+   candidates of less than ``min_gain_m2`` are ignored, and exploration is done when none is left,
+   or once ``stop_share`` of the reachable area has been seen (past that the oracle would only
+   chase scraps: on office_300_s1 it drove 87 m after 99 %; the lower bound is of d90/d95/d99).
 
 Gains only shrink as the robot sees more, so the last computed gain of a candidate bounds its gain
 now: candidates are examined by that bound, best first, and the search ends once the best exact
@@ -50,6 +52,7 @@ class NbvSettings:
             than this is open, so a step closer to a wall pays ``tight_weight`` more per metre.
         tight_weight: That extra cost (narrow doors stay passable, only dear).
         arrive_m: Coming this close to a candidate uses it up.
+        stop_share: Done once this share of the reachable area has been seen.
         max_failures: Failed moves toward a candidate before it is dropped.
         failure_radius_m: A failure counts for the candidates this close to the target too.
         radius_m: The robot's radius.
@@ -63,6 +66,7 @@ class NbvSettings:
     safety_m: float = 0.27
     tight_weight: float = 6.0
     arrive_m: float = 0.25
+    stop_share: float = 0.995
     max_failures: int = 2
     failure_radius_m: float = 1.0
     radius_m: float = 0.22
@@ -201,6 +205,8 @@ class NextBestView:
     def decide(self, x_m: float, y_m: float) -> Target | None:
         """The next target from the robot's true position, or None when nothing worth seeing is left."""
         s = self.settings
+        if self.unseen_m2 <= (1.0 - s.stop_share) * self.reach.area_m2:
+            return None
         cost, pred, start = self._graph.costs(x_m, y_m)
         cand_cost = cost[self._coarse]
         alive = ~self.used & np.isfinite(cand_cost) & (self.bound_m2 >= s.min_gain_m2)

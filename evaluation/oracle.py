@@ -76,6 +76,8 @@ class OracleConfig(BaseModel):
     safety_m: float = Field(default=0.27, gt=0, description="Motion's safety distance (radius + 0.05 m).")
     tight_weight: float = Field(default=6.0, ge=0)
     arrive_m: float = Field(default=0.25, gt=0)
+    stop_share: float = Field(default=0.995, gt=0, le=1, description="Done once this share of the reachable "
+                              "area has been seen.")
     max_failures: int = Field(default=2, ge=1)
     failure_radius_m: float = Field(default=1.0, ge=0)
     max_move_m: float = Field(default=1.5, gt=0, description="Longest path sent in one MoveTo.")
@@ -90,7 +92,8 @@ class OracleConfig(BaseModel):
         return NbvSettings(spacing_m=self.spacing_m, min_gain_m2=self.min_gain_m2,
                            distance_offset_m=self.distance_offset_m, clearance_m=self.clearance_m,
                            clearance_weight=self.clearance_weight, safety_m=self.safety_m,
-                           tight_weight=self.tight_weight, arrive_m=self.arrive_m, max_failures=self.max_failures,
+                           tight_weight=self.tight_weight, arrive_m=self.arrive_m, stop_share=self.stop_share,
+                           max_failures=self.max_failures,
                            failure_radius_m=self.failure_radius_m, radius_m=self.body.radius_m)
 
 
@@ -195,8 +198,8 @@ class OracleHandler:
         if target is None:
             self.active = False
             self.target = None
-            reason = (f"oracle: exploration complete, no candidate reveals {self.config.min_gain_m2:g} m² "
-                      f"({self.nbv.unseen_m2:.2f} m² unseen)")
+            reason = (f"oracle: exploration complete, {self.nbv.unseen_m2:.2f} m² unseen (no candidate reveals "
+                      f"{self.config.min_gain_m2:g} m², or {self.config.stop_share:.1%} seen)")
             log.info("oracle: step %d %s", belief.step, reason)
             return [Decision(stamp_ns=belief.stamp_ns, step=belief.step, mode=PlannerMode.EXPLORE, action=-1,
                              target_place_id=-1, goal_id=-1, latency_ms=latency_ms, done=True, reason=reason,
