@@ -36,7 +36,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from benchmarks.goals import goal_chart, goal_runs
 from benchmarks.suite import PLANNERS, RunLimits, WorldRun, adhoc_suite, load_suite, prepare, suite_names
@@ -143,10 +143,17 @@ def _parse_list(text: str, what: str, allowed: Sequence[str], parser: argparse.A
     return items
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit 2), with no usage block."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The flags of ``cogmap bench explore``."""
-    parser = argparse.ArgumentParser(prog="cogmap bench explore", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(prog="cogmap bench explore", description=__doc__,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     add_run_args(parser)
     parser.add_argument("--suite", help=f"run a suite: {', '.join(suite_names())}, or a suite TOML file")
     parser.add_argument("--worlds", help="comma-separated shipped worlds instead of a suite (default warehouse_large)")
@@ -187,7 +194,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         cache = cache_dir(args.cache)
         worlds_ready = prepare(suite, cache, starts=1 if args.quick else args.starts)
     except CogmapError as exc:
-        parser.exit(2, f"cogmap bench explore: error: {exc}\n")
+        parser.error(str(exc))
     planners = planners or list(suite.planners)
     goals_on = args.goals if args.goals is not None else not args.suite
     args.seed = suite.seed if args.suite else args.seed
@@ -196,7 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         ceilings = precompute_ceilings(args, tasks, cache)
     except CogmapError as exc:
-        parser.exit(2, f"cogmap bench explore: error: {exc}\n")
+        parser.error(str(exc))
     results = _run_all(args, tasks)
     by_world: dict[str, dict[str, list[dict[str, Any]]]] = {}
     curves: dict[str, list[tuple[str, Path, dict[str, Any]]]] = {}
