@@ -72,7 +72,7 @@ def planner_summary(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     out["interventions_total"] = sum(int(r.get("interventions") or 0) for r in runs)
     out["distance_median_m"] = statistics.median([float(r.get("distance_m") or 0.0) for r in runs]) if runs else 0.0
     out["wall_s_total"] = sum(float(r.get("wall_s") or 0.0) for r in runs)
-    ceilings = [r.get("coverage_ceiling") for r in runs if r.get("coverage_ceiling") is not None]
+    ceilings = [float(r["coverage_ceiling"]) for r in runs if r.get("coverage_ceiling") is not None]
     out["coverage_ceiling"] = min(ceilings) if ceilings else None
     return out
 

@@ -246,14 +246,14 @@ class _PathGrid:
         centres = np.pad(reach.centres, ((0, pr), (0, pc)))
         clearance = np.pad(np.asarray(world.clearance), ((0, pr), (0, pc)))
         blocks = centres.reshape((rows + pr) // f, f, (cols + pc) // f, f)
-        self.passable = blocks.any(axis=(1, 3))
+        self.passable: np.ndarray = np.asarray(blocks.any(axis=(1, 3)), dtype=bool)
         # clearance is centre to the nearest solid cell's centre: half a cell more than to its edge
         best = np.where(centres, clearance, 0.0).reshape(blocks.shape).max(axis=(1, 3)) - world.resolution_m / 2
         safe = settings.safety_m
         soft = max(settings.clearance_m, safe + 1e-6)
         penalty = settings.clearance_weight * np.clip((soft - best) / (soft - safe), 0.0, 1.0)
         penalty += np.where(best < safe, settings.tight_weight, 0.0)
-        self.shape = self.passable.shape
+        self.shape: tuple[int, int] = (int(self.passable.shape[0]), int(self.passable.shape[1]))
         flat = np.flatnonzero(self.passable)
         self.nodes = flat
         index = np.full(self.passable.size, -1, np.int64)
