@@ -14,6 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from runtime.files import write_atomic
+from services.simulator.config import SimulatorConfig
+from services.simulator.coverage import Coverage, ceiling_key
+from worlds.maps import World
+from worlds.visibility import CeilingBuilder
 
 log = logging.getLogger(__name__)
 
@@ -54,3 +58,57 @@ def load(directory: Path) -> dict[str, object] | None:
     except (OSError, ValueError, json.JSONDecodeError) as exc:
         log.error("simulator checkpoint in %s is unreadable (%s): starting afresh", directory, exc)
         return None
+
+
+def ceiling_path(directory: Path, key: str) -> Path:
+    """Where the ceiling named ``key`` is kept in ``directory``."""
+    return directory / f"ceiling-{key}.npy"
+
+
+def save_ceiling(directory: Path, key: str, mask: np.ndarray) -> None:
+    """Keep a coverage ceiling (bit-packed, with its shape) as ``ceiling-<key>.npy`` in ``directory``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    packed = np.concatenate([np.asarray(mask.shape, dtype=np.uint32).view(np.uint8),
+                             np.packbits(np.asarray(mask, dtype=bool))])
+    write_atomic(ceiling_path(directory, key), lambda f: np.save(f, packed))
+
+
+def load_ceiling(directory: Path, key: str, shape: tuple[int, int]) -> np.ndarray | None:
+    """The ceiling named ``key`` in ``directory`` if it is there, readable and of ``shape``; else None."""
+    path = ceiling_path(directory, key)
+    if not path.is_file():
+        return None
+    try:
+        packed = np.load(path)
+        dims = tuple(int(n) for n in packed[:8].view(np.uint32))
+        if dims != tuple(shape):
+            return None
+        return np.unpackbits(packed[8:])[:dims[0] * dims[1]].reshape(dims).astype(bool)
+    except (OSError, ValueError) as exc:
+        log.warning("coverage ceiling %s is unreadable (%s): computing it again", path, exc)
+        return None
+
+
+def ensure_ceiling(world: World, start_xy_m: tuple[float, float], config: SimulatorConfig, directory: Path
+                   ) -> tuple[str, float]:
+    """The coverage ceiling of one world and start in ``directory``: loaded if there, else computed and kept.
+
+    What a simulator with ``config`` started at ``start_xy_m`` would compute in the background, done
+    now (benchmarks run it before their runs, so every run reports the ceiling from its first tick).
+
+    Returns:
+        ``(key, ceiling)``: the cache name and the ceiling as a fraction of the reachable area.
+    """
+    lidar = config.lidar
+    coverage = Coverage(world, lidar.range_max_m, start_xy_m=start_xy_m, radius_m=config.body.radius_m)
+    key = ceiling_key(world, coverage.reach, spacing_m=config.ceiling_spacing_m, beam_count=lidar.beam_count,
+                      range_max_m=lidar.range_max_m)
+    mask = load_ceiling(directory, key, world.shape)
+    if mask is None:
+        builder = CeilingBuilder(world, coverage.reach, spacing_m=config.ceiling_spacing_m,
+                                 beam_count=lidar.beam_count, range_max_m=lidar.range_max_m)
+        builder.advance()
+        mask = builder.mask()
+        save_ceiling(directory, key, mask)
+    coverage.set_ceiling(mask)
+    return key, coverage.ceiling_fraction or 0.0

@@ -8,8 +8,8 @@ see the package docstring for the rules.
 from __future__ import annotations
 
 import math
-from typing import cast
 
+import cv2
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import csr_matrix
@@ -28,7 +28,10 @@ HOLE_MAX_M2 = 0.05
 
 
 class OccupancyGrid:
-    """A square log-odds grid centred on ``(centre_x_m, centre_y_m)`` (odom frame).
+    """A log-odds grid (odom frame), first a square of ``extent_m`` centred on ``(centre_x_m, centre_y_m)``.
+
+    It grows, as a SLAM map does, whenever a scan could reach beyond it: by at least ``grow_m`` on
+    each side that needs it, so a building of any size fits and a growth is rare.
 
     Attributes:
         log_odds: Shape ``(cells, cells)``, float32, row = y, column = x.
@@ -59,6 +62,32 @@ class OccupancyGrid:
         return (int(math.floor((y_m - self.origin_y_m) / self.resolution_m)),
                 int(math.floor((x_m - self.origin_x_m) / self.resolution_m)))
 
+    def cover(self, x0_m: float, y0_m: float, x1_m: float, y1_m: float) -> bool:
+        """Grow the grid (keeping every cell) so that it holds the box ``[x0, x1] x [y0, y1]``.
+
+        Returns:
+            Whether it grew.
+        """
+        res = self.resolution_m
+        rows, cols = self.shape
+        grow = max(1, int(math.ceil(self.config.grow_m / res)))
+        below = max(0, int(math.ceil((self.origin_y_m - y0_m) / res)))
+        left = max(0, int(math.ceil((self.origin_x_m - x0_m) / res)))
+        above = max(0, int(math.ceil((y1_m - self.origin_y_m) / res)) - rows)
+        right = max(0, int(math.ceil((x1_m - self.origin_x_m) / res)) - cols)
+        if not (below or left or above or right):
+            return False
+        below, left, above, right = (max(n, grow) if n else 0 for n in (below, left, above, right))
+        self.log_odds = np.pad(self.log_odds, ((below, above), (left, right)))
+        self.origin_x_m -= left * res
+        self.origin_y_m -= below * res
+        if self._hi[0] < 0:  # nothing touched yet
+            self._lo = np.array(self.shape)
+        else:
+            self._lo = self._lo + [below, left]
+            self._hi = self._hi + [below, left]
+        return True
+
     def integrate(self, ranges_m: np.ndarray, angles_rad: np.ndarray, pose: Pose2D, *, range_min_m: float,
                   range_max_m: float) -> None:
         """Ray-trace one scan taken at ``pose`` (odom frame).
@@ -76,6 +105,8 @@ class OccupancyGrid:
         ok = np.isfinite(r) & (r >= range_min_m) & (r > 0)
         r, a = r[ok], np.asarray(angles_rad, dtype=np.float64)[ok] + pose.yaw_rad
         limit = min(range_max_m, cfg.max_range_m)
+        reach = limit + res
+        self.cover(pose.x_m - reach, pose.y_m - reach, pose.x_m + reach, pose.y_m + reach)
         hit = r < limit - 1e-6
         r = np.minimum(r, limit)
         c, s = np.cos(a), np.sin(a)
@@ -134,10 +165,15 @@ def coarsen(free: np.ndarray, occupied: np.ndarray, factor: int) -> tuple[np.nda
         return free & ~occupied, occupied.copy()
     rows, cols = free.shape
     pr, pc = -rows % factor, -cols % factor
-    f = np.pad(free, ((0, pr), (0, pc))).reshape((rows + pr) // factor, factor, (cols + pc) // factor, factor)
-    o = np.pad(occupied, ((0, pr), (0, pc))).reshape(f.shape)
-    occ = np.asarray(o.any(axis=(1, 3)), dtype=bool)
-    return np.asarray(f.any(axis=(1, 3)), dtype=bool) & ~occ, occ
+    f = np.pad(free, ((0, pr), (0, pc)))
+    o = np.pad(occupied, ((0, pr), (0, pc)))
+    anyf = np.zeros(((rows + pr) // factor, (cols + pc) // factor), dtype=bool)
+    occ = np.zeros_like(anyf)
+    for dr in range(factor):  # strided ORs: several times faster than any() over block axes
+        for dc in range(factor):
+            anyf |= f[dr::factor, dc::factor]
+            occ |= o[dr::factor, dc::factor]
+    return anyf & ~occ, occ
 
 
 def clearance_map(occupied: np.ndarray, resolution_m: float) -> np.ndarray:
@@ -147,11 +183,32 @@ def clearance_map(occupied: np.ndarray, resolution_m: float) -> np.ndarray:
     return np.asarray(ndimage.distance_transform_edt(~occupied), dtype=np.float64) * resolution_m
 
 
+def block_clearance(occupied: np.ndarray, resolution_m: float, factor: int) -> np.ndarray:
+    """Clearance (m) of each planning block: the mean of its mapping cells' ``clearance_map``.
+
+    The mean of the distances at the block's cells is about the distance at its centre; padding
+    cells (a window not a multiple of ``factor``) count as far from obstacles.
+    """
+    fine = clearance_map(occupied, resolution_m)
+    if factor == 1:
+        return fine
+    rows, cols = fine.shape
+    pr, pc = -rows % factor, -cols % factor
+    padded = np.pad(fine, ((0, pr), (0, pc)), constant_values=np.inf)
+    padded = np.where(np.isinf(padded), 1e6, padded)
+    total = np.zeros(((rows + pr) // factor, (cols + pc) // factor))
+    for dr in range(factor):
+        for dc in range(factor):
+            total += padded[dr::factor, dc::factor]
+    out = total / (factor * factor)
+    return np.where(out >= 1e5, np.inf, out)
+
+
 def passable_mask(free: np.ndarray, occupied: np.ndarray, resolution_m: float, robot_radius_m: float,
                   clearance: np.ndarray | None = None) -> np.ndarray:
     """Free cells whose centre is at least ``robot_radius_m + resolution_m / 2`` from every occupied centre.
 
-    The half cell covers an obstacle anywhere inside a coarse occupied block.
+    The half cell covers an obstacle anywhere inside an occupied cell of ``resolution_m``.
     """
     if robot_radius_m <= 0 or not occupied.any():
         return free & ~occupied
@@ -258,13 +315,17 @@ def significant_unknown(free: np.ndarray, occupied: np.ndarray, config: Frontier
     seen space. A morphological closing of the free mask (gaps up to ``2 * HOLE_CLOSING`` cells)
     and dropping enclosed unknown pockets smaller than ``HOLE_MAX_M2`` removes them.
     """
-    closed = ndimage.binary_closing(free, structure=np.ones((3, 3), dtype=bool), iterations=HOLE_CLOSING,
-                                    border_value=0)
+    # HOLE_CLOSING closings by a 3 x 3 square are one by a (2k+1) square; outside the window is not free
+    side = 2 * HOLE_CLOSING + 1
+    kernel = np.ones((side, side), np.uint8)
+    closed = cv2.morphologyEx(free.astype(np.uint8), cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_CONSTANT,
+                              borderValue=0) > 0
     unknown = ~(free | closed) & ~occupied
-    labels, count = cast(tuple[np.ndarray, int], ndimage.label(unknown))
-    if count == 0:
+    count, found = cv2.connectedComponents(unknown.astype(np.uint8), connectivity=4)
+    if count <= 1:
         return unknown
-    sizes = np.bincount(labels.reshape(-1), minlength=count + 1)
+    labels = np.asarray(found, dtype=np.int64)
+    sizes = np.bincount(labels.reshape(-1), minlength=count)
     small = sizes * config.resolution_m ** 2 < HOLE_MAX_M2
     small[0] = False
     # a pocket touching the window's border is open to the unexplored rest of the grid
@@ -286,16 +347,19 @@ def frontier_clusters(free: np.ndarray, occupied: np.ndarray,
     near_unknown[:, 1:] |= unknown[:, :-1]
     near_unknown[:, :-1] |= unknown[:, 1:]
     cells = free & near_unknown
-    labels, count = cast(tuple[np.ndarray, int], ndimage.label(cells, structure=np.ones((3, 3), dtype=bool)))
-    if count == 0:
+    count, found = cv2.connectedComponents(cells.astype(np.uint8), connectivity=8)
+    if count <= 1:
         return []
+    labels = np.asarray(found, dtype=np.int64)
     min_cells = config.min_frontier_size_m / config.resolution_m
-    sizes = np.bincount(labels.reshape(-1), minlength=count + 1)
+    sizes = np.bincount(labels.reshape(-1), minlength=count)
     keep = np.flatnonzero(sizes >= max(min_cells, 1))
     keep = keep[keep > 0]
     if keep.size == 0:
         return []
-    rr, cc = np.nonzero(np.isin(labels, keep))
+    wanted = np.zeros(count, dtype=bool)
+    wanted[keep] = True
+    rr, cc = np.nonzero(wanted[labels])
     lab = labels[rr, cc]
     order = np.argsort(lab, kind="stable")
     rr, cc, lab = rr[order], cc[order], lab[order]

@@ -7,6 +7,7 @@ from schemas.base import Pose2D
 from schemas.belief import BeliefState
 from schemas.planner import DecisionStage, PlannerMode
 from schemas.robot import RobotBody
+from schemas.simulator import LaserScan, Odometry
 from services.planner.config import FrontierConfig, PlannerConfig
 from services.planner.core import decide
 from services.planner.errors import NoPathFound
@@ -197,3 +198,69 @@ def test_scan_integration_marks_free_and_occupied_cells():
     opened.integrate(far, angles, Pose2D(x_m=0.0, y_m=0.0), range_min_m=0.12, range_max_m=12.0)
     ranked, _ = rank_frontiers(FrontierState(grid=opened, pose=Pose2D(x_m=0.0, y_m=0.0)), opened.config)
     assert ranked and ranked[0].target_xy_m[0] > 2.5  # the open sector, beyond the ring
+
+
+def test_the_grid_grows_when_a_scan_reaches_beyond_it_and_keeps_what_it_knew() -> None:
+    config = FrontierConfig(extent_m=4.0, grow_m=2.0, max_range_m=3.0)
+    grid = OccupancyGrid(0.0, 0.0, config)
+    angles = np.linspace(0.0, 2.0 * np.pi, 90, endpoint=False)
+    grid.integrate(np.full(90, 1.0), angles, Pose2D(x_m=0.0, y_m=0.0), range_min_m=0.1, range_max_m=3.0)
+    known = grid.log_odds.copy()
+    before = grid.cell_of(0.5, 0.0)
+    grid.integrate(np.full(90, 2.5), angles, Pose2D(x_m=10.0, y_m=-6.0), range_min_m=0.1, range_max_m=3.0)
+    assert grid.shape[1] * grid.resolution_m >= 14.0 and grid.origin_y_m <= -9.0
+    after = grid.cell_of(0.5, 0.0)
+    assert grid.log_odds[after] == known[before] < 0  # the first scan's free cell is still free
+    rows, cols = grid.window(margin=0)
+    assert grid.cell_of(0.0, 0.0)[1] >= cols.start and grid.cell_of(12.4, -6.0)[1] < cols.stop
+
+
+def _scan(tick: int, range_m: float = 1.0) -> LaserScan:
+    return LaserScan(tick=tick, angle_min_rad=0.0, angle_increment_rad=2 * math.pi / 8, range_min_m=0.1,
+                     range_max_m=12.0, beam_count=8, ranges_m=np.full(8, range_m, "<f4").tobytes())
+
+
+def _odom(tick: int, x: float, yaw: float = 0.0) -> Odometry:
+    return Odometry(tick=tick, odom_x_m=x, odom_y_m=0.0, odom_yaw_rad=yaw, v_mps=0.0, w_radps=0.0)
+
+
+def test_a_scan_waits_for_the_odometry_of_its_tick() -> None:
+    state = FrontierState()
+    config = FrontierConfig(extent_m=8.0)
+    state.observe_odometry(_odom(4, 0.0))
+    assert not state.observe_scan(_scan(5), config)  # the simulator sends tick 5's scan before its odometry
+    assert state.grid is None and state.pending is not None
+    state.observe_odometry(_odom(5, 1.0, yaw=0.5))
+    assert state.pending is None and state.last_scan_tick == 5
+    assert state.grid is not None and state.grid.log_odds[state.grid.cell_of(1.0, 0.0)] < 0  # at x = 1, not 0
+
+
+def test_the_pose_of_a_tick_between_two_samples_is_interpolated() -> None:
+    state = FrontierState()
+    state.observe_odometry(_odom(2, 0.0, yaw=3.0))
+    state.observe_odometry(_odom(6, 2.0, yaw=-3.0))  # the yaw wraps through pi
+    pose = state.pose_at(4)
+    assert pose is not None and pose.x_m == pytest.approx(1.0)
+    assert abs(math.remainder(pose.yaw_rad - math.pi, 2 * math.pi)) < 1e-9
+    assert state.pose_at(7) is None and state.pose_at(6) == state.pose
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 30.0, 45.0])
+def test_a_passage_of_0_6_m_is_passable_whichever_way_it_runs_through_the_grid(angle_deg: float) -> None:
+    # The odom frame is the start's heading, so a building's passages run at any angle through the
+    # grid; clearance from coarse blocks (any occupied cell makes a block occupied) closed 0.6 m
+    # passages at 30 and 45 degrees, between furniture and wall in a house, with the robot inside.
+    config = FrontierConfig(extent_m=6.0, min_frontier_size_m=0.3)
+    grid = OccupancyGrid(0.0, 0.0, config)
+    n = grid.shape[0]
+    centres = (np.arange(n) + 0.5) * config.resolution_m
+    x, y = grid.origin_x_m + centres[None, :], grid.origin_y_m + centres[:, None]
+    a = math.radians(angle_deg)
+    across = -math.sin(a) * x + math.cos(a) * y
+    wall = (np.abs(across) > 0.3) & (np.abs(across) <= 0.4)
+    grid.mark(np.where(wall, OCC, np.where(np.abs(across) <= 0.3, FREE, 0.0)).astype(np.float32))
+    state = FrontierState(grid=grid, pose=Pose2D(x_m=0.0, y_m=0.0))
+    _, search = rank_frontiers(state, config)
+    r, c = grid.cell_of(1.5 * math.cos(a), 1.5 * math.sin(a))
+    block = ((r - search.origin[0]) // search.factor, (c - search.origin[1]) // search.factor)
+    assert np.isfinite(search.distance[block])
