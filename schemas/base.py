@@ -15,6 +15,8 @@ from typing import Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from schemas.limits import Metres, Radians
+
 REGISTRY: dict[str, type[Message]] = {}
 """Schema name (``"sim.LaserScan"``) to message class, filled as classes are defined."""
 
@@ -42,7 +44,7 @@ class Message(Frozen):
     VERSION: ClassVar[int] = 1
     SCHEMA: ClassVar[str] = ""
 
-    stamp_ns: int = Field(default=0, ge=0, description="Simulated or sensor time, nanoseconds.")
+    stamp_ns: int = Field(default=0, ge=0, lt=2**63, description="Simulated or sensor time, nanoseconds.")
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -63,16 +65,16 @@ class Message(Frozen):
 class Pose2D(Frozen):
     """A planar pose: position in metres, heading in radians (frame given by the owning field)."""
 
-    x_m: float
-    y_m: float
-    yaw_rad: float = 0.0
+    x_m: Metres
+    y_m: Metres
+    yaw_rad: Radians = 0.0
 
 
 class Point2D(Frozen):
     """A planar point in metres."""
 
-    x_m: float
-    y_m: float
+    x_m: Metres
+    y_m: Metres
 
 
 class ArrayData(Frozen):
@@ -83,7 +85,7 @@ class ArrayData(Frozen):
     """
 
     dtype: Literal["float32", "float64", "uint8", "int32", "uint16"]
-    shape: tuple[int, ...]
+    shape: tuple[int, ...] = Field(max_length=8)
     data: bytes
 
     @model_validator(mode="after")

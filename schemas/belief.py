@@ -5,19 +5,20 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from schemas.base import Frozen, Message, Pose2D
+from schemas.limits import MAX_COUNT, MAX_NOVELTY_M2, MAX_PLACES, Count, Metres, OptionalId
 
 
 class PlaceInfo(Frozen):
     """One place of the cognitive map (believed frame)."""
 
-    place_id: int = Field(ge=0)
-    x_m: float
-    y_m: float
+    place_id: Count
+    x_m: Metres
+    y_m: Metres
     visited: bool
-    view_id: int = Field(ge=-1, description="Most likely view id, -1 for none (hypothetical place).")
+    view_id: int = Field(ge=-1, le=MAX_COUNT, description="Most likely view id, -1 for none (hypothetical place).")
     view_confidence: float = Field(default=0.0, ge=0, le=1)
     novelty_m2: float | None = Field(
-        default=None, ge=0,
+        default=None, ge=0, le=MAX_NOVELTY_M2,
         description="Expected novelty: unknown area (m²) the lidar would see from here; None when the belief "
                     "has no lidar sweep to estimate it from (then only views are novel).")
 
@@ -25,11 +26,11 @@ class PlaceInfo(Frozen):
 class EdgeInfo(Frozen):
     """Learned transition probability P(to | from, action); ``to_place_id`` -1 means BLOCKED."""
 
-    from_place_id: int = Field(ge=0)
-    action: int = Field(ge=0)
-    to_place_id: int = Field(ge=-1)
+    from_place_id: Count
+    action: int = Field(ge=0, le=63)
+    to_place_id: OptionalId
     probability: float = Field(ge=0, le=1)
-    count: float = Field(ge=0)
+    count: float = Field(ge=0, le=1e9)
 
 
 class MapUpdate(Message):
@@ -42,9 +43,9 @@ class MapUpdate(Message):
     SERVICE = "belief"
     TOPIC = "map"
 
-    seq: int = Field(ge=0)
-    places: list[PlaceInfo] = Field(default_factory=list)
-    edges: list[EdgeInfo] = Field(default_factory=list)
+    seq: Count
+    places: list[PlaceInfo] = Field(default_factory=list, max_length=MAX_PLACES)
+    edges: list[EdgeInfo] = Field(default_factory=list, max_length=MAX_PLACES)
     action_count: int = Field(gt=0, le=64)
 
 
@@ -61,39 +62,48 @@ class MapSnapshot(Message):
     SERVICE = "belief"
     TOPIC = "map_full"
 
-    seq: int = Field(ge=0)
-    places: list[PlaceInfo]
-    edges: list[EdgeInfo]
+    seq: Count
+    places: list[PlaceInfo] = Field(max_length=MAX_PLACES)
+    edges: list[EdgeInfo] = Field(max_length=MAX_PLACES)
     action_count: int = Field(gt=0, le=64)
-    influence_radius_m: float = Field(gt=0)
-    step_m: float = Field(gt=0)
+    influence_radius_m: float = Field(gt=0, le=100)
+    step_m: float = Field(gt=0, le=100)
 
 
 class PlaceProbability(Frozen):
     """One entry of the posterior over places."""
 
-    place_id: int = Field(ge=0)
+    place_id: Count
     probability: float = Field(ge=0, le=1)
 
 
 class BeliefState(Message):
-    """Where the belief thinks the robot is, and how sure it is."""
+    """Where the belief thinks the robot is, and how sure it is.
+
+    Change log:
+        v1 (rev 1): ``move_goal_id``, ``mission_id`` (optional; a rev-0 payload still decodes). The planner
+        decides on a state that answers its last move, or on the first look of a new mission.
+    """
 
     SERVICE = "belief"
     TOPIC = "state"
 
-    seq: int = Field(ge=0)
-    step: int = Field(ge=0)
-    map_seq: int = Field(ge=0)
-    current_place_id: int = Field(ge=-1)
+    seq: Count
+    step: Count
+    map_seq: Count
+    current_place_id: OptionalId
     top_places: list[PlaceProbability] = Field(default_factory=list, max_length=32)
     confidence: float = Field(ge=0, le=1)
-    entropy_nats: float = Field(ge=0)
+    entropy_nats: float = Field(ge=0, le=1000)
     believed: Pose2D
     localised: bool
-    place_count: int = Field(ge=0)
-    view_count: int = Field(ge=0)
+    place_count: Count
+    view_count: Count
     learning_frozen: bool = False
+    move_goal_id: OptionalId = Field(default=-1, description="The goal of the move that led to this state "
+                                     "(the observation's MoveResult), -1 for a look without a move.")
+    mission_id: OptionalId = Field(default=-1, description="The mission the observation was taken under, "
+                                   "-1 if unknown.")
 
 
 class GridRequest(Message):
@@ -114,10 +124,10 @@ class OccupancyGrid(Message):
     SERVICE = "belief"
     TOPIC = "grid"
 
-    step: int = Field(ge=0)
-    origin_x_m: float
-    origin_y_m: float
-    cell_m: float = Field(gt=0)
+    step: Count
+    origin_x_m: Metres
+    origin_y_m: Metres
+    cell_m: float = Field(gt=0, le=100)
     width_cells: int = Field(ge=0, le=20_000)
     height_cells: int = Field(ge=0, le=20_000)
     data: bytes = Field(max_length=64_000_000)

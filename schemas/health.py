@@ -16,6 +16,7 @@ class Health(Message):
     Change log:
         v1 (rev 1): ``handle_ms_p99``, ``rss_peak_mb``, ``subscribes``, ``publishes``, ``serves``
         (optional; a rev-0 payload still decodes).
+        v1 (rev 2): ``slow_handlers``, ``error`` (optional; earlier payloads still decode).
     """
 
     SERVICE = "any"
@@ -39,3 +40,6 @@ class Health(Message):
     subscribes: list[str] = Field(default_factory=list, max_length=64)
     publishes: list[str] = Field(default_factory=list, max_length=64)
     serves: list[str] = Field(default_factory=list, max_length=64)
+    slow_handlers: int = Field(default=0, ge=0, description="Handler calls that ran past the service's budget.")
+    error: str = Field(default="", max_length=500, description="Set when the service stopped on a fatal error "
+                       "(a full or read-only disk...): one line saying what and why; the run must stop.")

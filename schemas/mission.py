@@ -7,6 +7,7 @@ from enum import StrEnum
 from pydantic import Field
 
 from schemas.base import Image, Message, Point2D
+from schemas.limits import MAX_COUNT, Count
 
 
 class MissionKind(StrEnum):
@@ -28,10 +29,10 @@ class Mission(Message):
     SERVICE = "mission"
     TOPIC = "command"
 
-    mission_id: int = Field(ge=0)
+    mission_id: Count
     kind: MissionKind
-    goal_view_id: int = Field(default=-1, ge=-1)
+    goal_view_id: int = Field(default=-1, ge=-1, le=MAX_COUNT)
     goal_image: Image | None = None
     goal_believed: Point2D | None = None
-    exploration_weight: float | None = Field(default=None, ge=0)
-    preference_weight: float | None = Field(default=None, ge=0)
+    exploration_weight: float | None = Field(default=None, ge=0, le=1e6)
+    preference_weight: float | None = Field(default=None, ge=0, le=1e6)

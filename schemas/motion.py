@@ -7,6 +7,7 @@ from enum import StrEnum
 from pydantic import Field
 
 from schemas.base import Message, Pose2D
+from schemas.limits import MAX_DISTANCE_M, MAX_DURATION_S, Count, Metres, OptionalId, Radians
 
 
 class Twist(Message):
@@ -15,7 +16,7 @@ class Twist(Message):
     SERVICE = "motion"
     TOPIC = "cmd_vel"
 
-    tick: int = Field(ge=0)
+    tick: Count
     v_mps: float = Field(ge=-2.0, le=2.0)
     w_radps: float = Field(ge=-10.0, le=10.0)
 
@@ -41,16 +42,16 @@ class MoveResult(Message):
     SERVICE = "motion"
     TOPIC = "result"
 
-    goal_id: int = Field(ge=0)
+    goal_id: Count
     status: MoveStatus
-    action: int = Field(ge=-1, description="The belief action the planner chose, -1 if none.")
-    target_place_id: int = Field(ge=-1)
+    action: int = Field(ge=-1, le=63, description="The belief action the planner chose, -1 if none.")
+    target_place_id: OptionalId
     start_odom: Pose2D
     final_odom: Pose2D
-    believed_dx_m: float
-    believed_dy_m: float
-    believed_dyaw_rad: float
-    distance_m: float = Field(ge=0)
-    duration_s: float = Field(ge=0)
-    tick: int = Field(ge=0)
+    believed_dx_m: Metres
+    believed_dy_m: Metres
+    believed_dyaw_rad: Radians
+    distance_m: float = Field(ge=0, le=MAX_DISTANCE_M)
+    duration_s: float = Field(ge=0, le=MAX_DURATION_S)
+    tick: Count
     failure_reason: str = Field(default="", max_length=200)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from schemas.base import Image, Message, Pose2D
+from schemas.limits import MAX_COUNT, MAX_RANGE_M, Count, Radians
 from schemas.motion import MoveResult
 from schemas.simulator import LaserScan
 
@@ -20,27 +21,30 @@ class Observation(Message):
 
     Change log:
         v1: ``scan`` added (optional, default None).
+        v1 (rev 1): ``mission_id`` (optional, default -1; a rev-0 payload still decodes).
     """
 
     SERVICE = "perception"
     TOPIC = "observation"
 
-    step: int = Field(ge=0)
-    view_id: int = Field(ge=-1, description="-1 when the cameras gave nothing usable.")
+    step: Count
+    view_id: int = Field(ge=-1, le=MAX_COUNT, description="-1 when the cameras gave nothing usable.")
     match_score: float = Field(ge=-1, le=1)
     is_new_view: bool
-    view_count: int = Field(ge=0)
+    view_count: Count
     sector_free_m: list[float] = Field(min_length=1, max_length=360)
     odom: Pose2D
-    heading_offset_rad: float = 0.0
+    heading_offset_rad: Radians = 0.0
     move: MoveResult | None = None
-    tick: int = Field(ge=0)
+    tick: Count
     scan: LaserScan | None = None
+    mission_id: int = Field(default=-1, ge=-1, le=MAX_COUNT,
+                            description="The mission this observation was taken under, -1 if unknown.")
 
     @model_validator(mode="after")
     def _check(self) -> Observation:
-        if any(d < 0 for d in self.sector_free_m):
-            raise ValueError("sector_free_m must be non-negative")
+        if any(not 0 <= d <= MAX_RANGE_M for d in self.sector_free_m):
+            raise ValueError(f"sector_free_m must be within [0, {MAX_RANGE_M:g}] m")
         return self
 
 
@@ -59,6 +63,6 @@ class ViewMatch(Message):
     SERVICE = "perception"
     TOPIC = "view_match"
 
-    view_id: int = Field(ge=-1)
+    view_id: int = Field(ge=-1, le=MAX_COUNT)
     match_score: float = Field(ge=-1, le=1)
-    view_count: int = Field(ge=0)
+    view_count: Count

@@ -7,6 +7,7 @@ from enum import StrEnum
 from pydantic import Field
 
 from schemas.base import Frozen, Message, Point2D, Pose2D
+from schemas.limits import MAX_DISTANCE_M, Count, Nats, OptionalId
 
 
 class MoveTo(Message):
@@ -20,13 +21,13 @@ class MoveTo(Message):
     SERVICE = "planner"
     TOPIC = "goal"
 
-    goal_id: int = Field(ge=0)
+    goal_id: Count
     waypoints: list[Point2D] = Field(min_length=1, max_length=10_000)
     believed_start: Pose2D
     tolerance_m: float = Field(default=0.15, gt=0, le=5)
     timeout_s: float = Field(default=60.0, gt=0, le=3600)
-    action: int = Field(default=-1, ge=-1)
-    target_place_id: int = Field(default=-1, ge=-1)
+    action: int = Field(default=-1, ge=-1, le=63)
+    target_place_id: OptionalId = -1
 
 
 class PlannerMode(StrEnum):
@@ -64,14 +65,14 @@ class DecisionDiagnostics(Frozen):
     """
 
     stage: DecisionStage
-    goal_place_id: int = Field(default=-1, ge=-1, description="Where the policy heads beyond its first step.")
-    path_steps: float | None = Field(default=None, ge=0)
-    path_length_m: float | None = Field(default=None, ge=0)
-    info_gain_nats: float | None = None
-    utility_nats: float | None = None
-    collision_cost_nats: float | None = None
-    step_cost_nats: float | None = None
-    value_nats: float | None = None
+    goal_place_id: OptionalId = Field(default=-1, description="Where the policy heads beyond its first step.")
+    path_steps: float | None = Field(default=None, ge=0, le=MAX_DISTANCE_M)
+    path_length_m: float | None = Field(default=None, ge=0, le=MAX_DISTANCE_M)
+    info_gain_nats: Nats | None = None
+    utility_nats: Nats | None = None
+    collision_cost_nats: Nats | None = None
+    step_cost_nats: Nats | None = None
+    value_nats: Nats | None = None
     tree_depth: int | None = Field(default=None, ge=0)
     simulations: int | None = Field(default=None, ge=0)
     hypotheses: int | None = Field(default=None, ge=0, description="Re-localisation: places told apart.")
@@ -80,13 +81,13 @@ class DecisionDiagnostics(Frozen):
 class CandidateTerms(Frozen):
     """The expected-free-energy terms of one root action (higher value is better)."""
 
-    action: int = Field(ge=0)
-    target_place_id: int = Field(ge=-1)
-    info_gain: float
-    utility: float
-    collision_cost: float
-    visits: int = Field(ge=0)
-    value: float
+    action: int = Field(ge=0, le=63)
+    target_place_id: OptionalId
+    info_gain: Nats
+    utility: Nats
+    collision_cost: Nats
+    visits: Count
+    value: Nats
     probability: float = Field(ge=0, le=1)
 
 
@@ -100,13 +101,13 @@ class Decision(Message):
     SERVICE = "planner"
     TOPIC = "decision"
 
-    step: int = Field(ge=0)
+    step: Count
     mode: PlannerMode
-    action: int = Field(ge=-1)
-    target_place_id: int = Field(ge=-1)
-    goal_id: int = Field(ge=-1, description="The MoveTo sent for this decision, -1 if none.")
+    action: int = Field(ge=-1, le=63)
+    target_place_id: OptionalId
+    goal_id: OptionalId = Field(description="The MoveTo sent for this decision, -1 if none.")
     candidates: list[CandidateTerms] = Field(default_factory=list, max_length=64)
-    latency_ms: float = Field(ge=0)
+    latency_ms: float = Field(ge=0, le=1e9)
     done: bool = False
     reason: str = Field(default="", max_length=200)
     believed_pose: Pose2D | None = None

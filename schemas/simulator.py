@@ -6,28 +6,41 @@ camera messages. ``TruthState`` is for evaluation only: no agent service may sub
 
 from __future__ import annotations
 
+import array
 from typing import Literal
 
 from pydantic import Field, model_validator
 
 from schemas.base import Frozen, Image, Message
+from schemas.limits import (
+    MAX_AREA_M2,
+    MAX_DISTANCE_M,
+    MAX_DURATION_S,
+    MAX_RANGE_M,
+    MAX_SPEED_MPS,
+    MAX_TURN_RATE_RADPS,
+    Count,
+    Metres,
+    Radians,
+)
 
 
 class LaserScan(Message):
     """One 360-degree 2-D lidar sweep in the robot frame.
 
     ``ranges_m`` holds ``beam_count`` little-endian float32 values. A beam with no return reads
-    ``range_max_m``; a dropped-out (invalid) beam reads 0.0, below ``range_min_m``.
+    ``range_max_m``; a dropped-out (invalid) beam reads 0.0, below ``range_min_m``, or NaN. Values
+    above ``range_max_m`` (and infinities) are refused.
     """
 
     SERVICE = "sim"
     TOPIC = "scan"
 
-    tick: int = Field(ge=0, description="Control tick this sweep belongs to.")
-    angle_min_rad: float
-    angle_increment_rad: float = Field(gt=0)
-    range_min_m: float = Field(ge=0)
-    range_max_m: float = Field(gt=0)
+    tick: Count = Field(description="Control tick this sweep belongs to.")
+    angle_min_rad: float = Field(ge=-10.0, le=10.0)
+    angle_increment_rad: float = Field(gt=0, le=7.0)
+    range_min_m: float = Field(ge=0, le=MAX_RANGE_M)
+    range_max_m: float = Field(gt=0, le=MAX_RANGE_M)
     beam_count: int = Field(gt=0, le=100_000)
     ranges_m: bytes
 
@@ -37,6 +50,11 @@ class LaserScan(Message):
             raise ValueError(f"ranges_m has {len(self.ranges_m)} bytes, expected {4 * self.beam_count}")
         if self.range_min_m >= self.range_max_m:
             raise ValueError(f"range_min_m {self.range_min_m} must be below range_max_m {self.range_max_m}")
+        ranges = array.array("f")
+        ranges.frombytes(self.ranges_m)
+        top = self.range_max_m * 1.001
+        if not all(0.0 <= r <= top or r != r for r in ranges):  # NaN: an invalid beam, as ROS lidars send
+            raise ValueError(f"ranges_m must be NaN or within [0, range_max_m = {self.range_max_m:g}] m")
         return self
 
 
@@ -46,12 +64,12 @@ class Odometry(Message):
     SERVICE = "sim"
     TOPIC = "odom"
 
-    tick: int = Field(ge=0)
-    odom_x_m: float
-    odom_y_m: float
-    odom_yaw_rad: float
-    v_mps: float
-    w_radps: float
+    tick: Count
+    odom_x_m: Metres
+    odom_y_m: Metres
+    odom_yaw_rad: Radians
+    v_mps: float = Field(ge=-MAX_SPEED_MPS, le=MAX_SPEED_MPS)
+    w_radps: float = Field(ge=-MAX_TURN_RATE_RADPS, le=MAX_TURN_RATE_RADPS)
 
 
 class CameraRequest(Message):
@@ -64,20 +82,20 @@ class CameraRequest(Message):
 class CameraIntrinsics(Frozen):
     """Pinhole intrinsics of one camera, pixels."""
 
-    fx_px: float = Field(gt=0)
-    fy_px: float = Field(gt=0)
-    cx_px: float
-    cy_px: float
+    fx_px: float = Field(gt=0, le=1e6)
+    fy_px: float = Field(gt=0, le=1e6)
+    cx_px: float = Field(ge=-1e6, le=1e6)
+    cy_px: float = Field(ge=-1e6, le=1e6)
 
 
 class CameraExtrinsics(Frozen):
     """Pose of one camera in the robot base frame: metres and radians (yaw about z, pitch about y)."""
 
-    x_m: float = 0.0
-    y_m: float = 0.0
-    z_m: float = 0.25
-    yaw_rad: float = 0.0
-    pitch_rad: float = 0.0
+    x_m: float = Field(default=0.0, ge=-100, le=100)
+    y_m: float = Field(default=0.0, ge=-100, le=100)
+    z_m: float = Field(default=0.25, ge=-100, le=100)
+    yaw_rad: Radians = 0.0
+    pitch_rad: Radians = 0.0
 
 
 class CameraImage(Frozen):
@@ -96,7 +114,7 @@ class CameraFrames(Message):
     SERVICE = "sim"
     TOPIC = "camera_frames"
 
-    tick: int = Field(ge=0)
+    tick: Count
     cameras: list[CameraImage] = Field(min_length=1, max_length=16)
     blackout: bool = False
 
@@ -116,19 +134,19 @@ class TruthState(Message):
     SERVICE = "sim"
     TOPIC = "truth"
 
-    tick: int = Field(ge=0)
-    sim_time_s: float = Field(ge=0)
-    true_x_m: float
-    true_y_m: float
-    true_yaw_rad: float
-    distance_m: float = Field(ge=0)
-    covered_m2: float = Field(ge=0)
+    tick: Count
+    sim_time_s: float = Field(ge=0, le=MAX_DURATION_S)
+    true_x_m: Metres
+    true_y_m: Metres
+    true_yaw_rad: Radians
+    distance_m: float = Field(ge=0, le=MAX_DISTANCE_M)
+    covered_m2: float = Field(ge=0, le=MAX_AREA_M2)
     coverage_fraction: float = Field(ge=0, le=1)
-    free_area_m2: float = Field(ge=0)
-    contacts: int = Field(ge=0, description="Ticks in which the robot touched geometry.")
-    start_x_m: float = Field(default=0.0, description="True start pose (origin of the odom frame), world x.")
-    start_y_m: float = 0.0
-    start_yaw_rad: float = 0.0
+    free_area_m2: float = Field(ge=0, le=MAX_AREA_M2)
+    contacts: Count = Field(description="Ticks in which the robot touched geometry.")
+    start_x_m: Metres = Field(default=0.0, description="True start pose (origin of the odom frame), world x.")
+    start_y_m: Metres = 0.0
+    start_yaw_rad: Radians = 0.0
 
 
 class SimCommand(Message):
@@ -137,11 +155,11 @@ class SimCommand(Message):
     SERVICE = "harness"
     TOPIC = "sim_command"
 
-    command_id: int = Field(ge=0)
+    command_id: Count
     kind: Literal["teleport"]
-    true_x_m: float
-    true_y_m: float
-    true_yaw_rad: float
+    true_x_m: Metres
+    true_y_m: Metres
+    true_yaw_rad: Radians
     move_odometry: bool = Field(
         default=False, description="Also move wheel odometry (a person carrying the robot does not)."
     )

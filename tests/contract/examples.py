@@ -83,7 +83,7 @@ EXAMPLES: dict[type[Message], Message] = {
                                                        step_cost_nats=2.1, value_nats=2.1)),
     Observation: Observation(stamp_ns=5_000_000_000, step=4, view_id=2, match_score=0.83, is_new_view=False,
                              view_count=3, sector_free_m=[1.0] * 12, odom=Pose2D(x_m=0.5, y_m=0.4, yaw_rad=0.7),
-                             heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN),
+                             heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN, mission_id=1),
     ViewQuery: ViewQuery(image=_IMG),
     ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3),
     MapUpdate: MapUpdate(seq=9, places=_PLACES, edges=_EDGES, action_count=13),
@@ -96,13 +96,13 @@ EXAMPLES: dict[type[Message], Message] = {
     BeliefState: BeliefState(seq=9, step=4, map_seq=9, current_place_id=0,
                              top_places=[PlaceProbability(place_id=0, probability=0.97)], confidence=0.97,
                              entropy_nats=0.15, believed=Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.7), localised=True,
-                             place_count=2, view_count=3),
+                             place_count=2, view_count=3, move_goal_id=3, mission_id=1),
     Mission: Mission(mission_id=1, kind=MissionKind.REACH, goal_view_id=2, preference_weight=5.0),
     Health: Health(service="planner", pid=1234, uptime_s=12.5, handled=40, published=80, rejected_total=1,
                    rejected={"cogmap/tb3/belief/state/v1|decode": 1}, dropped=0, handler_errors=0,
                    inbox_depth=0, handle_ms_p50=2.0, handle_ms_max=9.5, handle_ms_p99=8.0, rss_peak_mb=96.5,
                    subscribes=["belief.BeliefState", "belief.MapUpdate"], publishes=["planner.Decision"],
-                   serves=[]),
+                   serves=[], slow_handlers=1),
 }
 
 
