@@ -4,7 +4,16 @@
 to what it consumes, and runs a single-threaded loop: zenoh callbacks only decode and push onto one
 inbox, the main thread pops, calls the adapter, and publishes what it returns. Health counters go
 out every ``health_period_s``. A malformed or wrong-schema payload is counted and logged once per
-(key, error kind) and never stops the service. SIGTERM and SIGINT end the loop cleanly.
+(key, error kind) and never stops the service; so is a well-formed message the adapter refuses as
+meaningless (``InputRejected``: a step far outside its window, an impossible odometry jump).
+SIGTERM and SIGINT end the loop cleanly.
+
+Watchdogs: a handler call that runs past ``ServiceSpec.handler_budget_s`` is logged once, with a
+summary of its input, by a watcher thread (and counted in ``Health.slow_handlers``); the loop
+writes a beat to the file descriptor in ``COGMAP_HEARTBEAT_FD`` (set by the supervisor) whenever it
+publishes ``Health``, so a loop that stops (a handler that never returns, a SIGSTOP) is restarted
+by the supervisor. A ``ServiceFailure`` (a full or read-only disk) ends the loop: ``Health.error``
+says why, the beat pipe carries the same line, and the process exits with ``EXIT_FAILED``.
 
 Adapters implement ``Handler``: ``handle(msg)`` returns the messages to publish. Optional hooks:
 ``serve(request) -> reply`` for queryables, ``on_idle(now_s)`` called at least every
@@ -29,7 +38,7 @@ from typing import Any, Protocol
 from runtime.bus import Bus, Closeable, Responder
 from schemas.base import Message
 from schemas.codec import CodecError
-from schemas.errors import CogmapError
+from schemas.errors import CogmapError, InputRejected, ServiceFailure
 from schemas.health import Health
 
 log = logging.getLogger(__name__)
@@ -61,6 +70,7 @@ class ServiceSpec:
             without a newer one, so that a message lost with a crashed consumer or router is delivered
             once it is back. Their consumers must be idempotent (they skip a goal id or step they handled).
         republish_period_s: Quiet time before a republish.
+        handler_budget_s: A handler call running longer than this is logged with its input.
     """
 
     name: str
@@ -72,6 +82,7 @@ class ServiceSpec:
     idle_period_s: float = 0.1
     republish: tuple[type[Message], ...] = ()
     republish_period_s: float = 2.0
+    handler_budget_s: float = 5.0
 
 
 @dataclass
@@ -84,6 +95,8 @@ class Counters:
     rejected: dict[str, int] = field(default_factory=dict)
     dropped: int = 0
     handler_errors: int = 0
+    slow_handlers: int = 0
+    failure: str = ""
     latencies_ms: deque[float] = field(default_factory=lambda: deque(maxlen=256))
 
     def health(self, spec: ServiceSpec, *, inbox_depth: int, connected: bool) -> Health:
@@ -108,6 +121,8 @@ class Counters:
             subscribes=[c.SCHEMA for c in spec.subscribes],
             publishes=[c.SCHEMA for c in spec.publishes],
             serves=[req.SCHEMA for req, _ in spec.serves],
+            slow_handlers=self.slow_handlers,
+            error=self.failure[:500],
         )
 
 
@@ -156,6 +171,90 @@ class _QueryItem:
         self.responder = responder
 
 
+def summarise(msg: Any, *, limit: int = 300) -> str:
+    """A one-line summary of a message for logs: its class and scalar fields (sizes of the rest).
+
+    Examples:
+        >>> from schemas.motion import Twist
+        >>> summarise(Twist(tick=3, v_mps=0.2, w_radps=0.0))
+        'Twist(stamp_ns=0, tick=3, v_mps=0.2, w_radps=0.0)'
+    """
+    if not isinstance(msg, Message):
+        return repr(msg)[:limit]
+    parts = []
+    for name, value in msg:
+        if isinstance(value, bool | int | float | str) or value is None:
+            parts.append(f"{name}={value!r}" if isinstance(value, str) else f"{name}={value}")
+        elif isinstance(value, bytes):
+            parts.append(f"{name}=<{len(value)} bytes>")
+        elif isinstance(value, list | tuple | dict):
+            parts.append(f"{name}=<{len(value)} items>")
+        elif hasattr(value, "model_dump"):
+            inner = ", ".join(f"{k}={v}" for k, v in value.model_dump().items()
+                              if isinstance(v, bool | int | float) or v is None)
+            parts.append(f"{name}=({inner})")
+    text = f"{type(msg).__name__}({', '.join(parts)})"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class _Heartbeat:
+    """The beat pipe to the supervisor (``COGMAP_HEARTBEAT_FD``); silent when there is none."""
+
+    def __init__(self, fd: int | None):
+        self.fd = fd
+        if fd is not None:
+            try:
+                os.set_blocking(fd, False)
+            except OSError:
+                self.fd = None
+
+    @classmethod
+    def from_env(cls) -> _Heartbeat:
+        text = os.environ.get("COGMAP_HEARTBEAT_FD", "")
+        return cls(int(text) if text.isdigit() else None)
+
+    def _write(self, data: bytes) -> None:
+        if self.fd is None:
+            return
+        try:
+            os.write(self.fd, data)
+        except OSError:  # a full pipe (the supervisor is busy) or a closed one: nothing to do
+            pass
+
+    def beat(self) -> None:
+        self._write(b".")
+
+    def fail(self, text: str) -> None:
+        self._write(b"F" + text.replace("\n", " ").encode()[:2000] + b"\n")
+
+
+class _Busy:
+    """What the main loop is running now, for the budget watcher."""
+
+    def __init__(self, what: str, summary: Callable[[], str]):
+        self.what = what
+        self.summary = summary
+        self.t0 = time.monotonic()
+        self.reported = False
+
+
+def _watch_budget(spec: ServiceSpec, current: list[_Busy | None], counters: Counters,
+                  stop: threading.Event) -> None:
+    """Log a handler call that runs past the budget, once, with its input (a daemon thread)."""
+    budget = spec.handler_budget_s
+    period = max(0.05, min(1.0, budget / 4.0))
+    while not stop.wait(period):
+        busy = current[0]
+        if busy is None or busy.reported:
+            continue
+        elapsed = time.monotonic() - busy.t0
+        if elapsed > budget:
+            busy.reported = True
+            counters.slow_handlers += 1
+            log.warning("%s: %s has run for %.1f s (budget %.1f s); input: %s", spec.name, busy.what, elapsed,
+                        budget, busy.summary())
+
+
 def install_stop_signals(stop: threading.Event) -> None:
     """Set ``stop`` on SIGTERM and SIGINT (main thread only; ignored elsewhere)."""
     if threading.current_thread() is not threading.main_thread():
@@ -172,6 +271,7 @@ def run_service(
     stop: threading.Event | None = None,
     health_period_s: float = 1.0,
     ready: Callable[[], None] | None = None,
+    heartbeat_fd: int | None = None,
 ) -> Counters:
     """Run ``handler`` on ``bus`` until ``stop`` is set (or SIGTERM/SIGINT in the main thread).
 
@@ -182,9 +282,10 @@ def run_service(
         stop: Event that ends the loop; a new one bound to SIGTERM/SIGINT if None.
         health_period_s: Period of ``Health`` messages.
         ready: Called once everything is declared (tests use it as a barrier).
+        heartbeat_fd: Where to write beats (default: ``COGMAP_HEARTBEAT_FD`` from the environment).
 
     Returns:
-        The final counters.
+        The final counters; ``failure`` is set when a ``ServiceFailure`` stopped the loop.
     """
     if stop is None:
         stop = threading.Event()
@@ -192,8 +293,9 @@ def run_service(
     counters = Counters()
     inbox = _Inbox(spec.latest_only, counters)
     logged: set[tuple[str, str]] = set()
+    heart = _Heartbeat(heartbeat_fd) if heartbeat_fd is not None else _Heartbeat.from_env()
 
-    def on_reject(key: str, exc: CodecError) -> None:
+    def on_reject(key: str, exc: CodecError | InputRejected) -> None:
         label = f"{key}|{exc.kind}"
         counters.rejected[label] = counters.rejected.get(label, 0) + 1
         if (key, exc.kind) not in logged:
@@ -224,13 +326,28 @@ def run_service(
             if type(out) in republished:
                 last_events[type(out)] = (out, time.monotonic())
 
-    def guarded(what: str, fn: Callable[[], Iterable[Message] | None]) -> None:
+    current: list[_Busy | None] = [None]
+    watch_stop = threading.Event()
+    watcher = threading.Thread(target=_watch_budget, args=(spec, current, counters, watch_stop),
+                               name=f"{spec.name}-budget", daemon=True)
+    watcher.start()
+
+    def guarded(what: str, fn: Callable[[], Iterable[Message] | None], msg: Any = None) -> None:
         t0 = time.perf_counter()
+        current[0] = _Busy(what, lambda: summarise(msg) if msg is not None else "(none)")
         try:
             publish_all(fn())
+        except InputRejected as exc:
+            key = type(msg).key(bus.robot_id) if isinstance(msg, Message) else what
+            on_reject(key, exc)
+        except ServiceFailure as exc:
+            counters.failure = f"{spec.name}: {exc}"
+            log.error("%s; the service stops", counters.failure)
         except Exception:
             counters.handler_errors += 1
             log.exception("%s: %s failed; the service goes on", spec.name, what)
+        finally:
+            current[0] = None
         counters.latencies_ms.append((time.perf_counter() - t0) * 1000.0)
 
     on_start = getattr(handler, "on_start", None)
@@ -241,14 +358,16 @@ def run_service(
     on_idle = getattr(handler, "on_idle", None)
     next_health = 0.0
     next_idle = time.monotonic() + spec.idle_period_s
+    def publish_health() -> None:
+        bus.publish(counters.health(spec, inbox_depth=inbox.queue.qsize(), connected=bus.is_connected()),
+                    service=spec.name)
+
     try:
-        while not stop.is_set():
+        while not stop.is_set() and not counters.failure:
             now = time.monotonic()
             if now >= next_health:
-                bus.publish(
-                    counters.health(spec, inbox_depth=inbox.queue.qsize(), connected=bus.is_connected()),
-                    service=spec.name,
-                )
+                publish_health()
+                heart.beat()
                 next_health = now + health_period_s
             if on_idle is not None and now >= next_idle:
                 guarded("on_idle", lambda now=now: on_idle(now))
@@ -264,15 +383,23 @@ def run_service(
                 continue
             counters.handled += 1
             if kind == "msg":
-                guarded(f"handle({type(item).__name__})", lambda item=item: handler.handle(item))
+                guarded(f"handle({type(item).__name__})", lambda item=item: handler.handle(item), item)
             elif kind == "latest":
                 msg = inbox.take_latest(item)
-                guarded(f"handle({item.__name__})", lambda msg=msg: handler.handle(msg))
+                guarded(f"handle({item.__name__})", lambda msg=msg: handler.handle(msg), msg)
             elif kind == "query":
-                _answer(spec.name, serve, item, counters)
+                current[0] = _Busy(f"serve({type(item.request).__name__})", lambda item=item: summarise(item.request))
+                try:
+                    _answer(spec.name, serve, item, counters)
+                finally:
+                    current[0] = None
             elif kind == "alive" and on_alive is not None:
                 guarded("on_alive", lambda item=item: on_alive(*item))
+        if counters.failure:
+            publish_health()
+            heart.fail(counters.failure)
     finally:
+        watch_stop.set()
         on_stop = getattr(handler, "on_stop", None)
         if on_stop is not None:
             guarded("on_stop", on_stop)

@@ -21,7 +21,8 @@ from pydantic import BaseModel, ValidationError
 from runtime.bus import Bus, ZenohBus
 from runtime.service import Handler, ServiceSpec, run_service
 from runtime.zconfig import ZenohSettings
-from schemas.errors import ConfigError, describe_validation_error
+from schemas.errors import EXIT_CONFIG, EXIT_FAILED, CogmapError, ConfigError, describe_validation_error
+from schemas.health import Health
 
 log = logging.getLogger(__name__)
 C = TypeVar("C", bound=BaseModel)
@@ -112,7 +113,9 @@ def service_main(
         description: ``--help`` text.
 
     Returns:
-        The process exit code: 0 on a clean stop, 2 on a configuration error.
+        The process exit code: 0 on a clean stop, 2 (``EXIT_CONFIG``) on a configuration error, 3
+        (``EXIT_FAILED``) when the service stopped on a ``ServiceFailure`` or could not be built (its
+        state cannot be read or written): the supervisor does not restart it.
     """
     parser = argparse.ArgumentParser(prog=f"python -m services.{name}", description=description)
     add_connection_args(parser)
@@ -138,9 +141,28 @@ def service_main(
         config = build_config(config_cls, layers, what=name)
     except (ConfigError, OSError, tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         log.error("%s", exc)
-        return 2
+        return EXIT_CONFIG
     log.info("%s configuration: %s", name, config.model_dump_json())
     with ZenohBus.open(zenoh_settings_from_args(args), robot_id=args.robot_id) as bus:
-        spec, handler = build(config, bus)
-        run_service(bus, spec, handler)
-    return 0
+        try:
+            spec, handler = build(config, bus)
+        except CogmapError as exc:
+            return _fail_at_start(bus, name, str(exc))
+        counters = run_service(bus, spec, handler)
+    return EXIT_FAILED if counters.failure else 0
+
+
+def _fail_at_start(bus: Bus, name: str, text: str) -> int:
+    """Report a service that cannot be built (one log line, ``Health.error``, the beat pipe); ``EXIT_FAILED``."""
+    line = f"{name}: {text}"
+    log.error("%s; the service does not start", line)
+    bus.publish(Health(service=name, pid=os.getpid(), uptime_s=0.0, handled=0, published=0, rejected_total=0,
+                       dropped=0, handler_errors=0, inbox_depth=0, handle_ms_p50=0.0, handle_ms_max=0.0,
+                       error=line[:500]), service=name)
+    fd = os.environ.get("COGMAP_HEARTBEAT_FD", "")
+    if fd.isdigit():
+        try:
+            os.write(int(fd), b"F" + line.replace("\n", " ").encode()[:2000] + b"\n")
+        except OSError:
+            pass
+    return EXIT_FAILED

@@ -105,3 +105,77 @@ def test_the_last_event_is_published_again_after_a_quiet_period():
     assert {o.tick for o in bus.of_type(Odometry)} == {2}
     stop.set()
     thread.join(5)
+
+
+class Picky(Echo):
+    """Refuses a Twist for a tick far ahead (a meaning check), stops on a disk failure, hangs on tick 7."""
+
+    def __init__(self, release=None):
+        super().__init__()
+        self.release = release
+
+    def handle(self, msg):
+        from schemas.errors import InputRejected, ServiceFailure
+        if msg.tick > 1000:
+            raise InputRejected(f"tick {msg.tick} is far ahead", kind="tick_window")
+        if msg.tick == 13:
+            raise ServiceFailure("cannot save to /full: No space left on device (ENOSPC)")
+        if msg.tick == 7 and self.release is not None:
+            self.release.wait(5)
+        return super().handle(msg)
+
+
+@pytest.mark.timeout(20)
+def test_a_meaningless_message_is_counted_like_a_malformed_one():
+    bus = FakeBus()
+    handler = Picky()
+    stop, thread, result = run_in_thread(bus, handler)
+    bus.inject(Twist(tick=10**9, v_mps=0.2, w_radps=0.0))
+    bus.inject(Twist(tick=4, v_mps=0.2, w_radps=0.0))
+    assert wait_for(lambda: len(bus.of_type(Odometry)) == 1)
+    stop.set()
+    thread.join(5)
+    counters = result["c"]
+    assert counters.rejected == {f"{Twist.key('tb3')}|tick_window": 1}
+    assert counters.handler_errors == 0
+
+
+@pytest.mark.timeout(20)
+def test_a_handler_past_its_budget_is_logged_with_its_input(caplog):
+    import dataclasses
+    bus = FakeBus()
+    release = threading.Event()
+    spec = dataclasses.replace(SPEC, handler_budget_s=0.1)
+    stop, thread, result = run_in_thread(bus, Picky(release), spec)
+    with caplog.at_level("WARNING", logger="runtime.service"):
+        bus.inject(Twist(tick=7, v_mps=0.25, w_radps=0.0))
+        assert wait_for(lambda: "budget" in caplog.text)
+        release.set()
+        assert wait_for(lambda: len(bus.of_type(Odometry)) == 1)
+    stop.set()
+    thread.join(5)
+    assert "handle(Twist) has run for" in caplog.text and "Twist(stamp_ns=0, tick=7, v_mps=0.25" in caplog.text
+    assert result["c"].slow_handlers == 1
+
+
+@pytest.mark.timeout(20)
+def test_a_service_failure_stops_the_loop_and_health_says_why():
+    import os
+    bus = FakeBus()
+    read_fd, write_fd = os.pipe()
+    stop, ready = threading.Event(), threading.Event()
+    result = {}
+    t = threading.Thread(target=lambda: result.update(c=run_service(
+        bus, SPEC, Picky(), stop=stop, ready=ready.set, health_period_s=0.05, heartbeat_fd=write_fd)))
+    t.start()
+    assert ready.wait(5)
+    bus.inject(Twist(tick=13, v_mps=0.2, w_radps=0.0))
+    t.join(5)
+    assert not t.is_alive(), "the loop must stop by itself"
+    assert "ENOSPC" in result["c"].failure
+    assert bus.of_type(Health)[-1].error == "echo: cannot save to /full: No space left on device (ENOSPC)"
+    os.set_blocking(read_fd, False)
+    beats = os.read(read_fd, 4096)
+    assert beats.startswith(b".") and beats.endswith(b"Fecho: cannot save to /full: No space left on device (ENOSPC)\n")
+    os.close(read_fd)
+    os.close(write_fd)
