@@ -74,7 +74,9 @@ def main_up(argv: Sequence[str]) -> int:
 def main_ps(argv: Sequence[str]) -> int:
     """``cogmap ps``: list the services of running compositions."""
     parser = argparse.ArgumentParser(prog="cogmap ps", description="List each service of the running "
-                                     "compositions (cogmap up and cogmap explore) with pid, state, restarts, uptime.")
+                                     "compositions (cogmap up and cogmap explore) with pid, state, restarts, uptime "
+                                     "and the reason of the last restart or failure (a crash, the watchdog, a "
+                                     "fatal error).")
     parser.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args(argv)
     comps = running_compositions()
@@ -87,10 +89,10 @@ def main_ps(argv: Sequence[str]) -> int:
     for comp in comps:
         sys.stdout.write(f"{comp['name']}  robot={comp['robot_id']}  router={comp['endpoint']}  "
                          f"supervisor pid={comp['supervisor_pid']}\n")
-        sys.stdout.write(f"  {'SERVICE':<12} {'PID':>7} {'STATE':<8} {'RESTARTS':>8} {'UPTIME':>9}\n")
+        sys.stdout.write(f"  {'SERVICE':<12} {'PID':>7} {'STATE':<8} {'RESTARTS':>8} {'UPTIME':>9}  LAST REASON\n")
         for svc in comp["services"]:
             sys.stdout.write(f"  {svc['name']:<12} {svc['pid'] or '-':>7} {svc['state']:<8} "
-                             f"{svc['restarts']:>8} {svc['uptime_s']:>8.1f}s\n")
+                             f"{svc['restarts']:>8} {svc['uptime_s']:>8.1f}s  {svc.get('reason') or ''}\n")
     return 0
 
 

@@ -13,6 +13,7 @@ A compose file is TOML::
     max_restarts = 5
     backoff_initial_s = 0.5
     backoff_max_s = 5.0
+    watchdog_s = 30.0                 # no health for this long: killed and restarted (0: off)
 
     [security]                        # the secure profile (compose/secure.toml)
     enabled = true                    # per-service passwords and the router's access control
@@ -50,6 +51,8 @@ class RestartPolicy(BaseModel):
     backoff_initial_s: float = Field(default=0.5, ge=0)
     backoff_max_s: float = Field(default=5.0, ge=0)
     reset_after_s: float = Field(default=30.0, gt=0, description="Uptime after which the restart count resets.")
+    watchdog_s: float = Field(default=30.0, ge=0, description="A service whose health beats stop this long is "
+                              "killed and restarted (0: never).")
 
 
 class RouterSpec(BaseModel):

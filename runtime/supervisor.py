@@ -8,6 +8,12 @@ and ``PR_SET_PDEATHSIG`` so that it dies with a killed supervisor: no orphan pro
 child is restarted with exponential back-off up to ``max_restarts``; its count resets after
 ``reset_after_s`` of healthy uptime. State is written atomically to
 ``$COGMAP_STATE_DIR/<name>.json`` (default ``~/.local/state/cogmap``) on every change.
+
+Watchdog: every service gets a pipe (``COGMAP_HEARTBEAT_FD``) on which its loop writes a beat with
+each ``Health``. A service whose beats stop for ``watchdog_s`` (a handler that never returns, a
+stopped process) is killed and restarted like a crashed one, and ``cogmap ps`` says why. A service
+that exits with ``EXIT_FAILED`` (it stopped on a fatal error, e.g. a full disk, and sent the reason
+down its pipe) is not restarted: its state is ``failed`` with that reason.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from runtime.security import (
 )
 from runtime.settings import parse_value, set_dotted
 from runtime.zconfig import ZenohSettings
-from schemas.errors import ConfigError
+from schemas.errors import EXIT_FAILED, ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -91,18 +97,77 @@ class Child:
     next_start_at: float = 0.0
     exit_code: int | None = None
     failures: int = 0
+    heartbeat: bool = False
+    reason: str = ""
+    last_beat: float | None = None
+    failure: str = ""
+    _beat_fd: int | None = None
+    _beat_buffer: bytes = b""
 
     def start(self) -> None:
-        """Spawn the process (logs appended to ``log_path``)."""
+        """Spawn the process (logs appended to ``log_path``; a beat pipe if ``heartbeat``)."""
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.log_path, "ab") as out:
-            self.proc = subprocess.Popen(
-                self.argv, cwd=REPO, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
-                start_new_session=True, preexec_fn=_die_with_parent, env={**os.environ, **self.env},
-            )
+        self._close_beats()
+        env = {**os.environ, **self.env}
+        pass_fds: tuple[int, ...] = ()
+        write_fd = None
+        if self.heartbeat:
+            self._beat_fd, write_fd = os.pipe()
+            os.set_blocking(self._beat_fd, False)
+            env["COGMAP_HEARTBEAT_FD"] = str(write_fd)
+            pass_fds = (write_fd,)
+        try:
+            with open(self.log_path, "ab") as out:
+                self.proc = subprocess.Popen(
+                    self.argv, cwd=REPO, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                    start_new_session=True, preexec_fn=_die_with_parent, env=env, pass_fds=pass_fds,
+                )
+        finally:
+            if write_fd is not None:
+                os.close(write_fd)
         self.state = "running"
         self.started_at = time.time()
+        self.last_beat = None
+        self.failure = ""
         self.exit_code = None
+
+    def read_beats(self, now: float) -> None:
+        """Take what the child wrote on its beat pipe: beats, and a failure line (``F<reason>``)."""
+        if self._beat_fd is None:
+            return
+        chunks = []
+        while True:
+            try:
+                data = os.read(self._beat_fd, 65536)
+            except BlockingIOError:
+                break
+            except OSError:
+                self._close_beats()
+                break
+            if not data:
+                break
+            chunks.append(data)
+        if not chunks:
+            return
+        self.last_beat = now
+        self._beat_buffer += b"".join(chunks)
+        while True:  # beats are dots; a failure is "F<reason>\n"
+            start = self._beat_buffer.find(b"F")
+            if start < 0:
+                self._beat_buffer = b""
+                return
+            end = self._beat_buffer.find(b"\n", start)
+            if end < 0:
+                self._beat_buffer = self._beat_buffer[start:]
+                return
+            self.failure = self._beat_buffer[start + 1:end].decode(errors="replace")
+            self._beat_buffer = self._beat_buffer[end + 1:]
+
+    def _close_beats(self) -> None:
+        if self._beat_fd is not None:
+            os.close(self._beat_fd)
+            self._beat_fd = None
+        self._beat_buffer = b""
 
     @property
     def pid(self) -> int | None:
@@ -114,6 +179,7 @@ class Child:
         return {
             "name": self.name, "pid": self.pid, "state": self.state, "restarts": self.restarts,
             "started_at": self.started_at, "exit_code": self.exit_code, "log": str(self.log_path),
+            "reason": self.reason,
         }
 
 
@@ -170,7 +236,7 @@ class Supervisor:
                 continue
             env = {"COGMAP_ZENOH_PASSWORD": self.credentials.password(name)} if self.credentials else {}
             child = Child(name=name, argv=self._service_argv(name), policy=self.compose.restart_of(name),
-                          log_path=self.run_dir / "logs" / f"{name}.log", env=env)
+                          log_path=self.run_dir / "logs" / f"{name}.log", env=env, heartbeat=True)
             self.children[name] = child
             child.start()
             log.info("started %s (pid %s)", name, child.pid)
@@ -281,17 +347,28 @@ class Supervisor:
 
     def _poll_child(self, child: Child, now: float) -> bool:
         if child.state == "running" and child.proc is not None:
+            child.read_beats(now)
             code = child.proc.poll()
             if code is None:
                 if child.failures and now - child.started_at > child.policy.reset_after_s:
                     child.failures = 0
-                return False
+                return self._watchdog(child, now)
+            child.read_beats(now)
             child.exit_code = code
+            if code == EXIT_FAILED:
+                child.state = "failed"
+                child.reason = child.failure or f"stopped on a fatal error (exit code {code}; see {child.log_path})"
+                log.error("%s stopped on a fatal error and is not restarted: %s", child.name, child.reason)
+                return True
             wants = child.policy.policy == "always" or (child.policy.policy == "on-failure" and code != 0)
             if not wants or self.stop_event.is_set():
                 child.state = "exited"
                 log.info("%s exited with %s", child.name, code)
                 return True
+            if not child.reason.startswith("watchdog"):
+                child.reason = f"exited with code {code}"
+            else:
+                child.reason += f"; exited with code {code}"
             if child.failures >= child.policy.max_restarts:
                 child.state = "failed"
                 log.error("%s exited with %s and has failed %d times: giving up", child.name, code, child.failures)
@@ -308,6 +385,24 @@ class Supervisor:
             log.info("restarted %s (pid %s, restart %d)", child.name, child.pid, child.restarts)
             return True
         return False
+
+    def _watchdog(self, child: Child, now: float) -> bool:
+        """Kill a running service whose beats stopped for ``watchdog_s`` (it is then restarted as crashed)."""
+        limit = child.policy.watchdog_s
+        if not child.heartbeat or limit <= 0 or child.last_beat is None or child.proc is None:
+            return False
+        silent = now - child.last_beat
+        if silent < limit:
+            return False
+        child.reason = (f"watchdog: no health for {silent:.0f} s (a handler that does not return, or a stopped "
+                        f"process); killed")
+        log.error("%s: %s", child.name, child.reason)
+        try:
+            os.killpg(child.proc.pid, signal.SIGKILL)
+        except OSError:
+            child.proc.kill()
+        child.last_beat = None
+        return True
 
     def stop(self) -> None:
         """SIGTERM every service, then the router; SIGKILL what is left after the grace time."""
@@ -326,7 +421,10 @@ class Supervisor:
                     proc.kill()
                     proc.wait(1.0)
             for c in group:
-                c.state = "stopped"
+                if c.state != "failed":
+                    c.state = "stopped"
+                c.read_beats(time.time())
+                c._close_beats()
         self.write_state(final=True)
 
     def run_forever(self, stop: threading.Event, *, period_s: float = 0.1) -> None:
