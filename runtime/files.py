@@ -8,6 +8,7 @@ file and raises ``OSError`` for the caller to report.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
@@ -75,3 +76,15 @@ def write_text_atomic(path: Path | str, text: str, *, mode: int = 0o644) -> None
 def write_json_atomic(path: Path | str, data: Any, *, indent: int | None = 1) -> None:
     """``write_atomic`` of ``data`` as JSON (with a final newline)."""
     write_atomic(path, (json.dumps(data, indent=indent) + "\n").encode())
+
+
+def describe_os_error(exc: OSError, what: str) -> str:
+    """One line for a failed file operation: ``cannot save X: No space left on device (ENOSPC)``.
+
+    Examples:
+        >>> describe_os_error(OSError(errno.EROFS, "Read-only file system", "/mnt/runs"), "cannot write /mnt/runs")
+        'cannot write /mnt/runs: Read-only file system (EROFS)'
+    """
+    name = errno.errorcode.get(exc.errno or 0, "") if exc.errno else ""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    return f"{what}: {reason}" + (f" ({name})" if name else "")

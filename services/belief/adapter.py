@@ -2,18 +2,29 @@
 
 No domain logic: it calls ``core.step``, numbers the messages, checkpoints after every step and
 answers ``MapSnapshotRequest``. Logging lives here, not in the core.
+
+Meaning checks (``config.plausibility``): an observation whose step is far beyond the last one, whose
+odometry moved farther than the robot can drive in the elapsed ticks, or whose move reports such a
+displacement is refused (``InputRejected``: counted in ``Health.rejected``, nothing changes); the same
+odometry jump seen ``strikes`` times in a row is accepted with the dead reckoning re-anchored.
+A checkpoint that cannot be read or written is a ``ServiceFailure``: the service stops and says why
+rather than start an empty map over it or go on without saving.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 from collections.abc import Iterable
 from pathlib import Path
 
 from runtime.bus import Bus
+from runtime.files import describe_os_error
 from runtime.service import ServiceSpec
 from schemas.base import Message
 from schemas.belief import BeliefState, GridRequest, MapSnapshot, MapSnapshotRequest, MapUpdate, OccupancyGrid
+from schemas.errors import InputRejected, ServiceFailure
 from schemas.mission import Mission
 from schemas.perception import Observation
 from services.belief import checkpoint, core, messages
@@ -37,6 +48,8 @@ class BeliefHandler:
         self.state_seq = 0
         self.mission: Mission | None = None
         self._any_step = False
+        self._strikes = 0
+        self._state_sent = False
         self._dir = Path(config.checkpoint_dir) if config.checkpoint_dir else None
         self._restore()
 
@@ -45,9 +58,9 @@ class BeliefHandler:
             return
         try:
             restored = checkpoint.load(self._dir, self.config)
-        except BeliefError:
-            log.exception("belief: checkpoint in %s unusable; starting with an empty map", self._dir)
-            return
+        except Exception as exc:  # any damage (BeliefError, a truncated zip, bad arrays): say so and stop
+            raise ServiceFailure(f"the checkpoint in {self._dir} cannot be read ({type(exc).__name__}: {exc}); "
+                                 "move it aside to start a new map") from exc
         if restored is not None:
             self.belief, self.map_seq, self.state_seq = restored
             log.info("belief: restored %d places at step %d (map seq %d) from %s",
@@ -61,15 +74,19 @@ class BeliefHandler:
         across missions.
         """
         if isinstance(msg, Mission):
+            if self.mission is None or msg.mission_id != self.mission.mission_id:
+                self._any_step = True  # a new mission: perception may start counting again
             self.mission = msg
-            self._any_step = True
             return []
         if not isinstance(msg, Observation):
             return []
+        if self._is_repeat(msg):
+            return self._answer_repeat(msg)
         if msg.step <= self.belief.last_step and self.belief.observations and not self._any_step:
             log.debug("belief: observation step %d already handled (last %d); ignored", msg.step,
                       self.belief.last_step)
             return []
+        msg = self._plausible(msg)
         self.belief, report = core.step(self.belief, msg, self.config)
         self._any_step = False
         if report.move_disagreed and msg.move is not None:
@@ -79,14 +96,14 @@ class BeliefHandler:
         self.map_seq += 1
         self.state_seq += 1
         update = messages.map_update(self.belief, report, seq=self.map_seq, config=self.config)
-        state = messages.belief_state(self.belief, seq=self.state_seq, map_seq=self.map_seq,
-                                      top=self.config.top_places, stamp_ns=msg.stamp_ns)
+        state = self._state(msg)
         if self._dir is not None:
             try:
                 checkpoint.save(self._dir, self.belief, map_seq=self.map_seq, state_seq=self.state_seq)
-            except OSError:
-                log.exception("belief: checkpoint to %s failed at step %d; the step is not persisted",
-                              self._dir, msg.step)
+            except OSError as exc:
+                raise ServiceFailure(describe_os_error(exc, f"cannot save the checkpoint of step {msg.step} "
+                                                            f"to {self._dir}")) from exc
+        self._state_sent = True
         log.debug("belief: step %d place %d conf %.2f places %d", msg.step, state.current_place_id,
                   state.confidence, state.place_count)
         out: list[Message] = [update, state]
@@ -96,6 +113,69 @@ class BeliefHandler:
             if grid is not None:
                 out.append(grid.model_copy(update={"stamp_ns": msg.stamp_ns}))
         return out
+
+    def _state(self, obs: Observation) -> BeliefState:
+        """The ``BeliefState`` after ``obs``, naming the move and the mission it answers."""
+        state = messages.belief_state(self.belief, seq=self.state_seq, map_seq=self.map_seq,
+                                      top=self.config.top_places, stamp_ns=obs.stamp_ns)
+        return state.model_copy(update={"move_goal_id": obs.move.goal_id if obs.move is not None else -1,
+                                        "mission_id": obs.mission_id})
+
+    def _is_repeat(self, obs: Observation) -> bool:
+        """The observation handled last, delivered again (perception re-publishes it while the loop is quiet)."""
+        last = self.belief.last_odom
+        return (self.belief.observations > 0 and obs.step == self.belief.last_step and last is not None
+                and obs.tick == last[3])
+
+    def _answer_repeat(self, obs: Observation) -> list[Message]:
+        """A repeat is not learned again; a restarted belief that never published this step's state does now."""
+        if self._state_sent:
+            return []
+        self._state_sent = True
+        log.info("belief: step %d was handled before a restart; publishing its state again", obs.step)
+        return [self._state(obs)]
+
+    def _plausible(self, obs: Observation) -> Observation:
+        """``obs`` if it is possible after the last observation, re-anchored after repeated jumps.
+
+        Raises:
+            InputRejected: the step, the odometry or the move's displacement is beyond what the robot
+                can do since the last observation.
+        """
+        p = self.config.plausibility
+        last_step = self.belief.last_step
+        if self.belief.observations and obs.step > last_step + p.step_window:
+            raise InputRejected(f"observation step {obs.step} is more than {p.step_window} beyond the last one "
+                                f"({last_step})", kind="step_window")
+        problems = []
+        ref = self.belief.last_odom
+        if ref is not None and obs.tick >= ref[3]:
+            ticks = obs.tick - ref[3]
+            limit = p.max_speed_mps * min(ticks * p.tick_s, p.max_gap_s) + p.margin_m
+            jump = math.hypot(obs.odom.x_m - ref[0], obs.odom.y_m - ref[1])
+            if jump > limit:
+                problems.append(f"odometry moved {jump:.3g} m in {ticks} ticks (at most {limit:.3g} m)")
+        move = obs.move
+        if move is not None:
+            limit = p.max_speed_mps * min(move.duration_s, p.max_gap_s) + p.margin_m
+            moved = math.hypot(move.believed_dx_m, move.believed_dy_m)
+            if moved > limit:
+                problems.append(f"move {move.goal_id} reports {moved:.3g} m in {move.duration_s:.3g} s "
+                                f"(at most {limit:.3g} m)")
+        if not problems:
+            self._strikes = 0
+            return obs
+        self._strikes += 1
+        if self._strikes < p.strikes:
+            raise InputRejected(f"observation step {obs.step}: {'; '.join(problems)}", kind="odometry_jump")
+        log.warning("belief: step %d: %s, %d times in a row; re-anchoring the dead reckoning there", obs.step,
+                    "; ".join(problems), self._strikes)
+        self._strikes = 0
+        self.belief = dataclasses.replace(self.belief, last_odom=None)
+        if move is None:
+            return obs
+        still = move.model_copy(update={"believed_dx_m": 0.0, "believed_dy_m": 0.0, "believed_dyaw_rad": 0.0})
+        return obs.model_copy(update={"move": still})
 
     def serve(self, request: Message) -> Message:
         """Answer ``MapSnapshotRequest`` with the whole map, ``GridRequest`` with the occupancy grid.

@@ -61,6 +61,8 @@ class BeliefConfig(_Model):
         view_prior: Symmetric Dirichlet prior of every place's view distribution.
         pose_sigma_m: Standard deviation of the motion kernel for a zero displacement.
         odometry_noise_fraction: Extra standard deviation per metre of measured displacement.
+        max_search_radius_m: Largest radius of the candidate search around a predicted pose (three
+            sigmas, growing with the displacement), so one absurd displacement cannot make a step endless.
         pose_outlier: Floor of the motion kernel (relative to its peak): how possible a teleport is.
         transition_weight: Exponent of the learned transition prior (odometry must be able to win).
         transition_prior: Dirichlet concentration c0 of the "any other place" outcome of every row.
@@ -121,6 +123,7 @@ class BeliefConfig(_Model):
     view_prior: float = Field(default=0.1, gt=0)
     pose_sigma_m: float = Field(default=0.15, gt=0.001)
     odometry_noise_fraction: float = Field(default=0.1, ge=0.0, le=2.0)
+    max_search_radius_m: float = Field(default=10.0, gt=0.1, le=1000.0)
     pose_outlier: float = Field(default=0.01, gt=0.0, lt=1.0)
     transition_weight: float = Field(default=0.5, ge=0.0, le=1.0)
     transition_prior: float = Field(default=1.0, gt=0)
@@ -181,6 +184,30 @@ class BeliefConfig(_Model):
         return self
 
 
+class Plausibility(_Model):
+    """What an observation may claim relative to the last one; the adapter refuses the rest.
+
+    A refused observation is counted in ``Health.rejected`` and changes nothing. Odometry that jumps
+    ``strikes`` observations in a row (the robot was carried, the odometry was reset) is then
+    accepted with the dead reckoning re-anchored on it (no displacement for that step).
+
+    Attributes:
+        max_speed_mps: Fastest the robot can drive, m/s (the ``Twist`` schema's bound).
+        tick_s: Simulated time of one control tick, seconds.
+        margin_m: Added to the distance the elapsed ticks allow, metres.
+        max_gap_s: Longest time between two observations the distance bound grows with, seconds.
+        step_window: Largest step increase from one observation to the next.
+        strikes: Consecutive refused odometry jumps after which the new odometry is accepted.
+    """
+
+    max_speed_mps: float = Field(default=2.0, gt=0.0, le=100.0)
+    tick_s: float = Field(default=0.1, gt=0.0, le=10.0)
+    margin_m: float = Field(default=5.0, ge=0.0, le=1000.0)
+    max_gap_s: float = Field(default=600.0, gt=0.0)
+    step_window: int = Field(default=10_000, ge=1)
+    strikes: int = Field(default=3, ge=1)
+
+
 class BeliefServiceConfig(BeliefConfig):
     """The belief model plus the adapter's own settings.
 
@@ -189,8 +216,10 @@ class BeliefServiceConfig(BeliefConfig):
         top_places: Posterior entries published in ``BeliefState.top_places``.
         grid_publish_every: Publish the ``OccupancyGrid`` every this many observations (0: never;
             it is always served on ``grid_request``).
+        plausibility: Bounds of an observation relative to the last one.
     """
 
     checkpoint_dir: str | None = None
     top_places: int = Field(default=8, ge=1, le=32)
     grid_publish_every: int = Field(default=5, ge=0)
+    plausibility: Plausibility = Field(default_factory=Plausibility)

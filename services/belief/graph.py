@@ -101,6 +101,11 @@ class PlaceMap:
         j0, j1 = math.floor((y_m - radius_m) / c), math.floor((y_m + radius_m) / c)
         out: list[int] = []
         cells = self.cells
+        if (i1 - i0 + 1) * (j1 - j0 + 1) > len(cells):  # a huge radius: visit the occupied cells instead
+            for (i, j), found in cells.items():
+                if i0 <= i <= i1 and j0 <= j <= j1:
+                    out.extend(found)
+            return out
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
                 found = cells.get((i, j))
@@ -300,11 +305,18 @@ class MapEditor:
         """Ids of the places within ``radius_m`` (including the ones added in this step), nearest first."""
         c = self.cell_m
         ids: list[int] = []
-        for i in range(math.floor((x_m - radius_m) / c), math.floor((x_m + radius_m) / c) + 1):
-            for j in range(math.floor((y_m - radius_m) / c), math.floor((y_m + radius_m) / c) + 1):
-                found = self._cells.get((i, j))
-                if found:
+        i0, i1 = math.floor((x_m - radius_m) / c), math.floor((x_m + radius_m) / c)
+        j0, j1 = math.floor((y_m - radius_m) / c), math.floor((y_m + radius_m) / c)
+        if (i1 - i0 + 1) * (j1 - j0 + 1) > len(self._cells):  # a huge radius: visit the occupied cells instead
+            for (i, j), found in self._cells.items():
+                if i0 <= i <= i1 and j0 <= j <= j1:
                     ids.extend(found)
+        else:
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    found = self._cells.get((i, j))
+                    if found:
+                        ids.extend(found)
         if not ids:
             return []
         arr = np.asarray(ids, dtype=np.int64)

@@ -18,7 +18,8 @@ Glossary (pymdp notation, allowed in this module and ``learning``):
 
 Inference (Eq. 1, one step, in log space):
     log qs(s') = log A_o(o | s') + logsumexp_s [log qs_prev(s) + w_B log B(s' | s, a) + log A_p(s' | s)] - Z
-over a candidate set: the previous support, the places near each hypothesis' predicted pose, their
+over a candidate set: the previous support, the places near each hypothesis' predicted pose (within three
+sigmas, at most ``max_search_radius_m``), their
 learned targets and the places that have shown the observed view (so vision can re-localise anywhere).
 """
 
@@ -53,7 +54,7 @@ def infer(editor: MapEditor, q_ids: IntArray, q_probs: FloatArray, *, offset: Fl
         ``(ids, probs)``: at most ``max_support`` places, most probable first, probabilities sum to 1.
     """
     sigma = config.pose_sigma_m + config.odometry_noise_fraction * float(np.hypot(*displacement))
-    radius = 3.0 * sigma
+    radius = min(3.0 * sigma, config.max_search_radius_m)  # bounded work, whatever the displacement
     xy = editor.xy
     src = np.asarray(q_ids, dtype=np.int64)
     src_p = np.asarray(q_probs, dtype=np.float64)

@@ -2,9 +2,11 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 from runtime.service import run_service
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
+from schemas.errors import ServiceFailure
 from schemas.mission import Mission, MissionKind
 from services.belief import checkpoint
 from services.belief.adapter import SPEC, BeliefHandler, build
@@ -65,7 +67,11 @@ def test_repeated_observation_is_ignored_but_a_mission_allows_a_new_count():
     assert h.handle(obs)
     assert h.handle(obs) == []
     h.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
-    assert len(h.handle(obs)) == 2
+    assert h.handle(obs) == [], "the same observation delivered again after a mission is still a repeat"
+    restarted = obs.model_copy(update={"tick": obs.tick + 1})  # perception counting again from the same step
+    assert len(h.handle(restarted)) == 2
+    h.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))  # the same mission again: nothing new
+    assert h.handle(restarted.model_copy(update={"tick": obs.tick + 2})) == []
 
 
 def test_killed_adapter_resumes_with_the_same_map(tmp_path):
@@ -83,10 +89,14 @@ def test_killed_adapter_resumes_with_the_same_map(tmp_path):
     assert a.handle(obs) == b.handle(obs)
 
 
-def test_corrupt_checkpoint_starts_empty(tmp_path):
-    (tmp_path / checkpoint.FILE_NAME).write_bytes(b"not a zip")
-    h = BeliefHandler(BeliefServiceConfig(checkpoint_dir=str(tmp_path)))
-    assert h.belief.places.place_count == 0
+@pytest.mark.parametrize("content", [b"not a zip", b"", b"PK\x03\x04truncated"])
+def test_damaged_checkpoint_stops_the_service_with_one_line(tmp_path, content):
+    """Before: an empty map was started over the damaged file (or the service crash-looped on a truncated one)."""
+    (tmp_path / checkpoint.FILE_NAME).write_bytes(content)
+    with pytest.raises(ServiceFailure, match="cannot be read") as info:
+        BeliefHandler(BeliefServiceConfig(checkpoint_dir=str(tmp_path)))
+    assert "\n" not in str(info.value)
+    assert (tmp_path / checkpoint.FILE_NAME).read_bytes() == content, "the damaged file is left as it was"
 
 
 def test_runs_under_run_service_with_a_fake_bus():
