@@ -33,6 +33,7 @@ from evaluation.report import RunRecord, load_record, write_report
 from evaluation.view import attached_view
 from runtime.bus import ZenohBus
 from runtime.compose import Compose, load_compose
+from runtime.files import describe_os_error
 from runtime.supervisor import Supervisor, parse_service_sets
 from schemas.errors import CogmapError, ConfigError
 from schemas.mission import MissionKind
@@ -42,6 +43,10 @@ from worlds.scenario import load_scenario
 
 log = logging.getLogger(__name__)
 AGENT_SERVICES = ("simulator", "perception", "belief", "planner", "motion")
+
+
+class RunFailed(CogmapError):
+    """A service stopped on a fatal error (a full or read-only disk, a bad checkpoint); the message says which."""
 
 
 def parse_pose(text: str) -> tuple[float, float, float]:
@@ -134,6 +139,8 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
         with ZenohBus.open(supervisor.client_settings(), robot_id=compose.robot_id) as bus:
             deadline = time.monotonic() + 30.0
             while (missing := set(AGENT_SERVICES) - bus.alive_services()) and time.monotonic() < deadline:
+                if (failed := supervisor.failure()) is not None:
+                    raise RunFailed(failed)
                 time.sleep(0.1)
             if missing:
                 raise ConfigError(f"services did not come up: {sorted(missing)} (logs in {out / 'logs'})")
@@ -190,13 +197,19 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
                 recording(bus, free_path(out / "run.mcap") if record_run else None):
             harness = Harness(bus, record, limits=limits, progress=display,
                               record_path=record_path,
-                              on_tick=(lambda h: during(h, supervisor)) if during is not None else None)
+                              on_tick=(lambda h: during(h, supervisor)) if during is not None else None,
+                              check_failed=supervisor.failure)
             harness.run(MissionKind.EXPLORE, return_home=bool(getattr(args, "return_home", False)))
             harness.close()
     finally:
         if display is not None:
             display.close()
-    return write_report(out, record, world)
+    if record.failure:
+        raise RunFailed(record.failure)
+    try:
+        return write_report(out, record, world)
+    except OSError as exc:
+        raise RunFailed(describe_os_error(exc, f"cannot write the report to {out}")) from exc
 
 
 def _interrupt(*_: object) -> None:

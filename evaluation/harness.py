@@ -4,8 +4,12 @@ It listens to everything (ground truth included: it is the evaluator, not an age
 a ``RunRecord`` for the report, and ends the run when the planner says exploration is complete or a
 limit is hit. Interventions follow the paper: when the robot makes no progress for
 ``no_progress_s`` of simulated time, one intervention is counted and the robot is put back at the
-last place it reached. If the loop goes quiet for ``kick_after_s`` of wall time (a lost message), the
-mission is re-sent so perception looks again; those kicks are counted too.
+last place it reached. If the loop goes quiet for ``kick_after_s`` of wall time, or a service's
+liveliness token comes back (it restarted), the current mission is re-sent with the *same* id: a
+service that lost it (a restarted planner) gets it again, the others ignore it, and nothing the
+robot decides depends on when the harness grew impatient (mission ids count up from the record's
+``last_mission_id``, never from the clock). Those kicks are counted. A service that reports a fatal
+error in its ``Health`` (or that its supervisor reports failed) ends the run ``failed``.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn
 
 from evaluation.report import BeliefSample, DecisionSample, RunRecord, TruthSample, save_record
 from runtime.bus import Bus
+from runtime.files import describe_os_error
 from schemas.base import Message, Point2D
 from schemas.belief import BeliefState, GridRequest, MapSnapshot, MapSnapshotRequest, OccupancyGrid
 from schemas.health import Health
@@ -59,7 +64,8 @@ class Harness:
 
     def __init__(self, bus: Bus, record: RunRecord, *, limits: Limits,
                  progress: Callable[[dict[str, Any]], None] | None = None, record_path: Path | None = None,
-                 on_tick: Callable[[Harness], None] | None = None):
+                 on_tick: Callable[[Harness], None] | None = None,
+                 check_failed: Callable[[], str | None] | None = None):
         self.bus = bus
         self.record = record
         self.record_path = record_path
@@ -73,7 +79,9 @@ class Harness:
         self.belief: BeliefState | None = None
         self.last_reached: tuple[float, float, float] | None = None
         self.anchor: tuple[float, float, float] | None = None  # (x, y, sim time) of the last progress
-        self.mission_id = int(time.time()) % 1_000_000
+        self.mission_id = record.last_mission_id
+        self.mission: Mission | None = None
+        self.check_failed = check_failed
         self.command_id = 0
         self.done_reason = ""
         self._seen_events: set[tuple[str, int]] = set()
@@ -104,9 +112,17 @@ class Harness:
         log.debug("harness ignored a bad payload on %s: %s", key, exc)
 
     def send_mission(self, kind: MissionKind, **fields: Any) -> None:
-        """Publish a mission with a new id."""
+        """Publish a mission with a new id (saved in the record first, so a resumed run never reuses it)."""
         self.mission_id += 1
-        self.bus.publish(Mission(mission_id=self.mission_id, kind=kind, **fields))
+        self.record.last_mission_id = self.mission_id
+        self._save()
+        self.mission = Mission(mission_id=self.mission_id, kind=kind, **fields)
+        self.bus.publish(self.mission)
+
+    def resend_mission(self) -> None:
+        """Publish the current mission again, same id: only a service that lost it acts on it."""
+        if self.mission is not None:
+            self.bus.publish(self.mission)
 
     def run(self, mission_kind: MissionKind = MissionKind.EXPLORE, *, return_home: bool = False,
             **mission: Any) -> RunRecord:
@@ -132,21 +148,21 @@ class Harness:
         if self.record.home_from_distance_m is None:
             self._follow(mission_kind, mission, wall_deadline=t0 + self.limits.max_wall_s)
             self.record.finished = self.done_reason
-        if self.record.return_home:
+        if self.record.return_home and not self.record.failure:
             self._go_home()
         self.record.wall_s = self._wall_before + time.monotonic() - t0
         if self.progress is not None:
             self.progress(self.status(self.record.wall_s))
-        self.record.snapshot = self.bus.query(MapSnapshotRequest(), MapSnapshot, timeout_s=5.0)
-        if self.record.snapshot is not None:
-            self.record.places = len(self.record.snapshot.places)
-        self.record.grid = self.bus.query(GridRequest(), OccupancyGrid, timeout_s=5.0)
+        if not self.record.failure:
+            self.record.snapshot = self.bus.query(MapSnapshotRequest(), MapSnapshot, timeout_s=5.0)
+            if self.record.snapshot is not None:
+                self.record.places = len(self.record.snapshot.places)
+            self.record.grid = self.bus.query(GridRequest(), OccupancyGrid, timeout_s=5.0)
         self.send_mission(MissionKind.STOP)
         self.record.rejected_messages = sum(h.rejected_total for h in self.health.values())
         self.record.service_handle_ms = {name: {"p50": round(h.handle_ms_p50, 3), "max": round(h.handle_ms_max, 3)}
                                          for name, h in sorted(self.health.items())}
-        if self.record_path is not None:
-            save_record(self.record_path, self.record)
+        self._save()
         return self.record
 
     def _go_home(self) -> None:
@@ -199,13 +215,16 @@ class Harness:
             if returned:
                 log.info("%s came back: re-sending the mission", ", ".join(sorted(returned)))
                 self.record.recovery_missions += 1
-                self.send_mission(mission_kind, **mission)
+                self.resend_mission()
                 last_activity = now
             elif now - last_activity > self.limits.kick_after_s:
                 log.warning("no activity for %.0f s: re-sending the mission", self.limits.kick_after_s)
                 self.record.kicks += 1
-                self.send_mission(mission_kind, **mission)
+                self.resend_mission()
                 last_activity = now
+            failed = self.check_failed() if self.check_failed is not None else None
+            if failed and not self.record.failure:
+                self._fail(failed)
             if now > wall_deadline:
                 self.done_reason = "max_wall_s"
             if self.progress is not None and now >= next_progress:
@@ -213,10 +232,25 @@ class Harness:
                 next_progress = now + 0.5
             if self.record_path is not None and now >= next_save:
                 self.record.wall_s = self._wall_before + now - self._t0
-                save_record(self.record_path, self.record)
+                self._save()
                 next_save = now + 2.0
             if self.on_tick is not None:
                 self.on_tick(self)
+
+    def _save(self) -> None:
+        """Save the record (``--resume`` goes on from it); a disk that refuses it stops the run."""
+        if self.record_path is None:
+            return
+        try:
+            save_record(self.record_path, self.record)
+        except OSError as exc:
+            if not self.record.failure:
+                self._fail(describe_os_error(exc, f"harness: cannot save the run record to {self.record_path}"))
+
+    def _fail(self, line: str) -> None:
+        log.error("%s: the run stops", line)
+        self.record.failure = line
+        self.done_reason = "failed"
 
     def _take_returned(self) -> set[str]:
         names = set()
@@ -301,6 +335,8 @@ class Harness:
                     self.record.observation_points.append((self.truth.true_x_m, self.truth.true_y_m))
             case Health():
                 self.health[msg.service] = msg
+                if msg.error and not self.record.failure:
+                    self._fail(msg.error)
 
     def _on_truth(self, t: TruthState) -> None:
         if self.truth is not None and t.tick <= self.truth.tick and t.distance_m == self.truth.distance_m:

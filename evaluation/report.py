@@ -96,7 +96,9 @@ class RunRecord:
     ``snapshot`` (the final cognitive map) and ``grid`` (the belief's final occupancy grid, believed
     frame) are asked of the belief at the end of the run and are not saved with the record. The
     ``home_*`` fields describe the way home of ``--return-home``: where it began (distance travelled,
-    decisions so far) and how it ended.
+    decisions so far) and how it ended. ``last_mission_id`` is the id of the last mission sent (a
+    resumed run or a reach from this run goes on counting), ``failure`` the one line of a service
+    that stopped on a fatal error (the run then ended ``failed``).
     """
 
     world: str
@@ -123,6 +125,8 @@ class RunRecord:
     home_from_steps: int | None = None
     home_finished: str = ""
     grid: OccupancyGrid | None = None
+    last_mission_id: int = 0
+    failure: str = ""
 
 
 def save_record(path: Path, record: RunRecord) -> None:

@@ -371,6 +371,7 @@ class Supervisor:
                 child.reason += f"; exited with code {code}"
             if child.failures >= child.policy.max_restarts:
                 child.state = "failed"
+                child.reason = f"{child.name} exited with {code} {child.failures + 1} times (see {child.log_path})"
                 log.error("%s exited with %s and has failed %d times: giving up", child.name, code, child.failures)
                 return True
             delay = min(child.policy.backoff_initial_s * (2 ** child.failures), child.policy.backoff_max_s)
@@ -403,6 +404,13 @@ class Supervisor:
             child.proc.kill()
         child.last_beat = None
         return True
+
+    def failure(self) -> str | None:
+        """The reason of the first child that stopped on a fatal error (or gave up restarting), if any."""
+        for child in ([self.router] if self.router else []) + list(self.children.values()):
+            if child.state == "failed":
+                return child.reason or f"{child.name} failed (see {child.log_path})"
+        return None
 
     def stop(self) -> None:
         """SIGTERM every service, then the router; SIGKILL what is left after the grace time."""

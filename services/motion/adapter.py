@@ -8,6 +8,11 @@ ignores a Twist for another tick) and publishes each ``MoveResult``.
 Safety: when a goal ends, is superseded or the planner's liveliness token disappears, the next
 command is zero. In ``lockstep`` nothing is sent while no goal is active (simulated time stands
 still); in ``realtime`` a zero ``Twist`` goes out on every new tick while idle.
+
+Determinism: in ``lockstep`` a tick is answered only with its own scan. A tick whose scan has not
+come waits for it (the simulator re-publishes its tick while nobody drives), so how fast the machine
+is never changes a command; in ``realtime`` (where the world does not wait) a tick whose scan is late
+is answered from the previous scan, or with a stop.
 """
 
 from __future__ import annotations
@@ -80,8 +85,8 @@ class MotionHandler:
         if odom is None:
             return []
         if self._tick_unanswered(odom) and now_s - self.odom_arrived_s >= self.config.resend_period_s:
-            if self.state.goal is None and not self.stop_pending and self.config.clock != "realtime":
-                return []  # idle in lockstep: time stands still until the next goal
+            if self.config.clock != "realtime":
+                return []  # lockstep: wait for the tick's own scan (idle: time stands still)
             if self.scan is not None and self.scan.tick >= odom.tick - 1:
                 if not self._stale_logged:
                     log.warning("motion: no scan for tick %d; stepping on the scan of tick %d",

@@ -9,7 +9,14 @@ decides *when* (``ARCHITECTURE.md``, the loop):
   still in lockstep), then wait for the ``LaserScan`` of tick >= the move's final tick; publish
   ``Observation(step + 1, ..., move=result)`` with the latest ``Odometry`` pose. If the scan does
   not come within ``scan_wait_s`` the observation goes out with the latest scan there is (all
-  sectors 0.0, i.e. blocked, if there is none), logged as a WARNING.
+  sectors 0.0, i.e. blocked, if there is none), logged as a WARNING; a scan whose tick went back
+  (the simulator restarted from an older checkpoint) is taken at once. Both timers are fault
+  timers, generous enough (10 s) that a loaded machine never reaches them: what is observed is
+  decided by ticks and message order, not by the wall clock.
+- A restarted perception that is handed the result it observed last (motion re-publishes it) before
+  it has published anything observes it again under the same step: the belief either already has
+  that step (a repeat, not learned twice) or never got it (the loop goes on).
+- Every observation names the mission it was taken under (``Observation.mission_id``).
 - The view is the panorama plus the scan's range profile (``profiles``), both aligned with the
   odometry yaw of the observation: a stored view matches only if both agree. A scan older than
   the move's final tick (the timed-out case) gives no profile, so the view is decided, and stored,
@@ -85,6 +92,7 @@ class _Pending:
     move: MoveResult | None
     required_tick: int
     deadline_s: float
+    repeat: bool = False
 
 
 class PerceptionHandler:
@@ -101,6 +109,8 @@ class PerceptionHandler:
         self.odom: Odometry | None = None
         self.pending: deque[_Pending] = deque()
         self.rig: list[PinholeCamera] = []
+        self._published = False  # anything observed since this process started
+        self._max_scan_tick = -1
         if config.state_dir is not None:
             self._restore(config.state_dir)
 
@@ -125,13 +135,24 @@ class PerceptionHandler:
         """Dispatch one message; return the observations that are complete."""
         match msg:
             case LaserScan():
+                if msg.tick < self._max_scan_tick:
+                    log.warning("perception: scan tick went back from %d to %d (simulator restarted)",
+                                self._max_scan_tick, msg.tick)
+                    for item in self.pending:
+                        item.required_tick = min(item.required_tick, msg.tick)
+                self._max_scan_tick = msg.tick
                 self.scan = msg
             case Odometry():
                 self.odom = msg
             case MoveResult():
-                if msg.goal_id != self.progress.last_goal_id and all(
-                        p.move is None or p.move.goal_id != msg.goal_id for p in self.pending):
+                known = any(p.move is not None and p.move.goal_id == msg.goal_id for p in self.pending)
+                if msg.goal_id != self.progress.last_goal_id and not known:
                     self._capture(move=msg, required_tick=msg.tick)
+                elif msg.goal_id == self.progress.last_goal_id and not self._published and not known \
+                        and self.progress.step >= 0:
+                    log.info("perception: move %d was observed before a restart; observing it again as step %d",
+                             msg.goal_id, self.progress.step)
+                    self._capture(move=msg, required_tick=msg.tick, repeat=True)
             case Mission():
                 if msg.kind in (MissionKind.EXPLORE, MissionKind.REACH) and msg.mission_id != self.progress.mission_id:
                     self.progress = dataclasses.replace(self.progress, mission_id=msg.mission_id)
@@ -142,13 +163,13 @@ class PerceptionHandler:
         """Publish the observations whose scan did not come in time."""
         return self._flush(self.clock())
 
-    def _capture(self, *, move: MoveResult | None, required_tick: int) -> None:
+    def _capture(self, *, move: MoveResult | None, required_tick: int, repeat: bool = False) -> None:
         frames = self.bus.query(CameraRequest(), CameraFrames, timeout_s=self.config.camera_timeout_s)
         if frames is None:
             log.warning("perception: no camera frames within %.1f s; the view will be -1",
                         self.config.camera_timeout_s)
         self.pending.append(_Pending(frames=frames, move=move, required_tick=required_tick,
-                                     deadline_s=self.clock() + self.config.scan_wait_s))
+                                     deadline_s=self.clock() + self.config.scan_wait_s, repeat=repeat))
 
     def _flush(self, now_s: float) -> list[Message]:
         out: list[Message] = []
@@ -217,7 +238,8 @@ class PerceptionHandler:
             sector_list = [0.0] * n
             tick = item.move.tick if item.move is not None else (item.frames.tick if item.frames else 0)
             stamp = item.frames.stamp_ns if item.frames is not None else 0
-        step = self.progress.step + 1
+        step = self.progress.step if item.repeat else self.progress.step + 1
+        self._published = True
         last_goal = item.move.goal_id if item.move is not None else self.progress.last_goal_id
         self.progress = Progress(step=step, mission_id=self.progress.mission_id, last_goal_id=last_goal)
         if self.config.state_dir is not None:
@@ -230,7 +252,7 @@ class PerceptionHandler:
             stamp_ns=stamp, step=step, view_id=view.view_id, match_score=_clip_score(view.score),
             is_new_view=view.is_new_view, view_count=len(self.memory), sector_free_m=sector_list, odom=pose,
             heading_offset_rad=view.heading_offset_rad if view.view_id >= 0 else 0.0, move=item.move, tick=tick,
-            scan=self.scan,
+            scan=self.scan, mission_id=max(-1, self.progress.mission_id),
         )
 
     def serve(self, request: Message) -> Message:

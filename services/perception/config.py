@@ -96,8 +96,8 @@ class PerceptionConfig(_Model):
     views: ViewMemoryConfig = ViewMemoryConfig()
     sectors: SectorConfig = SectorConfig()
     state_dir: str | None = None
-    camera_timeout_s: float = Field(default=2.0, gt=0, le=60)
-    scan_wait_s: float = Field(default=2.0, gt=0, le=60)
+    camera_timeout_s: float = Field(default=10.0, gt=0, le=60)
+    scan_wait_s: float = Field(default=10.0, gt=0, le=60)
     query_camera_hfov_rad: float = Field(default=2.0, gt=0.05, lt=3.1)
 
     @model_validator(mode="before")

@@ -9,6 +9,14 @@ Trigger: one decision per new ``BeliefState.step`` while a mission is active, fo
 (the frontier baseline therefore moves at the same rhythm as the belief, one move per
 observation, and is compared step for step). A decision that says ``done`` ends the mission: no
 ``MoveTo``, and no further decision until a new ``Mission``.
+
+Resynchronisation: while a ``MoveTo`` is in flight, only a state that answers it
+(``BeliefState.move_goal_id``) is decided on; a state of another mission, or an extra look taken
+while the robot moves (after a stall, a restart or a re-sent mission), is skipped, so the loop never
+carries two moves at once (``max_skipped_states`` in a row, and it decides anyway). A state whose
+step is far beyond the last one is refused (``InputRejected``), a new mission re-reads the belief's
+step, and a map that disagrees with the belief's state (place count at the same ``map_seq``) or a
+decision that fails is followed by a fresh snapshot.
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ from runtime.bus import Bus
 from runtime.service import Handler, ServiceSpec
 from schemas.base import Message
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
+from schemas.errors import InputRejected
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus
 from schemas.perception import ViewMatch, ViewQuery
@@ -62,6 +71,9 @@ class PlannerHandler:
         self.frontier = FrontierState()
         self._waiting: BeliefState | None = None
         self._goal_place = -1
+        self._in_flight = -1  # goal id of the MoveTo sent and not answered yet (-1: none)
+        self._latest_step = -1  # step of the latest BeliefState received
+        self._skipped = 0
 
     # --- messages -------------------------------------------------------------------------------
 
@@ -113,6 +125,10 @@ class PlannerHandler:
         log.info("planner: loaded map snapshot seq %d (%d places)", snapshot.seq, self.graph.size)
 
     def _on_mission(self, mission: Mission) -> None:
+        if self.mission is not None and mission.mission_id == self.mission.mission_id:
+            return  # the same mission re-sent (the harness does after a restart): nothing changes
+        if self._latest_step >= 0:
+            self.last_step = min(self.last_step, self._latest_step)  # a step refused or absurd is forgotten
         self.mission = mission
         if mission.kind is MissionKind.STOP:
             self.active = False
@@ -144,6 +160,8 @@ class PlannerHandler:
             log.info("planner: goal image is view %d (score %.2f)", match.view_id, match.match_score)
 
     def _on_move_result(self, result: MoveResult) -> None:
+        if self._in_flight >= 0 and result.goal_id >= self._in_flight:
+            self._in_flight = -1
         if result.goal_id == self.frontier.goal_id and result.status is not MoveStatus.REACHED:
             log.debug("planner: frontier move %d %s: blacklisting its target", result.goal_id, result.status)
             self.frontier.fail()
@@ -151,21 +169,58 @@ class PlannerHandler:
     # --- decisions ------------------------------------------------------------------------------
 
     def _on_belief(self, belief: BeliefState) -> list[Message]:
+        if self.last_step >= 0 and belief.step > self.last_step + self.config.step_window:
+            raise InputRejected(f"belief step {belief.step} is more than {self.config.step_window} beyond the "
+                                f"last one decided on ({self.last_step})", kind="step_window")
+        self._latest_step = belief.step
         if not self.active or self.goal is None or belief.step <= self.last_step:
+            return []
+        if not self._answers(belief):
             return []
         self.last_step = belief.step
         t0 = time.perf_counter()
         self._sync_map(belief.map_seq)
+        if self.graph is not None and self.graph.seq == belief.map_seq and self.graph.size != belief.place_count:
+            log.warning("planner: map at seq %d has %d places, the belief %d: reloading it", self.graph.seq,
+                        self.graph.size, belief.place_count)
+            self.map_gap = True
+            self._sync_map(belief.map_seq)
         if self.goal.kind == "reach" and not self.goal.is_specified:
             self._resolve_goal_image()
         graph = self.graph or PlaceGraph(DEFAULT_ACTION_COUNT, step_m=self.config.body.step_m)
-        plan = decide(PlanContext(graph, belief, self.goal, self.frontier, self._goal_place), self.config)
+        try:
+            plan = decide(PlanContext(graph, belief, self.goal, self.frontier, self._goal_place), self.config)
+        except Exception:
+            self.map_gap = True  # whatever went wrong, the next decision starts from the belief's own map
+            raise
         self._goal_place = plan.goal_place_id
         latency_ms = (time.perf_counter() - t0) * 1000.0
         if not plan.done and not plan.waypoints and self.config.strategy == "frontier":
             self._waiting = belief  # no scan yet: decide again when one arrives (else nothing would move)
             return []
         return self._publishable(plan, belief, latency_ms)
+
+    def _answers(self, belief: BeliefState) -> bool:
+        """Whether to decide on ``belief``: of this mission, and answering the move in flight if any."""
+        mission_id = self.mission.mission_id if self.mission is not None else -1
+        reason = ""
+        if belief.mission_id >= 0 and belief.mission_id != mission_id:
+            reason = f"of mission {belief.mission_id}, not {mission_id}"
+        elif self._in_flight >= 0 and belief.move_goal_id < self._in_flight:
+            reason = f"not answering move {self._in_flight} (it answers {belief.move_goal_id})"
+        if not reason:
+            self._skipped = 0
+            if belief.move_goal_id >= self._in_flight:
+                self._in_flight = -1
+            return True
+        self._skipped += 1
+        if self._skipped >= self.config.max_skipped_states:
+            log.warning("planner: %d states in a row skipped (%s): deciding anyway", self._skipped, reason)
+            self._skipped = 0
+            self._in_flight = -1
+            return True
+        log.info("planner: step %d skipped: %s", belief.step, reason)
+        return False
 
     def _publishable(self, plan: Plan, belief: BeliefState, latency_ms: float) -> list[Message]:
         out: list[Message] = []
@@ -175,6 +230,7 @@ class PlannerHandler:
             # handled): the belief's step grows for the whole run, so it is a floor.
             goal_id = max(self.next_goal_id, belief.step)
             self.next_goal_id = goal_id + 1
+            self._in_flight = goal_id
             out.append(MoveTo(stamp_ns=belief.stamp_ns, goal_id=goal_id, waypoints=plan.waypoints[:10_000],
                               believed_start=plan.start or belief.believed,
                               tolerance_m=self.config.move_tolerance_m,

@@ -189,6 +189,10 @@ class PlannerConfig(_Section):
         max_candidates: Candidates reported per decision (the best by value).
         goal_path_max_m: Longest stretch of the shortest known path to a known goal sent in one
             ``MoveTo``, metres (at least one place; the rest after the next observation).
+        step_window: A ``BeliefState`` whose step is more than this beyond the last one decided on is
+            refused (counted in ``Health.rejected``); a new mission re-reads the belief's step.
+        max_skipped_states: States skipped in a row because they do not answer the move in flight,
+            after which the planner decides anyway (a lost move result must not stall the loop).
         efe: Expected-free-energy terms.
         mcts: Tree search.
         relocalise: Re-localisation mode.
@@ -204,6 +208,8 @@ class PlannerConfig(_Section):
     snapshot_timeout_s: float = Field(default=5.0, gt=0)
     max_candidates: int = Field(default=64, ge=1, le=64)
     goal_path_max_m: float = Field(default=1.5, gt=0)
+    step_window: int = Field(default=10_000, ge=1)
+    max_skipped_states: int = Field(default=5, ge=1)
     efe: EfeConfig = EfeConfig()
     mcts: MctsConfig = MctsConfig()
     relocalise: RelocaliseConfig = RelocaliseConfig()

@@ -103,9 +103,9 @@ def test_resend_after_wall_clock_silence_only():
     assert list(handler.on_idle(clock.now)) == []  # the resend restarted the timer
 
 
-def test_missing_scan_steps_on_the_previous_one_after_the_resend_period():
+def test_missing_scan_steps_on_the_previous_one_after_the_resend_period_in_realtime():
     clock = FakeClock()
-    handler = MotionHandler(MotionConfig(), clock=clock)
+    handler = MotionHandler(MotionConfig(clock="realtime"), clock=clock)
     sim = open_sim()
     handler.handle(move(x=2.0))
     tw = twists(deliver(handler, sim))[0]
@@ -114,6 +114,23 @@ def test_missing_scan_steps_on_the_previous_one_after_the_resend_period():
     clock.now += 0.6
     out = twists(handler.on_idle(clock.now))
     assert len(out) == 1 and out[0].tick == 1
+
+
+def test_in_lockstep_a_missing_scan_is_waited_for_however_long_it_takes():
+    """Before: after 0.5 s of wall clock motion stepped on the previous scan, so a loaded machine drove
+    differently (issue 17, finding 7). Now the tick waits for its own scan (the simulator re-publishes it)."""
+    clock = FakeClock()
+    handler = MotionHandler(MotionConfig(), clock=clock)
+    sim = open_sim()
+    handler.handle(move(x=2.0))
+    tw = twists(deliver(handler, sim))[0]
+    sim.step(tw.v_mps, tw.w_radps)
+    assert list(handler.handle(sim.odometry())) == []  # the scan of tick 1 is late
+    for _ in range(5):
+        clock.now += 0.6
+        assert twists(handler.on_idle(clock.now)) == []
+    late = twists(list(handler.handle(sim.scan())))
+    assert len(late) == 1 and late[0].tick == 1
 
 
 def test_newer_goal_cancels_the_current_one():

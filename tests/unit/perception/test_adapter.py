@@ -185,7 +185,11 @@ def test_restart_remembers_views_and_steps(setup, rig):
     restarted.handle(_odom(0))
     restarted.handle(make_scan(np.full(360, 3.0), tick=0))
     world.place = 1
-    assert restarted.handle(_result(tick=0)) == []  # the same result again: already observed
+    # the result observed last, handed again to a restarted perception: observed again under its step
+    # (the belief may never have had it), then never again
+    (again,) = restarted.handle(_result(tick=0))
+    assert again.step == 1
+    assert restarted.handle(_result(tick=0)) == []
     (obs,) = restarted.handle(_result(tick=0, goal_id=7))
     assert (obs.step, obs.view_id, obs.is_new_view) == (2, 0, False)
 

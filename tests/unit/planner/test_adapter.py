@@ -42,8 +42,9 @@ def test_belief_state_gives_a_decision_and_a_move():
     assert move.believed_start.x_m == 0.0 and move.waypoints[0].x_m == 0.65
     # one decision per step; a new step gets a new goal id
     assert _feed(h, belief_at(u, here, step=3)) == []
-    again = _feed(h, belief_at(u, here, step=4))
-    assert again[1].goal_id == move.goal_id + 1
+    assert _feed(h, belief_at(u, here, step=4)) == [], "a look while the move is in flight is skipped"
+    again = _feed(h, belief_at(u, here, step=5).model_copy(update={"move_goal_id": move.goal_id}))
+    assert again[1].goal_id == 5 > move.goal_id  # a new goal id, the belief step its floor
 
 
 def test_no_decision_without_a_mission_or_after_stop():
