@@ -6,8 +6,10 @@
   the ``COGMAP_ZENOH_PASSWORD`` environment variable, never on the command line.
 - **Access control** (enforced on the router, default deny): a service may publish only on its own
   keys (so only the planner publishes goals, only motion velocity commands, only the simulator
-  ground truth), may subscribe to every message key except ``sim/truth``, may answer and ask
-  queries on message keys except truth, and may declare only its own liveliness token. The
+  ground truth), may subscribe to every message key except ``sim/truth``, may ask queries on
+  message keys except truth, may declare a queryable and reply only on its own keys (only the
+  simulator answers ``sim/camera``, only the belief ``belief/map_snapshot``: another user's forged
+  reply never reaches the asker), and may declare only its own liveliness token. The
   ``operator`` may do everything (it is the evaluator and the person at the keyboard).
 - **TLS**: ``make_certificates`` creates a CA and a server certificate for ``localhost``,
   ``127.0.0.1`` and any extra host names (``security.tls_hosts``, ``cogmap up --tls-host``) with the
@@ -108,8 +110,9 @@ def access_control(robot_id: str, services: list[str], *, publishes: dict[str, l
         {"id": "agents_subscribe", "messages": ["declare_subscriber"], "flows": ["ingress"], "permission": "allow",
          "key_exprs": read},
         {"id": "agents_receive", "messages": ["put"], "flows": ["egress"], "permission": "allow", "key_exprs": read},
-        {"id": "agents_query", "messages": ["query", "reply", "declare_queryable"], "flows": ["ingress", "egress"],
-         "permission": "allow", "key_exprs": read},
+        {"id": "agents_ask", "messages": ["query"], "flows": ["ingress"], "permission": "allow", "key_exprs": read},
+        {"id": "agents_hear_replies", "messages": ["reply"], "flows": ["egress"], "permission": "allow",
+         "key_exprs": read},
         {"id": "agents_liveliness", "messages": ["declare_liveliness_subscriber", "liveliness_query", "reply"],
          "flows": ["ingress", "egress"], "permission": "allow", "key_exprs": [f"{root}/alive/**"]},
         {"id": "agents_tokens_seen", "messages": ["liveliness_token"], "flows": ["egress"], "permission": "allow",
@@ -117,15 +120,22 @@ def access_control(robot_id: str, services: list[str], *, publishes: dict[str, l
     ]
     subjects = [{"id": OPERATOR, "usernames": [OPERATOR]}]
     policies = [{"id": "operator", "rules": ["operator_all"], "subjects": [OPERATOR]}]
-    common = ["agents_subscribe", "agents_receive", "agents_query", "agents_liveliness", "agents_tokens_seen"]
+    common = ["agents_subscribe", "agents_receive", "agents_ask", "agents_hear_replies", "agents_liveliness",
+              "agents_tokens_seen"]
     for name in services:
         prefixes = (publishes or {}).get(name) or PUBLISH_PREFIXES.get(name, [name])
+        own = [f"{root}/{p}/**" for p in prefixes]
         rules.append({"id": f"{name}_publish", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
-                      "key_exprs": [f"{root}/{p}/**" for p in prefixes] + [f"{root}/{name}/health/**"]})
+                      "key_exprs": own + [f"{root}/{name}/health/**"]})
+        rules.append({"id": f"{name}_serve", "messages": ["declare_queryable", "reply"], "flows": ["ingress"],
+                      "permission": "allow", "key_exprs": own})
+        rules.append({"id": f"{name}_queried", "messages": ["query"], "flows": ["egress"], "permission": "allow",
+                      "key_exprs": own})
         rules.append({"id": f"{name}_token", "messages": ["liveliness_token"], "flows": ["ingress"],
                       "permission": "allow", "key_exprs": [f"{root}/alive/{name}"]})
         subjects.append({"id": name, "usernames": [name]})
-        policies.append({"id": name, "rules": [*common, f"{name}_publish", f"{name}_token"], "subjects": [name]})
+        policies.append({"id": name, "rules": [*common, f"{name}_publish", f"{name}_serve", f"{name}_queried",
+                                               f"{name}_token"], "subjects": [name]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 

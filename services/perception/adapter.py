@@ -5,9 +5,11 @@ decides *when* (``ARCHITECTURE.md``, the loop):
 
 - On a ``Mission`` (explore or reach) with a new ``mission_id``: take a look and publish
   ``Observation`` (step 0 the first time, the next step afterwards; ``move`` None).
-- On every ``MoveResult``: query ``CameraFrames`` at once (the robot stands still, time stands
-  still in lockstep), then wait for the ``LaserScan`` of tick >= the move's final tick; publish
-  ``Observation(step + 1, ..., move=result)`` with the latest ``Odometry`` pose. If the scan does
+- On every ``MoveResult`` of tick ``k``: wait for the ``LaserScan`` and ``Odometry`` of tick ``k + 1``
+  (motion answers the tick of a result with a last, zero ``Twist``; then, in lockstep, time stands
+  still), query ``CameraFrames`` then, and publish ``Observation(step + 1, ..., move=result)`` with
+  that odometry pose: so scan, odometry and frames are always those of the tick the robot came to
+  rest at, whichever of them arrived first. If the scan does
   not come within ``scan_wait_s`` the observation goes out with the latest scan there is (all
   sectors 0.0, i.e. blocked, if there is none), logged as a WARNING; a scan whose tick went back
   (the simulator restarted from an older checkpoint) is taken at once. Both timers are fault
@@ -86,9 +88,8 @@ PANORAMA_ASPECT = 3.0
 
 @dataclass
 class _Pending:
-    """An observation waiting for its scan: the frames taken, the move (None at a mission start)."""
+    """An observation waiting for its scan and odometry: the move (None at a mission start)."""
 
-    frames: CameraFrames | None
     move: MoveResult | None
     required_tick: int
     deadline_s: float
@@ -147,12 +148,12 @@ class PerceptionHandler:
             case MoveResult():
                 known = any(p.move is not None and p.move.goal_id == msg.goal_id for p in self.pending)
                 if msg.goal_id != self.progress.last_goal_id and not known:
-                    self._capture(move=msg, required_tick=msg.tick)
+                    self._capture(move=msg, required_tick=msg.tick + 1)
                 elif msg.goal_id == self.progress.last_goal_id and not self._published and not known \
                         and self.progress.step >= 0:
                     log.info("perception: move %d was observed before a restart; observing it again as step %d",
                              msg.goal_id, self.progress.step)
-                    self._capture(move=msg, required_tick=msg.tick, repeat=True)
+                    self._capture(move=msg, required_tick=msg.tick + 1, repeat=True)
             case Mission():
                 if msg.kind in (MissionKind.EXPLORE, MissionKind.REACH) and msg.mission_id != self.progress.mission_id:
                     self.progress = dataclasses.replace(self.progress, mission_id=msg.mission_id)
@@ -164,19 +165,22 @@ class PerceptionHandler:
         return self._flush(self.clock())
 
     def _capture(self, *, move: MoveResult | None, required_tick: int, repeat: bool = False) -> None:
+        self.pending.append(_Pending(move=move, required_tick=required_tick,
+                                     deadline_s=self.clock() + self.config.scan_wait_s, repeat=repeat))
+
+    def _frames(self) -> CameraFrames | None:
         frames = self.bus.query(CameraRequest(), CameraFrames, timeout_s=self.config.camera_timeout_s)
         if frames is None:
             log.warning("perception: no camera frames within %.1f s; the view will be -1",
                         self.config.camera_timeout_s)
-        self.pending.append(_Pending(frames=frames, move=move, required_tick=required_tick,
-                                     deadline_s=self.clock() + self.config.scan_wait_s, repeat=repeat))
+        return frames
 
     def _flush(self, now_s: float) -> list[Message]:
         out: list[Message] = []
         while self.pending:
             item = self.pending[0]
             scan_ready = self.scan is not None and self.scan.tick >= item.required_tick
-            odom_ready = item.move is not None or self.odom is not None
+            odom_ready = self.odom is not None and (item.move is None or self.odom.tick >= item.required_tick)
             if not (scan_ready and odom_ready):
                 if now_s < item.deadline_s:
                     break
@@ -184,7 +188,7 @@ class PerceptionHandler:
                             item.required_tick, self.config.scan_wait_s,
                             "none" if self.scan is None else self.scan.tick)
             self.pending.popleft()
-            out.append(self._observe(item))
+            out.append(self._observe(item, self._frames()))
         return out
 
     def _pose(self, item: _Pending) -> Pose2D:
@@ -226,9 +230,9 @@ class PerceptionHandler:
                 log.error("perception: could not save the view memory: %s", exc)
         return result
 
-    def _observe(self, item: _Pending) -> Observation:
+    def _observe(self, item: _Pending, frames: CameraFrames | None) -> Observation:
         pose = self._pose(item)
-        view = self._view(item.frames, pose.yaw_rad, self._profile(item, pose.yaw_rad))
+        view = self._view(frames, pose.yaw_rad, self._profile(item, pose.yaw_rad))
         n = self.config.body.sector_count
         if self.scan is not None:
             sectors = scan_sector_distances(self.scan, odom_yaw_rad=pose.yaw_rad, config=self.config.sectors)
@@ -236,8 +240,8 @@ class PerceptionHandler:
             tick, stamp = self.scan.tick, self.scan.stamp_ns
         else:
             sector_list = [0.0] * n
-            tick = item.move.tick if item.move is not None else (item.frames.tick if item.frames else 0)
-            stamp = item.frames.stamp_ns if item.frames is not None else 0
+            tick = item.move.tick if item.move is not None else (frames.tick if frames else 0)
+            stamp = frames.stamp_ns if frames is not None else 0
         step = self.progress.step if item.repeat else self.progress.step + 1
         self._published = True
         last_goal = item.move.goal_id if item.move is not None else self.progress.last_goal_id

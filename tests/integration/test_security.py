@@ -244,3 +244,68 @@ def test_a_remote_module_joins_over_tls_with_credentials_and_takes_over(tmp_path
             remote.wait(5)
         up.send_signal(__import__("signal").SIGINT)
         up.wait(10)
+
+
+def _all_replies(bus, request, reply_cls, *, timeout=2.0):
+    """Every reply to ``request`` from every queryable (no consolidation), decoded; errors as strings."""
+    import zenoh
+
+    from schemas.codec import CodecError, decode, encode
+    payload, encoding = encode(request)
+    out = []
+    for reply in bus.session.get(type(request).key(bus.robot_id), payload=payload, encoding=encoding,
+                                 timeout=timeout, target=zenoh.QueryTarget.ALL,
+                                 consolidation=zenoh.ConsolidationMode.NONE):
+        if reply.ok is None:
+            out.append("error")
+            continue
+        try:
+            out.append(decode(reply.ok.payload.to_bytes(), str(reply.ok.encoding), reply_cls))
+        except CodecError:
+            out.append("undecodable")
+    return out
+
+
+def _serve(bus, request_cls, reply):
+    return bus.serve(request_cls, lambda req, responder: responder.reply(reply), lambda k, e: None)
+
+
+@pytest.mark.parametrize("owner,request_cls,reply_cls,forgers,asker", [
+    ("simulator", "CameraRequest", "CameraFrames", ["planner", "perception", "belief", "motion"], "perception"),
+    ("belief", "MapSnapshotRequest", "MapSnapshot", ["perception", "planner", "simulator", "motion"], "planner"),
+    ("perception", "ViewQuery", "ViewMatch", ["planner", "belief", "simulator", "motion"], "planner"),
+])
+def test_only_the_owner_of_a_queryable_may_declare_it_and_reply(secure_router, owner, request_cls, reply_cls,
+                                                                 forgers, asker):
+    """Before (issue 17, finding 2): the planner user's queryable on sim/camera won the reply (perception
+    used its forged frames in 10 of 10 observations); the perception user could answer belief/map_snapshot."""
+    import schemas
+    router, creds = secure_router
+    request_type = next(c for c in schemas.REGISTRY.values() if c.__name__ == request_cls)
+    reply_type = next(c for c in schemas.REGISTRY.values() if c.__name__ == reply_cls)
+    real = EXAMPLES[reply_type]
+    request = EXAMPLES[request_type]
+    forged = {name: _forged(real, k) for k, name in enumerate(forgers)}
+    with open_as(router.endpoint, owner, creds.password(owner)) as owner_bus, \
+            open_as(router.endpoint, asker, creds.password(asker)) as asker_bus:
+        buses = [open_as(router.endpoint, name, creds.password(name)) for name in forgers]
+        opened = [b.__enter__() for b in buses]
+        try:
+            handles = [_serve(owner_bus, request_type, real)]
+            handles += [_serve(bus, request_type, forged[name]) for name, bus in zip(forgers, opened, strict=True)]
+            assert wait_for(lambda: real in _all_replies(asker_bus, request, reply_type, timeout=1.0), timeout=10)
+            for _ in range(5):
+                replies = _all_replies(asker_bus, request, reply_type)
+                assert replies.count(real) == 1, replies
+                assert not any(r in forged.values() for r in replies), f"a forged {reply_cls} came through"
+                assert asker_bus.query(request, reply_type, timeout_s=2.0) == real
+            for h in handles:
+                h.undeclare()
+        finally:
+            for b in buses:
+                b.__exit__(None, None, None)
+
+
+def _forged(msg, k):
+    """A copy of ``msg`` that differs in one harmless field (the stamp)."""
+    return msg.model_copy(update={"stamp_ns": 10_000 + k})

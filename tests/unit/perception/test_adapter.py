@@ -65,9 +65,9 @@ def setup(rig, tmp_path):
 def test_mission_then_moves_publish_ordered_observations(setup):
     bus, world, clock, handler, _ = setup
     assert list(handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))) == []
-    assert world.requests == 1
     handler.handle(_odom(0))
     (obs0,) = handler.handle(make_scan(np.full(360, 3.0), tick=0))
+    assert world.requests == 1
     assert isinstance(obs0, Observation)
     assert (obs0.step, obs0.view_id, obs0.is_new_view, obs0.move, obs0.view_count) == (0, 0, True, None, 1)
     assert len(obs0.sector_free_m) == 12 and min(obs0.sector_free_m) > 2.9
@@ -78,17 +78,19 @@ def test_mission_then_moves_publish_ordered_observations(setup):
 
     world.place, world.yaw = 2, 1.0
     result = _result(tick=20, yaw=1.0)
-    assert list(handler.handle(result)) == []  # waits for the scan of tick 20
+    assert list(handler.handle(result)) == []  # waits for the scan and odometry of tick 21 (at rest)
+    assert list(handler.handle(make_scan(np.full(360, 3.0), tick=20))) == []
+    assert list(handler.handle(_odom(20, yaw=1.0))) == []
+    assert world.requests == 1, "the frames are taken where the robot rests, not when the result arrives"
+    handler.handle(_odom(21, yaw=1.0))
+    (obs1,) = handler.handle(make_scan(np.full(360, 1.0), tick=21))
     assert world.requests == 2
-    assert list(handler.handle(make_scan(np.full(360, 3.0), tick=19))) == []
-    handler.handle(_odom(20, yaw=1.0))
-    (obs1,) = handler.handle(make_scan(np.full(360, 1.0), tick=20))
-    assert (obs1.step, obs1.view_id, obs1.is_new_view, obs1.tick) == (1, 1, True, 20)
+    assert (obs1.step, obs1.view_id, obs1.is_new_view, obs1.tick) == (1, 1, True, 21)
     assert obs1.move == result and obs1.odom.yaw_rad == pytest.approx(1.0)
     assert max(obs1.sector_free_m) < 1.01
 
     world.place, world.yaw = 1, -2.0
-    handler.handle(_odom(40, yaw=-2.0))
+    handler.handle(_odom(41, yaw=-2.0))
     handler.handle(_result(tick=40, yaw=-2.0))
     (obs2,) = handler.handle(make_scan(np.full(360, 3.0), tick=41))
     assert (obs2.step, obs2.view_id, obs2.is_new_view, obs2.view_count) == (2, 0, False, 2)
@@ -107,13 +109,13 @@ def test_lookalike_places_with_different_scans_are_different_views(setup):
     assert (obs0.view_id, obs0.is_new_view) == (0, True)
     world.yaw = 1.0  # same scene (the repeated racks), 1 m further along the aisle
     handler.handle(_result(tick=20, yaw=1.0))
-    handler.handle(_odom(20, yaw=1.0))
-    (obs1,) = handler.handle(_aisle_scan(1.2, 1.0, tick=20))
+    handler.handle(_odom(21, yaw=1.0))
+    (obs1,) = handler.handle(_aisle_scan(1.2, 1.0, tick=21))
     assert (obs1.view_id, obs1.is_new_view) == (1, True)
     world.yaw = -2.0
     handler.handle(_result(tick=40, yaw=-2.0))
-    handler.handle(_odom(40, yaw=-2.0))
-    (obs2,) = handler.handle(_aisle_scan(0.25, -2.0, tick=40))
+    handler.handle(_odom(41, yaw=-2.0))
+    (obs2,) = handler.handle(_aisle_scan(0.25, -2.0, tick=41))
     assert (obs2.view_id, obs2.is_new_view, obs2.view_count) == (0, False, 2)
     assert handler.memory.has_profile(0) and handler.memory.has_profile(1)
 
@@ -142,7 +144,7 @@ def test_restart_from_a_format_1_file_keeps_the_views(setup, caplog):
         restarted = PerceptionHandler(config, bus, clock=clock)
     assert len(restarted.memory) == 1 and not restarted.memory.has_profile(0)
     assert "no range profile" in caplog.text
-    restarted.handle(_odom(0))
+    restarted.handle(_odom(1))
     assert list(restarted.handle(_result(tick=0))) == []
     # Another scan: view 0 has no profile to contradict it, so appearance decides.
     (obs,) = restarted.handle(make_scan(np.full(360, 1.0), tick=1))
@@ -157,7 +159,9 @@ def test_blackout_and_missing_cameras_give_view_minus_one(setup):
     (obs,) = handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
     assert (obs.view_id, obs.match_score, obs.is_new_view, obs.view_count) == (-1, 0.0, False, 0)
     del bus.replies[CameraRequest]
-    (obs,) = handler.handle(_result(tick=0))
+    handler.handle(_result(tick=0))
+    handler.handle(_odom(1))
+    (obs,) = handler.handle(make_scan(np.full(360, 3.0), tick=1))
     assert (obs.step, obs.view_id, obs.is_new_view) == (1, -1, False)
 
 
@@ -180,10 +184,12 @@ def test_restart_remembers_views_and_steps(setup, rig):
     handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
     world.place = 2
     handler.handle(_result(tick=0))
+    handler.handle(_odom(1))
+    handler.handle(make_scan(np.full(360, 3.0), tick=1))
     restarted = PerceptionHandler(config, bus, clock=clock)
     assert len(restarted.memory) == 2
-    restarted.handle(_odom(0))
-    restarted.handle(make_scan(np.full(360, 3.0), tick=0))
+    restarted.handle(_odom(1))
+    restarted.handle(make_scan(np.full(360, 3.0), tick=1))
     world.place = 1
     # the result observed last, handed again to a restarted perception: observed again under its step
     # (the belief may never have had it), then never again
@@ -201,6 +207,8 @@ def test_view_query_accepts_panoramas_and_camera_images(setup, rig):
     handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
     world.place = 2
     handler.handle(_result(tick=0))
+    handler.handle(_odom(1))
+    handler.handle(make_scan(np.full(360, 3.0), tick=1))
     pano = handler.memory.panorama(1)
     big = np.repeat(np.repeat(pano, 2, axis=0), 2, axis=1)
     reply = handler.serve(ViewQuery(image=array_to_image(np.roll(big, 100, axis=1))))
