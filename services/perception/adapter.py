@@ -5,11 +5,12 @@ decides *when* (``ARCHITECTURE.md``, the loop):
 
 - On a ``Mission`` (explore or reach) with a new ``mission_id``: take a look and publish
   ``Observation`` (step 0 the first time, the next step afterwards; ``move`` None).
-- On every ``MoveResult`` of tick ``k``: wait for the ``LaserScan`` and ``Odometry`` of tick ``k + 1``
-  (motion answers the tick of a result with a last, zero ``Twist``; then, in lockstep, time stands
-  still), query ``CameraFrames`` then, and publish ``Observation(step + 1, ..., move=result)`` with
-  that odometry pose: so scan, odometry and frames are always those of the tick the robot came to
-  rest at, whichever of them arrived first. If the scan does
+- On every ``MoveResult`` of tick ``k``: take the ``LaserScan`` and ``Odometry`` of tick ``k`` (every
+  tick's are kept for a while, not only the latest), wait until the simulator has moved on to tick
+  ``k + 1`` (motion answers the tick of a result with a last, zero ``Twist``; then, in lockstep, time
+  stands still and the robot is at rest), query ``CameraFrames`` then, and publish
+  ``Observation(step + 1, ..., move=result)`` with the odometry pose of tick ``k``. So what is
+  observed never depends on which message happened to arrive first. If the scan does
   not come within ``scan_wait_s`` the observation goes out with the latest scan there is (all
   sectors 0.0, i.e. blocked, if there is none), logged as a WARNING; a scan whose tick went back
   (the simulator restarted from an older checkpoint) is taken at once. Both timers are fault
@@ -50,8 +51,10 @@ import cv2
 import numpy as np
 
 from runtime.bus import Bus
+from runtime.files import describe_os_error
 from runtime.service import ServiceSpec
 from schemas.base import Message, Pose2D
+from schemas.errors import ServiceFailure
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult
 from schemas.perception import Observation, ViewMatch, ViewQuery
@@ -76,13 +79,14 @@ log = logging.getLogger(__name__)
 SPEC = ServiceSpec(
     name="perception",
     subscribes=(Mission, MoveResult, LaserScan, Odometry),
-    latest_only=(LaserScan, Odometry),
     publishes=(Observation,),
     serves=((ViewQuery, ViewMatch),),
     republish=(Observation,),
 )
 
 PANORAMA_ASPECT = 3.0
+HISTORY_TICKS = 64
+"""Scans and odometry kept per tick (an observation takes those of its move's final tick)."""
 """A query image at least this many times wider than high is taken for a 360-degree panorama."""
 
 
@@ -91,9 +95,9 @@ class _Pending:
     """An observation waiting for its scan and odometry: the move (None at a mission start)."""
 
     move: MoveResult | None
-    required_tick: int
     deadline_s: float
     repeat: bool = False
+    latest: bool = False
 
 
 class PerceptionHandler:
@@ -111,7 +115,8 @@ class PerceptionHandler:
         self.pending: deque[_Pending] = deque()
         self.rig: list[PinholeCamera] = []
         self._published = False  # anything observed since this process started
-        self._max_scan_tick = -1
+        self._scans: dict[int, LaserScan] = {}
+        self._odoms: dict[int, Odometry] = {}
         if config.state_dir is not None:
             self._restore(config.state_dir)
 
@@ -121,8 +126,7 @@ class PerceptionHandler:
                                 width_px=self.config.panorama.width_px)
             self.progress = load_progress(state_dir)
         except PerceptionError as exc:
-            log.error("perception: %s; starting with an empty view memory", exc)
-            return
+            raise ServiceFailure(f"{exc}; move the state folder {state_dir} aside to start with no views") from exc
         if memory is not None:
             self.memory = memory
             missing = sum(not memory.has_profile(v) for v in range(len(memory)))
@@ -136,37 +140,61 @@ class PerceptionHandler:
         """Dispatch one message; return the observations that are complete."""
         match msg:
             case LaserScan():
-                if msg.tick < self._max_scan_tick:
-                    log.warning("perception: scan tick went back from %d to %d (simulator restarted)",
-                                self._max_scan_tick, msg.tick)
-                    for item in self.pending:
-                        item.required_tick = min(item.required_tick, msg.tick)
-                self._max_scan_tick = msg.tick
+                if self.scan is not None and msg.tick < self.scan.tick:
+                    self._tick_went_back(msg.tick)
                 self.scan = msg
+                self._keep(self._scans, msg)
             case Odometry():
+                if self.odom is not None and msg.tick < self.odom.tick:
+                    self._tick_went_back(msg.tick)
                 self.odom = msg
+                self._keep(self._odoms, msg)
             case MoveResult():
                 known = any(p.move is not None and p.move.goal_id == msg.goal_id for p in self.pending)
                 if msg.goal_id != self.progress.last_goal_id and not known:
-                    self._capture(move=msg, required_tick=msg.tick + 1)
+                    self._capture(move=msg)
                 elif msg.goal_id == self.progress.last_goal_id and not self._published and not known \
                         and self.progress.step >= 0:
                     log.info("perception: move %d was observed before a restart; observing it again as step %d",
                              msg.goal_id, self.progress.step)
-                    self._capture(move=msg, required_tick=msg.tick + 1, repeat=True)
+                    self._capture(move=msg, repeat=True)
             case Mission():
                 if msg.kind in (MissionKind.EXPLORE, MissionKind.REACH) and msg.mission_id != self.progress.mission_id:
                     self.progress = dataclasses.replace(self.progress, mission_id=msg.mission_id)
-                    self._capture(move=None, required_tick=0)
+                    self._capture(move=None)
         return self._flush(self.clock())
+
+    @staticmethod
+    def _keep(history: dict[int, LaserScan] | dict[int, Odometry], msg: LaserScan | Odometry) -> None:
+        history[msg.tick] = msg  # type: ignore[assignment]
+        if len(history) > HISTORY_TICKS:
+            for tick in sorted(history)[: len(history) - HISTORY_TICKS]:
+                del history[tick]
+
+    def _tick_went_back(self, tick: int) -> None:
+        """The simulator restarted from an older checkpoint: what waits takes the latest sensors now."""
+        log.warning("perception: the simulator's tick went back to %d (it restarted)", tick)
+        for history in (self._scans, self._odoms):
+            for old in [t for t in history if t > tick]:
+                del history[old]
+        for item in self.pending:
+            item.latest = True
 
     def on_idle(self, now_s: float) -> Iterable[Message]:
         """Publish the observations whose scan did not come in time."""
         return self._flush(self.clock())
 
-    def _capture(self, *, move: MoveResult | None, required_tick: int, repeat: bool = False) -> None:
-        self.pending.append(_Pending(move=move, required_tick=required_tick,
-                                     deadline_s=self.clock() + self.config.scan_wait_s, repeat=repeat))
+    def _capture(self, *, move: MoveResult | None, repeat: bool = False) -> None:
+        self.pending.append(_Pending(move=move, deadline_s=self.clock() + self.config.scan_wait_s, repeat=repeat))
+
+    def _sensors(self, item: _Pending) -> tuple[LaserScan | None, Odometry | None] | None:
+        """The scan and odometry ``item`` is observed with, None while they (or the robot's rest) are awaited."""
+        if item.move is None or item.latest:
+            return (self.scan, self.odom) if self.scan is not None and self.odom is not None else None
+        k = item.move.tick
+        scan, odom = self._scans.get(k), self._odoms.get(k)
+        moved_on = max(self._scans, default=-1) > k or max(self._odoms, default=-1) > k
+        return (scan, odom) if scan is not None and odom is not None and moved_on else None
 
     def _frames(self) -> CameraFrames | None:
         frames = self.bus.query(CameraRequest(), CameraFrames, timeout_s=self.config.camera_timeout_s)
@@ -179,33 +207,34 @@ class PerceptionHandler:
         out: list[Message] = []
         while self.pending:
             item = self.pending[0]
-            scan_ready = self.scan is not None and self.scan.tick >= item.required_tick
-            odom_ready = self.odom is not None and (item.move is None or self.odom.tick >= item.required_tick)
-            if not (scan_ready and odom_ready):
+            sensors = self._sensors(item)
+            if sensors is None:
                 if now_s < item.deadline_s:
                     break
-                log.warning("perception: no scan of tick >= %d within %.1f s (latest %s); publishing anyway",
-                            item.required_tick, self.config.scan_wait_s,
-                            "none" if self.scan is None else self.scan.tick)
+                needed = item.move.tick if item.move is not None else 0
+                log.warning("perception: no scan of tick %d within %.1f s (latest %s); publishing anyway",
+                            needed, self.config.scan_wait_s, "none" if self.scan is None else self.scan.tick)
+                sensors = (self.scan, self.odom)
             self.pending.popleft()
-            out.append(self._observe(item, self._frames()))
+            out.append(self._observe(item, self._frames(), *sensors))
         return out
 
-    def _pose(self, item: _Pending) -> Pose2D:
-        if self.odom is not None and (item.move is None or self.odom.tick >= item.move.tick):
-            return Pose2D(x_m=self.odom.odom_x_m, y_m=self.odom.odom_y_m, yaw_rad=self.odom.odom_yaw_rad)
+    @staticmethod
+    def _pose(item: _Pending, odom: Odometry | None) -> Pose2D:
+        if odom is not None and (item.move is None or odom.tick >= item.move.tick):
+            return Pose2D(x_m=odom.odom_x_m, y_m=odom.odom_y_m, yaw_rad=odom.odom_yaw_rad)
         if item.move is not None:
             return item.move.final_odom
         return Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.0)
 
-    def _profile(self, item: _Pending, yaw_rad: float) -> np.ndarray | None:
+    def _profile(self, item: _Pending, scan: LaserScan | None, yaw_rad: float) -> np.ndarray | None:
         """The range profile of the scan taken where the frames were, None if there is no such scan."""
-        if self.scan is None or self.scan.tick < item.required_tick:
+        if scan is None or (item.move is not None and scan.tick < item.move.tick):
             return None
         try:
-            return scan_range_profile(self.scan, odom_yaw_rad=yaw_rad, width_px=self.config.panorama.width_px)
+            return scan_range_profile(scan, odom_yaw_rad=yaw_rad, width_px=self.config.panorama.width_px)
         except ScanError as exc:
-            log.warning("perception: no range profile from the scan of tick %d: %s", self.scan.tick, exc)
+            log.warning("perception: no range profile from the scan of tick %d: %s", scan.tick, exc)
             return None
 
     def _view(self, frames: CameraFrames | None, yaw_rad: float, profile: np.ndarray | None) -> ViewMatchResult:
@@ -227,17 +256,19 @@ class PerceptionHandler:
             try:
                 save_views(self.memory, self.config.state_dir)
             except OSError as exc:
-                log.error("perception: could not save the view memory: %s", exc)
+                raise ServiceFailure(describe_os_error(exc, f"cannot save the view memory to {self.config.state_dir}")
+                                     ) from exc
         return result
 
-    def _observe(self, item: _Pending, frames: CameraFrames | None) -> Observation:
-        pose = self._pose(item)
-        view = self._view(frames, pose.yaw_rad, self._profile(item, pose.yaw_rad))
+    def _observe(self, item: _Pending, frames: CameraFrames | None, scan: LaserScan | None,
+                 odom: Odometry | None) -> Observation:
+        pose = self._pose(item, odom)
+        view = self._view(frames, pose.yaw_rad, self._profile(item, scan, pose.yaw_rad))
         n = self.config.body.sector_count
-        if self.scan is not None:
-            sectors = scan_sector_distances(self.scan, odom_yaw_rad=pose.yaw_rad, config=self.config.sectors)
+        if scan is not None:
+            sectors = scan_sector_distances(scan, odom_yaw_rad=pose.yaw_rad, config=self.config.sectors)
             sector_list = [float(d) for d in sectors]
-            tick, stamp = self.scan.tick, self.scan.stamp_ns
+            tick, stamp = scan.tick, scan.stamp_ns
         else:
             sector_list = [0.0] * n
             tick = item.move.tick if item.move is not None else (frames.tick if frames else 0)
@@ -250,13 +281,14 @@ class PerceptionHandler:
             try:
                 save_progress(self.progress, self.config.state_dir)
             except OSError as exc:
-                log.error("perception: could not save progress: %s", exc)
+                raise ServiceFailure(describe_os_error(exc, f"cannot save the progress to {self.config.state_dir}")
+                                     ) from exc
         log.debug("perception: step %d view %d score %.3f new %s", step, view.view_id, view.score, view.is_new_view)
         return Observation(
             stamp_ns=stamp, step=step, view_id=view.view_id, match_score=_clip_score(view.score),
             is_new_view=view.is_new_view, view_count=len(self.memory), sector_free_m=sector_list, odom=pose,
             heading_offset_rad=view.heading_offset_rad if view.view_id >= 0 else 0.0, move=item.move, tick=tick,
-            scan=self.scan, mission_id=max(-1, self.progress.mission_id),
+            scan=scan, mission_id=max(-1, self.progress.mission_id),
         )
 
     def serve(self, request: Message) -> Message:

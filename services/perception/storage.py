@@ -8,13 +8,15 @@ This module does file I/O (used by the adapter only). Layout of ``state_dir``:
   profile, so they match on appearance alone. Any other version is refused.
 - ``progress.json``: ``{"step": int, "mission_id": int}``, the last published observation.
 
-Every write goes to a temporary file in the same directory, is flushed to disk and then
-``os.replace``-d over the old file, so a crash leaves either the old or the new file, never half
-of one.
+Every write goes through ``runtime.files.write_verified``: atomic (a crash leaves the old or the new
+file, never half of one), behind a SHA-256 header, the file it replaces kept as ``NAME.prev``. On
+load a damaged file (truncated, zeroed, a flipped bit) is set aside as ``NAME.damaged`` with a clear
+message and the previous generation is used; only when no intact generation is left is it an error.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import zipfile
 from dataclasses import dataclass
@@ -22,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.files import write_atomic
+from runtime.files import DamagedFile, read_verified, write_verified
 from services.perception.config import ViewMemoryConfig
 from services.perception.errors import StorageError
 from services.perception.views import ViewMemory
@@ -51,8 +53,8 @@ def save_views(memory: ViewMemory, state_dir: str | Path) -> Path:
     path = Path(state_dir) / VIEWS_FILE
     panoramas = np.ascontiguousarray(memory.panoramas())
     profiles = np.ascontiguousarray(memory.profiles())
-    write_atomic(path, lambda f: np.savez(f, panoramas=panoramas, range_profiles=profiles,
-                                           format_version=np.int64(FORMAT_VERSION)))
+    write_verified(path, lambda f: np.savez(f, panoramas=panoramas, range_profiles=profiles,
+                                             format_version=np.int64(FORMAT_VERSION)))
     return path
 
 
@@ -68,10 +70,14 @@ def load_views(state_dir: str | Path, config: ViewMemoryConfig, *, height_px: in
             not (n, width_px) float32.
     """
     path = Path(state_dir) / VIEWS_FILE
-    if not path.exists():
+    try:
+        payload = read_verified(path)
+    except (DamagedFile, OSError) as exc:
+        raise StorageError(f"cannot read the saved view memory: {exc}") from exc
+    if payload is None:
         return None
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with np.load(io.BytesIO(payload), allow_pickle=False) as data:
             version = int(data["format_version"])
             panoramas = data["panoramas"]
             profiles = data["range_profiles"] if "range_profiles" in data.files else None
@@ -100,7 +106,7 @@ def save_progress(progress: Progress, state_dir: str | Path) -> Path:
     path = Path(state_dir) / PROGRESS_FILE
     text = json.dumps({"step": progress.step, "mission_id": progress.mission_id,
                        "last_goal_id": progress.last_goal_id}).encode()
-    write_atomic(path, text)
+    write_verified(path, text)
     return path
 
 
@@ -111,11 +117,12 @@ def load_progress(state_dir: str | Path) -> Progress:
         StorageError: if the file is not the expected JSON object.
     """
     path = Path(state_dir) / PROGRESS_FILE
-    if not path.exists():
-        return Progress()
     try:
-        data = json.loads(path.read_text())
+        payload = read_verified(path)
+        if payload is None:
+            return Progress()
+        data = json.loads(payload)
         return Progress(step=int(data["step"]), mission_id=int(data["mission_id"]),
                         last_goal_id=int(data.get("last_goal_id", -1)))
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (DamagedFile, OSError, ValueError, KeyError, TypeError) as exc:
         raise StorageError(f"{path}: cannot read the saved progress: {exc}") from exc

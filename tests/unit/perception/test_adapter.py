@@ -78,21 +78,25 @@ def test_mission_then_moves_publish_ordered_observations(setup):
 
     world.place, world.yaw = 2, 1.0
     result = _result(tick=20, yaw=1.0)
-    assert list(handler.handle(result)) == []  # waits for the scan and odometry of tick 21 (at rest)
-    assert list(handler.handle(make_scan(np.full(360, 3.0), tick=20))) == []
-    assert list(handler.handle(_odom(20, yaw=1.0))) == []
-    assert world.requests == 1, "the frames are taken where the robot rests, not when the result arrives"
-    handler.handle(_odom(21, yaw=1.0))
-    (obs1,) = handler.handle(make_scan(np.full(360, 1.0), tick=21))
+    assert list(handler.handle(result)) == []  # waits for the scan of tick 20
+    assert list(handler.handle(make_scan(np.full(360, 3.0), tick=19))) == []
+    handler.handle(_odom(20, yaw=1.0))
+    assert list(handler.handle(make_scan(np.full(360, 1.0), tick=20))) == []  # ... and for the robot's rest
+    assert world.requests == 1, "the frames are taken once the robot rests, not when the result arrives"
+    (obs1,) = handler.handle(_odom(21, yaw=1.0))
     assert world.requests == 2
-    assert (obs1.step, obs1.view_id, obs1.is_new_view, obs1.tick) == (1, 1, True, 21)
+    assert (obs1.step, obs1.view_id, obs1.is_new_view, obs1.tick) == (1, 1, True, 20)
     assert obs1.move == result and obs1.odom.yaw_rad == pytest.approx(1.0)
     assert max(obs1.sector_free_m) < 1.01
 
     world.place, world.yaw = 1, -2.0
+    # the sensors of tick 40 and of the next tick arrive before the result: the observation takes tick 40's
+    handler.handle(make_scan(np.full(360, 3.0), tick=40))
+    handler.handle(_odom(40, yaw=-2.0))
+    handler.handle(make_scan(np.full(360, 1.0), tick=41))
     handler.handle(_odom(41, yaw=-2.0))
-    handler.handle(_result(tick=40, yaw=-2.0))
-    (obs2,) = handler.handle(make_scan(np.full(360, 3.0), tick=41))
+    (obs2,) = handler.handle(_result(tick=40, yaw=-2.0))
+    assert obs2.tick == 40 and min(obs2.sector_free_m) > 2.9
     assert (obs2.step, obs2.view_id, obs2.is_new_view, obs2.view_count) == (2, 0, False, 2)
     assert obs2.match_score > 0.9 and abs(obs2.heading_offset_rad) < 0.05
 
@@ -109,13 +113,15 @@ def test_lookalike_places_with_different_scans_are_different_views(setup):
     assert (obs0.view_id, obs0.is_new_view) == (0, True)
     world.yaw = 1.0  # same scene (the repeated racks), 1 m further along the aisle
     handler.handle(_result(tick=20, yaw=1.0))
-    handler.handle(_odom(21, yaw=1.0))
-    (obs1,) = handler.handle(_aisle_scan(1.2, 1.0, tick=21))
+    handler.handle(_odom(20, yaw=1.0))
+    handler.handle(_aisle_scan(1.2, 1.0, tick=20))
+    (obs1,) = handler.handle(_odom(21, yaw=1.0))
     assert (obs1.view_id, obs1.is_new_view) == (1, True)
     world.yaw = -2.0
     handler.handle(_result(tick=40, yaw=-2.0))
-    handler.handle(_odom(41, yaw=-2.0))
-    (obs2,) = handler.handle(_aisle_scan(0.25, -2.0, tick=41))
+    handler.handle(_odom(40, yaw=-2.0))
+    handler.handle(_aisle_scan(0.25, -2.0, tick=40))
+    (obs2,) = handler.handle(_odom(41, yaw=-2.0))
     assert (obs2.view_id, obs2.is_new_view, obs2.view_count) == (0, False, 2)
     assert handler.memory.has_profile(0) and handler.memory.has_profile(1)
 
@@ -145,7 +151,8 @@ def test_restart_from_a_format_1_file_keeps_the_views(setup, caplog):
     assert len(restarted.memory) == 1 and not restarted.memory.has_profile(0)
     assert "no range profile" in caplog.text
     restarted.handle(_odom(1))
-    assert list(restarted.handle(_result(tick=0))) == []
+    restarted.handle(_odom(2))
+    assert list(restarted.handle(_result(tick=1))) == []
     # Another scan: view 0 has no profile to contradict it, so appearance decides.
     (obs,) = restarted.handle(make_scan(np.full(360, 1.0), tick=1))
     assert (obs.view_id, obs.is_new_view) == (0, False)
@@ -159,9 +166,8 @@ def test_blackout_and_missing_cameras_give_view_minus_one(setup):
     (obs,) = handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
     assert (obs.view_id, obs.match_score, obs.is_new_view, obs.view_count) == (-1, 0.0, False, 0)
     del bus.replies[CameraRequest]
-    handler.handle(_result(tick=0))
     handler.handle(_odom(1))
-    (obs,) = handler.handle(make_scan(np.full(360, 3.0), tick=1))
+    (obs,) = handler.handle(_result(tick=0))
     assert (obs.step, obs.view_id, obs.is_new_view) == (1, -1, False)
 
 
@@ -183,13 +189,13 @@ def test_restart_remembers_views_and_steps(setup, rig):
     handler.handle(make_scan(np.full(360, 3.0), tick=0))
     handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
     world.place = 2
-    handler.handle(_result(tick=0))
     handler.handle(_odom(1))
-    handler.handle(make_scan(np.full(360, 3.0), tick=1))
+    handler.handle(_result(tick=0))
     restarted = PerceptionHandler(config, bus, clock=clock)
     assert len(restarted.memory) == 2
+    restarted.handle(_odom(0))
+    restarted.handle(make_scan(np.full(360, 3.0), tick=0))
     restarted.handle(_odom(1))
-    restarted.handle(make_scan(np.full(360, 3.0), tick=1))
     world.place = 1
     # the result observed last, handed again to a restarted perception: observed again under its step
     # (the belief may never have had it), then never again
@@ -206,9 +212,8 @@ def test_view_query_accepts_panoramas_and_camera_images(setup, rig):
     handler.handle(make_scan(np.full(360, 3.0), tick=0))
     handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
     world.place = 2
-    handler.handle(_result(tick=0))
     handler.handle(_odom(1))
-    handler.handle(make_scan(np.full(360, 3.0), tick=1))
+    handler.handle(_result(tick=0))
     pano = handler.memory.panorama(1)
     big = np.repeat(np.repeat(pano, 2, axis=0), 2, axis=1)
     reply = handler.serve(ViewQuery(image=array_to_image(np.roll(big, 100, axis=1))))
@@ -225,7 +230,7 @@ def test_runs_in_the_service_loop(rig):
     world = World(rig)
     bus.replies[CameraRequest] = world.frames
     spec, handler = build(PerceptionConfig(), bus)
-    assert spec is SPEC and spec.latest_only == (type(make_scan([1.0])), Odometry)
+    assert spec is SPEC and spec.latest_only == ()  # every tick's scan is kept (an observation takes its own)
     stop, ready = threading.Event(), threading.Event()
     thread = threading.Thread(target=run_service, args=(bus, spec, handler),
                               kwargs={"stop": stop, "ready": ready.set, "health_period_s": 0.2}, daemon=True)

@@ -1,9 +1,11 @@
+import io
 import math
 import os
 
 import numpy as np
 import pytest
 
+from runtime.files import unframe
 from services.perception.config import PanoramaConfig, ViewMemoryConfig
 from services.perception.errors import ImageShapeError, StorageError
 from services.perception.panorama import PinholeCamera, project_rig, project_single_image
@@ -122,7 +124,7 @@ def test_persistence_keeps_range_profiles(rig, tmp_path):
     memory.add(_pano(rig, 1), profile)
     memory.add(_pano(rig, 2))
     save_views(memory, tmp_path)
-    with np.load(tmp_path / "views.npz") as data:
+    with np.load(io.BytesIO(unframe((tmp_path / "views.npz").read_bytes()))) as data:  # behind its checksum
         assert int(data["format_version"]) == 2 and data["range_profiles"].shape == (2, W)
     restored = load_views(tmp_path, ViewMemoryConfig(), height_px=H, width_px=W)
     assert restored is not None and restored.has_profile(0) and not restored.has_profile(1)
