@@ -75,7 +75,7 @@ def run_reach(source: Path, out: Path, *, goal_pose: tuple[float, float] | None 
     if (out / "state").exists():
         shutil.rmtree(out / "state")
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(source / "state", out / "state", ignore=shutil.ignore_patterns("harness.json"))
+    shutil.copytree(source / "state", out / "state", ignore=shutil.ignore_patterns("harness.json*"))
     args = argparse.Namespace(world=metrics["world"], map=None, seed=metrics.get("seed", 0), start=None,
                               start_index=metrics.get("start_index", 0), planner="aif",
                               scenario=Path(metrics["scenario"]) if metrics.get("scenario") else None, set=[],
@@ -93,7 +93,7 @@ def run_reach(source: Path, out: Path, *, goal_pose: tuple[float, float] | None 
     else:
         assert goal_image is not None
         fields["goal_image"] = image_message(goal_image)
-    record = RunRecord(world=world.name, start_pose=explored.start_pose)
+    record = RunRecord(world=world.name, start_pose=explored.start_pose, last_mission_id=explored.last_mission_id)
     limits = Limits(max_steps=max_steps, max_distance_m=1e9, max_wall_s=max_wall_s)
     display = ProgressDisplay("reach") if show_progress else None
     try:

@@ -28,7 +28,7 @@ from matplotlib.figure import Figure
 
 from evaluation.charts import Curve, coverage_figure, write_figure
 from evaluation.export import write_cognitive_map, write_ros_map
-from runtime.files import write_atomic, write_json_atomic, write_text_atomic
+from runtime.files import DamagedFile, read_verified, write_atomic, write_json_atomic, write_text_atomic, write_verified
 from schemas.belief import MapSnapshot, OccupancyGrid
 from worlds.maps import World
 from worlds.scenario import load_scenario
@@ -130,16 +130,26 @@ class RunRecord:
 
 
 def save_record(path: Path, record: RunRecord) -> None:
-    """Write ``record`` as JSON (atomically), so that ``--resume`` can go on with the same metrics."""
+    """Write ``record`` as JSON (atomically, verified, one generation kept), so ``--resume`` can go on with it.
+
+    Raises:
+        OSError: The folder cannot be written (a full or read-only disk).
+    """
     data = dataclasses.asdict(dataclasses.replace(record, snapshot=None, grid=None))
-    write_json_atomic(path, data, indent=None)
+    write_verified(path, json.dumps(data).encode())
 
 
 def load_record(path: Path) -> RunRecord | None:
-    """A record saved by ``save_record``, or None if there is none or it is unreadable."""
+    """A record saved by ``save_record``, or None if there is none or no intact generation of it.
+
+    A damaged file is set aside and the previous generation used (``runtime.files.read_verified``).
+    """
     try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+        payload = read_verified(path)
+        if payload is None:
+            return None
+        data = json.loads(payload)
+    except (DamagedFile, OSError, ValueError):
         return None
     data["truth"] = [TruthSample(**t) for t in data.get("truth", [])]
     data["beliefs"] = [BeliefSample(**b) for b in data.get("beliefs", [])]

@@ -17,14 +17,16 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from runtime.bus import Bus
+from runtime.files import describe_os_error
 from runtime.service import ServiceSpec
 from schemas.base import Message
+from schemas.errors import ServiceFailure
 from schemas.motion import Twist
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry, SimCommand, TruthState
 from services.simulator import checkpoint
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
-from services.simulator.errors import PoseError
+from services.simulator.errors import CheckpointError, PoseError
 
 log = logging.getLogger(__name__)
 
@@ -68,15 +70,19 @@ class SimulatorAdapter:
                 checkpoint.save(self.sim.state(), self.state_dir,
                                 with_coverage=force or self.sim.tick % (10 * every) == 0)
             except OSError as exc:
-                log.error("simulator: could not write the checkpoint: %s", exc)
+                raise ServiceFailure(describe_os_error(exc, f"cannot save the checkpoint of tick {self.sim.tick} "
+                                                            f"to {self.state_dir}")) from exc
 
     def _publish_tick(self) -> list[Message]:
         self._last_publish_s = time.monotonic()
         return list(self.sim.tick_messages())
 
     def on_stop(self) -> None:
-        """Save the final checkpoint."""
-        self._checkpoint(force=True)
+        """Save the final checkpoint (a disk that refuses it was already reported: nothing more to do)."""
+        try:
+            self._checkpoint(force=True)
+        except ServiceFailure as exc:
+            log.error("simulator: %s", exc)
 
     def on_start(self) -> list[Message]:
         """Publish tick 0 (or the current tick)."""
@@ -148,7 +154,10 @@ def build(config: SimulatorConfig, bus: Bus) -> tuple[ServiceSpec, SimulatorAdap
     """Make the service spec and adapter from the configuration (loads world and scenario files)."""
     sim = Simulator.from_config(config)
     if config.state_dir is not None:
-        saved = checkpoint.load(Path(config.state_dir))
+        try:
+            saved = checkpoint.load(Path(config.state_dir))
+        except CheckpointError as exc:
+            raise ServiceFailure(f"{exc}; move it aside to start the world afresh") from exc
         if saved is not None:
             try:
                 sim.restore(saved)

@@ -9,3 +9,7 @@ class SimulatorError(CogmapError):
 
 class PoseError(SimulatorError):
     """A requested pose is outside the map or inside an obstacle."""
+
+
+class CheckpointError(SimulatorError):
+    """A checkpoint exists but no intact generation of it can be read."""

@@ -57,7 +57,8 @@ def test_reach_a_visited_place_by_pose(explored):
 
 def test_reach_a_visited_place_by_view_id(explored):
     root, out = explored
-    start = json.loads((out / "state" / "harness.json").read_text())["start_pose"]
+    from evaluation.report import load_record
+    start = load_record(out / "state" / "harness.json").start_pose
     # view 0 is the first thing the exploration saw, at its start pose
     proc = _cli("reach", "--from", str(out), "--goal-view", "0", f"--goal-true={start[0]},{start[1]}",
                 "--max-wall-s", "60", "--max-distance", "30", "--out", str(root / "by_view"), state_dir=root / "s2")

@@ -2,6 +2,7 @@
 
 import pytest
 
+from schemas.errors import ServiceFailure
 from schemas.motion import Twist
 from services.simulator.adapter import SimulatorAdapter, build
 from services.simulator.config import SimulatorConfig
@@ -39,10 +40,38 @@ def test_a_kill_loses_at_most_one_checkpoint_period(tmp_path):
     assert second.sim.truth_message().distance_m <= first.sim.truth_message().distance_m
 
 
-def test_a_corrupt_checkpoint_starts_afresh(tmp_path):
+def test_a_damaged_checkpoint_is_set_aside_and_the_previous_one_used(tmp_path):
+    """Before: a damaged checkpoint was ignored and the robot silently put back at its start."""
+    config = SimulatorConfig(world="warehouse_mini", state_dir=str(tmp_path), checkpoint_every_ticks=5)
+    _, first = build(config, FakeBus())
+    drive(first, 12)  # checkpoints at ticks 5 and 10
+    state = tmp_path / "simulator.json"
+    state.write_bytes(state.read_bytes()[:-7])  # truncated
+    _, second = build(config, FakeBus())
+    assert second.sim.tick == 5
+    assert (tmp_path / "simulator.json.damaged").exists()
+
+
+def test_no_intact_checkpoint_stops_the_simulator_with_one_line(tmp_path):
     (tmp_path / "simulator.json").write_text("{not json")
-    _, adapter = build(SimulatorConfig(world="warehouse_mini", state_dir=str(tmp_path)), FakeBus())
-    assert adapter.sim.tick == 0
+    with pytest.raises(ServiceFailure, match="cannot be read.*move it aside"):
+        build(SimulatorConfig(world="warehouse_mini", state_dir=str(tmp_path)), FakeBus())
+
+
+def test_a_full_disk_stops_the_simulator(tmp_path, monkeypatch):
+    import errno
+
+    from services.simulator import checkpoint
+
+    _, adapter = build(SimulatorConfig(world="warehouse_mini", state_dir=str(tmp_path), checkpoint_every_ticks=5),
+                       FakeBus())
+
+    def full(*_args, **_kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(checkpoint, "save", full)
+    with pytest.raises(ServiceFailure, match=r"No space left on device \(ENOSPC\)"):
+        drive(adapter, 5)
 
 
 def test_a_checkpoint_of_another_world_is_refused(tmp_path):
