@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.harness import Harness, Limits, ProgressDisplay
+from evaluation.preflight import check_run
 from evaluation.record import free_path, recording
 from evaluation.report import RunRecord, load_record, write_report
 from evaluation.view import attached_view
@@ -38,8 +39,7 @@ from runtime.supervisor import Supervisor, parse_service_sets
 from schemas.errors import CogmapError, ConfigError
 from schemas.mission import MissionKind
 from worlds.errors import WorldError
-from worlds.maps import WORLD_NAMES, load_world, resolve_yaml
-from worlds.scenario import load_scenario
+from worlds.maps import WORLD_NAMES, resolve_yaml
 
 log = logging.getLogger(__name__)
 AGENT_SERVICES = ("simulator", "perception", "belief", "planner", "motion")
@@ -151,16 +151,6 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
         supervisor.stop()
 
 
-def world_of(compose: Compose) -> str:
-    """The world the simulator will load: a scenario's own world wins over the configured one."""
-    params = compose.services["simulator"].params
-    if params.get("scenario"):
-        scenario = load_scenario(params["scenario"])
-        if scenario.world:
-            return scenario.world
-    return str(params["world"])
-
-
 def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool, resume: bool = False,
                     during: Callable[[Harness, Supervisor], None] | None = None, record_run: bool = False
                     ) -> dict[str, Any]:
@@ -175,12 +165,12 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
             (``cogmap bench chaos`` kills processes from here).
         record_run: Record the run to ``out/run.mcap`` (``run-2.mcap``... if it exists), see ``evaluation/record.py``.
     """
-    out.mkdir(parents=True, exist_ok=True)
+    compose = build_compose(args, out, name=f"explore-{os.getpid()}")
+    extra_args = parse_service_sets(args.set)
+    world = check_run(args, compose, extra_args, out, flag="--resume" if resume else "--out")
     if not resume:
         for stale in (out / "state").glob("*/*") if (out / "state").exists() else []:
             stale.unlink()
-    compose = build_compose(args, out, name=f"explore-{os.getpid()}")
-    world = load_world(world_of(compose))
     record_path = out / "state" / "harness.json"
     saved = load_record(record_path) if resume else None
     record = saved or RunRecord(world=world.name, parameters={
@@ -192,7 +182,7 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
     limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
     display = ProgressDisplay("explore") if show_progress else None
     try:
-        with composition(compose, out, extra_args=parse_service_sets(args.set)) as (supervisor, bus), \
+        with composition(compose, out, extra_args=extra_args) as (supervisor, bus), \
                 attached_view(bus, world, port=getattr(args, "view_port", None)), \
                 recording(bus, free_path(out / "run.mcap") if record_run else None):
             harness = Harness(bus, record, limits=limits, progress=display,
@@ -210,6 +200,12 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
         return write_report(out, record, world)
     except OSError as exc:
         raise RunFailed(describe_os_error(exc, f"cannot write the report to {out}")) from exc
+
+
+def fail(prog: str, line: str) -> int:
+    """Write ``PROG: error: LINE`` (one line, as argparse does) to stderr; the exit code 2."""
+    sys.stderr.write(f"{prog}: error: {' '.join(line.split())}\n")
+    return 2
 
 
 def _interrupt(*_: object) -> None:
@@ -245,8 +241,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None,
                                   record_run=args.record)
     except CogmapError as exc:
-        log.error("%s", exc)
-        return 2
+        return fail("cogmap explore", str(exc))
+    except OSError as exc:
+        return fail("cogmap explore", describe_os_error(exc, f"cannot write to {out}"))
     except KeyboardInterrupt:
         log.error("interrupted: every process was stopped; checkpoints are in %s (cogmap explore --resume %s)",
                   out / "state", out)

@@ -20,18 +20,19 @@ import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
-from matplotlib.figure import Figure
 
-from evaluation.charts import Curve, coverage_figure, write_figure
 from evaluation.export import write_cognitive_map, write_ros_map
 from runtime.files import DamagedFile, read_verified, write_atomic, write_json_atomic, write_text_atomic, write_verified
 from schemas.belief import MapSnapshot, OccupancyGrid
 from worlds.maps import World
 from worlds.scenario import load_scenario
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 BGR = tuple[int, int, int]
 HOME_RADIUS_M = 0.5
@@ -372,6 +373,8 @@ def draw_drift(record: RunRecord, world: World) -> np.ndarray:
 
 def draw_coverage(record: RunRecord) -> Figure:
     """Lidar coverage against distance travelled, where it crossed 90/95/99 %, and the way home if any."""
+    from evaluation.charts import Curve, coverage_figure  # matplotlib only when a report is drawn
+
     xs = [t.distance_m for t in record.truth]
     ys = [t.coverage_fraction for t in record.truth]
     split = len(xs)
@@ -442,6 +445,8 @@ def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, An
                 f"{t.covered_m2:.3f}"] for t in record.truth))
     write_decisions(out_dir / "decisions.csv", record)
     write_image(out_dir / "map.png", draw_map(record, world))
+    from evaluation.charts import write_figure
+
     write_figure(out_dir / "coverage.png", draw_coverage(record))
     write_image(out_dir / "drift.png", draw_drift(record, world))
     if record.grid is not None and record.grid.width_cells and record.grid.height_cells:

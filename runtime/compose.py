@@ -29,6 +29,7 @@ Compose files never name key expressions: services derive them from the message 
 
 from __future__ import annotations
 
+import importlib
 import tomllib
 from pathlib import Path
 from typing import Any, Literal
@@ -120,6 +121,25 @@ class Compose(BaseModel):
     def restart_of(self, name: str) -> RestartPolicy:
         """The restart policy of service ``name``."""
         return self.services[name].restart or self.restart
+
+
+def service_config_model(module: str) -> type[BaseModel] | None:
+    """The configuration model a service module declares, so a run can validate it before starting it.
+
+    A service package declares ``CONFIG_MODEL`` in its ``config`` module (``services.planner.config``);
+    a module without one (a test service, a remote module's stand-in) returns None and is not checked.
+    The module is named by the composition, as the supervisor names it to ``python -m``: runtime never
+    imports a service by itself.
+    """
+    name = f"{module}.config"
+    try:
+        config = importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and name.startswith(exc.name):
+            return None  # no such module: nothing declared
+        raise
+    model = getattr(config, "CONFIG_MODEL", None)
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
 
 
 def resolve_compose_path(path_or_name: str | Path) -> Path:

@@ -12,7 +12,6 @@ from typing import Any, cast
 import cv2
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage
 
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int32]
@@ -101,6 +100,8 @@ def label_objects(tall_solid: BoolArray, objects: list[dict[str, Any]], *, origi
         looks.append(_appearance(label, str(obj.get("name", f"object {label}")), wall=False))
     growing = [k for k in range(1, len(looks)) if k not in exact]
     if growing:
+        from scipy import ndimage  # only for worlds with object labels: keeps `cogmap` quick to start
+
         sources = np.isin(labels, growing)
         distance, (near_r, near_c) = cast(tuple[np.ndarray, np.ndarray],
                                           ndimage.distance_transform_edt(~sources, return_indices=True))

@@ -41,6 +41,9 @@ _OBJECT_FILES = {
 # geometry maps' world frame.
 _ORIGIN_FIXES = {"aws_small_warehouse_slam": (-6.90, -10.35)}
 START_CLEARANCE_M = 0.5
+MAX_MAP_CELLS = 25_000_000
+"""Largest map image accepted, cells (5,000 x 5,000: 250 m square at 0.05 m). Everything built from a map
+(distance fields, coverage, ray casting) grows with it: a 20,000 x 20,000 image took 13 GB and failed."""
 
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int32]
@@ -223,12 +226,49 @@ def read_solid(info: MapInfo) -> BoolArray:
     """
     if not info.image.is_file():
         raise WorldError(f"map image {info.image} does not exist")
+    size = image_size(info.image)
+    if size is not None:
+        _check_size(info.image, *size)
     grey = cv2.imread(str(info.image), cv2.IMREAD_GRAYSCALE)
     if grey is None:
         raise WorldError(f"map image {info.image} is not a readable image (PGM, PNG, ...)")
+    _check_size(info.image, int(grey.shape[1]), int(grey.shape[0]))
     value = grey.astype(np.float64) / 255.0
     occupancy = value if info.negate else 1.0 - value
     return occupancy >= info.free_thresh
+
+
+def _check_size(path: Path, width: int, height: int) -> None:
+    if width * height > MAX_MAP_CELLS:
+        raise WorldError(f"map image {path} is {width} x {height} px ({width * height / 1e6:.0f} M cells), over the "
+                         f"limit of {MAX_MAP_CELLS / 1e6:.0f} M cells: crop it or use a coarser resolution")
+    if width == 0 or height == 0:
+        raise WorldError(f"map image {path} is empty ({width} x {height} px)")
+
+
+def image_size(path: Path) -> tuple[int, int] | None:
+    """``(width, height)`` of a PGM or PNG from its header, without decoding it; None for other formats.
+
+    Raises:
+        WorldError: the file says it is a PGM or PNG but its header is malformed.
+    """
+    with open(path, "rb") as f:
+        head = f.read(512)
+    if head.startswith(b"\x89PNG\r\n\x1a\n"):
+        if len(head) < 24 or head[12:16] != b"IHDR":
+            raise WorldError(f"map image {path}: malformed PNG header")
+        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if head[:2] in (b"P2", b"P5"):
+        fields: list[bytes] = []
+        for line in head[2:].split(b"\n"):
+            fields += line.split(b"#", 1)[0].split()
+            if len(fields) >= 2:
+                break
+        try:
+            return int(fields[0]), int(fields[1])
+        except (IndexError, ValueError):
+            raise WorldError(f"map image {path}: malformed PGM header") from None
+    return None
 
 
 def resolve_yaml(world: str) -> Path:

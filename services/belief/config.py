@@ -223,3 +223,7 @@ class BeliefServiceConfig(BeliefConfig):
     top_places: int = Field(default=8, ge=1, le=32)
     grid_publish_every: int = Field(default=5, ge=0)
     plausibility: Plausibility = Field(default_factory=Plausibility)
+
+
+CONFIG_MODEL = BeliefServiceConfig
+"""The model of this service's whole configuration (``runtime.compose.service_config_model`` finds it)."""

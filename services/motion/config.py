@@ -104,3 +104,7 @@ class MotionConfig(_Model):
     @classmethod
     def _share_body(cls, data: Any) -> Any:
         return share_body(data, "controller")
+
+
+CONFIG_MODEL = MotionConfig
+"""The model of this service's whole configuration (``runtime.compose.service_config_model`` finds it)."""

@@ -118,3 +118,7 @@ class PerceptionConfig(_Model):
                 f"{self.panorama.height_px}"
             )
         return self
+
+
+CONFIG_MODEL = PerceptionConfig
+"""The model of this service's whole configuration (``runtime.compose.service_config_model`` finds it)."""

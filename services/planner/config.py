@@ -219,3 +219,7 @@ class PlannerConfig(_Section):
     @classmethod
     def _share_body(cls, data: Any) -> Any:
         return share_body(data, "frontier")
+
+
+CONFIG_MODEL = PlannerConfig
+"""The model of this service's whole configuration (``runtime.compose.service_config_model`` finds it)."""

@@ -122,3 +122,7 @@ class SimulatorConfig(_Model):
     lidar: LidarConfig = LidarConfig()
     camera: CameraRigConfig = CameraRigConfig()
     odometry: OdometryConfig = OdometryConfig()
+
+
+CONFIG_MODEL = SimulatorConfig
+"""The model of this service's whole configuration (``runtime.compose.service_config_model`` finds it)."""
