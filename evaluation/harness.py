@@ -248,7 +248,7 @@ class Harness:
                 self._fail(describe_os_error(exc, f"harness: cannot save the run record to {self.record_path}"))
 
     def _fail(self, line: str) -> None:
-        log.error("%s: the run stops", line)
+        log.info("%s: the run stops", line)  # the caller reports it (once)
         self.record.failure = line
         self.done_reason = "failed"
 

@@ -425,7 +425,7 @@ class Supervisor:
                 try:
                     proc.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
-                    log.warning("%s did not stop on SIGTERM: killing it", name)
+                    log.info("%s did not stop on SIGTERM within the grace time: killing it", name)
                     proc.kill()
                     proc.wait(1.0)
             for c in group:
