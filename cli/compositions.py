@@ -39,6 +39,9 @@ def main_up(argv: Sequence[str]) -> int:
     parser.add_argument("--tls-host", action="append", default=[], metavar="NAME",
                         help="secure profile with TLS: a host name or IP address the router's certificate also "
                         "names (besides localhost, 127.0.0.1), the one a remote module dials; repeatable")
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                        help="another endpoint for the router, e.g. tls/0.0.0.0:7449 so that remote modules can "
+                        "reach it (the composition's own endpoints are loopback only); repeatable")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s supervisor %(levelname)s %(message)s")
     try:
@@ -49,6 +52,9 @@ def main_up(argv: Sequence[str]) -> int:
                                   "(e.g. compose/secure.toml)")
             compose = compose.model_copy(update={"security": compose.security.model_copy(
                 update={"tls_hosts": [*compose.security.tls_hosts, *args.tls_host]})})
+        if args.listen:
+            compose = compose.model_copy(update={"router": compose.router.model_copy(
+                update={"listen": [*compose.router.listen, *args.listen]})})
         if args.name:
             compose = compose.model_copy(update={"name": args.name})
         if args.only:

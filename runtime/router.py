@@ -2,6 +2,8 @@
 
 ``python -m runtime.router --listen tcp/127.0.0.1:7447`` runs one until SIGTERM/SIGINT.
 Port 0 picks a free port; the real endpoint is read race-free from the router's admin space.
+A configuration holding secrets (the router's own password) is given as ``--config-file`` (a 0600
+file the supervisor writes), never on the command line, which any user can read in ``/proc``.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import signal
 import sys
 import threading
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -65,13 +68,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run a router until SIGTERM or SIGINT; print its endpoint on stdout when ready."""
     parser = argparse.ArgumentParser(prog="python -m runtime.router", description=__doc__)
     parser.add_argument("--listen", action="append", default=None, help="endpoint, default tcp/127.0.0.1:7447")
-    parser.add_argument("--config-json", default="{}", help="raw zenoh config paths to values, as JSON")
+    parser.add_argument("--config-json", default="{}", help="raw zenoh config paths to values, as JSON (no secrets)")
+    parser.add_argument("--config-file", type=Path, help="the same as a JSON file (secrets: keep it 0600); "
+                        "its paths win over --config-json")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s router %(levelname)s %(message)s")
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    with Router(args.listen or ["tcp/127.0.0.1:7447"], extra=json.loads(args.config_json)) as router:
+    extra = json.loads(args.config_json)
+    if args.config_file is not None:
+        extra.update(json.loads(args.config_file.read_text()))
+    with Router(args.listen or ["tcp/127.0.0.1:7447"], extra=extra) as router:
         sys.stdout.write(router.endpoint + "\n")
         sys.stdout.flush()
         endpoint_file = os.environ.get("COGMAP_ROUTER_ENDPOINT_FILE")

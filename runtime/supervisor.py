@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from runtime.compose import Compose, RestartPolicy
-from runtime.files import write_json_atomic
+from runtime.files import write_atomic, write_json_atomic
 from runtime.security import (
     OPERATOR,
     Credentials,
@@ -234,7 +234,7 @@ class Supervisor:
         for name, entry in self.compose.services.items():
             if not entry.enabled:
                 continue
-            env = {"COGMAP_ZENOH_PASSWORD": self.credentials.password(name)} if self.credentials else {}
+            env = self._service_env(name)
             child = Child(name=name, argv=self._service_argv(name), policy=self.compose.restart_of(name),
                           log_path=self.run_dir / "logs" / f"{name}.log", env=env, heartbeat=True)
             self.children[name] = child
@@ -256,7 +256,11 @@ class Supervisor:
                                                  tls=self.certificates, publishes=publishes))
         if self.certificates is not None:
             listen.append("tls/127.0.0.1:0")
-        argv = [self.python, "-m", "runtime.router", "--config-json", json.dumps(config)]
+        config_file = self.run_dir / "secrets" / "router.json"  # the router's password: never in argv
+        config_file.parent.mkdir(parents=True, exist_ok=True)
+        os.chmod(config_file.parent, 0o700)
+        write_atomic(config_file, json.dumps(config).encode(), mode=0o600)
+        argv = [self.python, "-m", "runtime.router", "--config-file", str(config_file)]
         for ep in listen:
             argv += ["--listen", ep]
         self.router = Child(name="router", argv=argv, policy=self.compose.restart,
@@ -268,7 +272,8 @@ class Supervisor:
             if out_path.exists() and out_path.read_text().strip():
                 endpoints = out_path.read_text().split()
                 self.endpoint = next((e for e in endpoints if e.startswith("tcp/")), endpoints[0])
-                self.tls_endpoint = next((e for e in endpoints if e.startswith("tls/")), None)
+                self.tls_endpoint = next((e for e in endpoints if e.startswith("tls/127.0.0.1:")),
+                                         next((e for e in endpoints if e.startswith("tls/")), None))
                 break
             if self.router.proc is not None and self.router.proc.poll() is not None:
                 raise ConfigError(f"the router exited at start (see {self.router.log_path})")
@@ -276,9 +281,13 @@ class Supervisor:
         else:
             raise ConfigError(f"the router did not report its endpoint within {timeout_s} s")
         # A restarted router must come back on the same ports, even when the file said port 0.
-        self.router.argv = argv[:5] + ["--listen", self.endpoint]
-        if self.tls_endpoint:
-            self.router.argv += ["--listen", self.tls_endpoint]
+        fixed = []
+        for ep in listen:
+            if ep.endswith(":0"):
+                prefix = ep[:-1]
+                ep = next((e for e in endpoints if e.startswith(prefix)), ep)
+            fixed += ["--listen", ep]
+        self.router.argv = argv[:5] + fixed
         log.info("router listening on %s (pid %s)", self.endpoint, self.router.pid)
 
     def _service_argv(self, name: str) -> list[str]:
@@ -289,8 +298,15 @@ class Supervisor:
         if self.credentials is not None:
             argv += ["--user", name]
         elif entry.user:
-            argv += ["--user", entry.user, "--password", entry.password or ""]
+            argv += ["--user", entry.user]  # its password goes by environment (_service_env), never in argv
         return argv + entry.args + self.extra_args.get(name, [])
+
+    def _service_env(self, name: str) -> dict[str, str]:
+        """A service's password, by environment: argv is readable by every user in ``/proc``."""
+        if self.credentials is not None:
+            return {"COGMAP_ZENOH_PASSWORD": self.credentials.password(name)}
+        entry = self.compose.services[name]
+        return {"COGMAP_ZENOH_PASSWORD": entry.password or ""} if entry.user else {}
 
     def client_settings(self) -> ZenohSettings:
         """How a tool of this composition (harness, monitor) connects: as the operator when secure."""
