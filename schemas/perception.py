@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
-from schemas.base import Image, Message, Pose2D
-from schemas.limits import MAX_COUNT, MAX_RANGE_M, Count, Radians
+from schemas.base import Frozen, Image, Message, Pose2D
+from schemas.limits import MAX_COUNT, MAX_PLACES, MAX_RANGE_M, Count, Radians
 from schemas.motion import MoveResult
 from schemas.simulator import LaserScan
 
@@ -66,3 +66,30 @@ class ViewMatch(Message):
     view_id: int = Field(ge=-1, le=MAX_COUNT)
     match_score: float = Field(ge=-1, le=1)
     view_count: Count
+
+
+class ViewDigestRequest(Message):
+    """Ask perception (queryable ``perception/view_digest``) for the identity of every stored view."""
+
+    SERVICE = "perception"
+    TOPIC = "view_digest"
+
+
+class ViewDigest(Frozen):
+    """One stored view: its id and the SHA-256 of its data (panorama and range profile bytes)."""
+
+    view_id: Count
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+
+
+class ViewDigests(Message):
+    """Reply to ``ViewDigestRequest``: every stored view by id, with a digest of its data.
+
+    A restarted perception that lost a view, or one that re-learned a different image under the same
+    id, shows here (``cogmap bench chaos`` compares them before and after each kill).
+    """
+
+    SERVICE = "perception"
+    TOPIC = "view_digests"
+
+    views: list[ViewDigest] = Field(default_factory=list, max_length=MAX_PLACES)

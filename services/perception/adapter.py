@@ -40,6 +40,7 @@ without profiles (format 1) keep their ids and match on appearance alone (logged
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 import math
 import time
@@ -57,7 +58,7 @@ from schemas.base import Message, Pose2D
 from schemas.errors import ServiceFailure
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult
-from schemas.perception import Observation, ViewMatch, ViewQuery
+from schemas.perception import Observation, ViewDigest, ViewDigestRequest, ViewDigests, ViewMatch, ViewQuery
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry
 from services.perception.config import PerceptionConfig
 from services.perception.errors import PerceptionError, ScanError
@@ -80,7 +81,7 @@ SPEC = ServiceSpec(
     name="perception",
     subscribes=(Mission, MoveResult, LaserScan, Odometry),
     publishes=(Observation,),
-    serves=((ViewQuery, ViewMatch),),
+    serves=((ViewQuery, ViewMatch), (ViewDigestRequest, ViewDigests)),
     republish=(Observation,),
 )
 
@@ -292,7 +293,17 @@ class PerceptionHandler:
         )
 
     def serve(self, request: Message) -> Message:
-        """Answer a ``ViewQuery``: which stored view the image shows (see the module docstring)."""
+        """Answer a ``ViewQuery`` or a ``ViewDigestRequest``.
+
+        A ``ViewQuery``: which stored view the image shows (see the module docstring). A
+        ``ViewDigestRequest``: every stored view's id and the SHA-256 of its panorama and range profile.
+        """
+        if isinstance(request, ViewDigestRequest):
+            panoramas, profiles = self.memory.panoramas(), self.memory.profiles()
+            return ViewDigests(views=[
+                ViewDigest(view_id=v, sha256=hashlib.sha256(np.ascontiguousarray(panoramas[v]).tobytes()
+                                                            + np.ascontiguousarray(profiles[v]).tobytes()).hexdigest())
+                for v in range(len(self.memory))])
         if not isinstance(request, ViewQuery):
             raise PerceptionError(f"perception serves ViewQuery, not {type(request).__name__}")
         try:

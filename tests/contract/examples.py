@@ -27,7 +27,7 @@ from schemas.codec import encode
 from schemas.health import Health
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus, Twist
-from schemas.perception import Observation, ViewMatch, ViewQuery
+from schemas.perception import Observation, ViewDigest, ViewDigestRequest, ViewDigests, ViewMatch, ViewQuery
 from schemas.planner import CandidateTerms, Decision, DecisionDiagnostics, DecisionStage, MoveTo, PlannerMode
 from schemas.simulator import (
     CameraExtrinsics,
@@ -86,6 +86,9 @@ EXAMPLES: dict[type[Message], Message] = {
                              heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN, mission_id=1),
     ViewQuery: ViewQuery(image=_IMG),
     ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3),
+    ViewDigestRequest: ViewDigestRequest(),
+    ViewDigests: ViewDigests(views=[ViewDigest(view_id=0, sha256="0" * 63 + "1"),
+                                    ViewDigest(view_id=1, sha256="ab" * 32)]),
     MapUpdate: MapUpdate(seq=9, places=_PLACES, edges=_EDGES, action_count=13),
     MapSnapshotRequest: MapSnapshotRequest(),
     GridRequest: GridRequest(),
