@@ -109,6 +109,7 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
     services["simulator"].params["state_dir"] = str((out / "state" / "simulator").resolve())
     services["perception"].params["state_dir"] = str((out / "state" / "perception").resolve())
     services["belief"].params["checkpoint_dir"] = str((out / "state" / "belief").resolve())
+    services["planner"].params["state_dir"] = str((out / "state" / "planner").resolve())
     services["planner"].params["strategy"] = args.planner
     services["planner"].params["seed"] = args.seed
     return compose.model_copy(update={

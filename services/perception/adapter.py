@@ -118,6 +118,7 @@ class PerceptionHandler:
         self._published = False  # anything observed since this process started
         self._scans: dict[int, LaserScan] = {}
         self._odoms: dict[int, Odometry] = {}
+        self._rewound_from: int | None = None  # the last tick before the simulator's tick went back
         if config.state_dir is not None:
             self._restore(config.state_dir)
 
@@ -175,6 +176,7 @@ class PerceptionHandler:
     def _tick_went_back(self, tick: int) -> None:
         """The simulator restarted from an older checkpoint: what waits takes the latest sensors now."""
         log.warning("perception: the simulator's tick went back to %d (it restarted)", tick)
+        self._rewound_from = max([tick, *self._scans, *self._odoms, self._rewound_from or 0])
         for history in (self._scans, self._odoms):
             for old in [t for t in history if t > tick]:
                 del history[old]
@@ -190,9 +192,11 @@ class PerceptionHandler:
 
     def _sensors(self, item: _Pending) -> tuple[LaserScan | None, Odometry | None] | None:
         """The scan and odometry ``item`` is observed with, None while they (or the robot's rest) are awaited."""
+        k = item.move.tick if item.move is not None else 0
+        if self._rewound_from is not None and self.scan is not None and self.scan.tick < k <= self._rewound_from:
+            item.latest = True  # a result from before the simulator restarted: its tick will not come again
         if item.move is None or item.latest:
             return (self.scan, self.odom) if self.scan is not None and self.odom is not None else None
-        k = item.move.tick
         scan, odom = self._scans.get(k), self._odoms.get(k)
         moved_on = max(self._scans, default=-1) > k or max(self._odoms, default=-1) > k
         return (scan, odom) if scan is not None and odom is not None and moved_on else None

@@ -21,15 +21,18 @@ decision that fails is followed by a fresh snapshot.
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from collections.abc import Iterable
+from pathlib import Path
 
 from runtime.bus import Bus
+from runtime.files import DamagedFile, describe_os_error, read_verified, write_verified
 from runtime.service import Handler, ServiceSpec
 from schemas.base import Message
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
-from schemas.errors import InputRejected
+from schemas.errors import InputRejected, ServiceFailure
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus
 from schemas.perception import ViewMatch, ViewQuery
@@ -44,6 +47,7 @@ from services.planner.plan import Goal, Plan, PlanContext
 log = logging.getLogger(__name__)
 
 DEFAULT_ACTION_COUNT = 13
+GOALS_FILE = "goals.json"
 """Action count assumed until the first map arrives (12 sectors + STAY)."""
 
 SPEC = ServiceSpec(
@@ -72,8 +76,29 @@ class PlannerHandler:
         self._waiting: BeliefState | None = None
         self._goal_place = -1
         self._in_flight = -1  # goal id of the MoveTo sent and not answered yet (-1: none)
+        self._goals_file = Path(config.state_dir) / GOALS_FILE if config.state_dir else None
+        self._restore_goal_id()
         self._latest_step = -1  # step of the latest BeliefState received
         self._skipped = 0
+
+    def _restore_goal_id(self) -> None:
+        if self._goals_file is None:
+            return
+        try:
+            payload = read_verified(self._goals_file)
+            if payload is not None:
+                self.next_goal_id = max(self.next_goal_id, int(json.loads(payload)["next_goal_id"]))
+                log.info("planner: goal ids go on from %d", self.next_goal_id)
+        except (DamagedFile, OSError, ValueError, KeyError, TypeError) as exc:
+            raise ServiceFailure(f"the goal counter {self._goals_file} cannot be read ({exc}); move it aside") from exc
+
+    def _save_goal_id(self) -> None:
+        if self._goals_file is None:
+            return
+        try:
+            write_verified(self._goals_file, json.dumps({"next_goal_id": self.next_goal_id}).encode())
+        except OSError as exc:
+            raise ServiceFailure(describe_os_error(exc, f"cannot save the goal counter to {self._goals_file}")) from exc
 
     # --- messages -------------------------------------------------------------------------------
 
@@ -230,6 +255,7 @@ class PlannerHandler:
             # handled): the belief's step grows for the whole run, so it is a floor.
             goal_id = max(self.next_goal_id, belief.step)
             self.next_goal_id = goal_id + 1
+            self._save_goal_id()  # before the goal goes out: a restart never sends this id again
             self._in_flight = goal_id
             out.append(MoveTo(stamp_ns=belief.stamp_ns, goal_id=goal_id, waypoints=plan.waypoints[:10_000],
                               believed_start=plan.start or belief.believed,

@@ -193,6 +193,8 @@ class PlannerConfig(_Section):
             refused (counted in ``Health.rejected``); a new mission re-reads the belief's step.
         max_skipped_states: States skipped in a row because they do not answer the move in flight,
             after which the planner decides anyway (a lost move result must not stall the loop).
+        state_dir: Where the next goal id is kept (``goals.json``), so a restarted planner never reuses
+            one (motion and perception skip a goal id they handled); None: the belief's step is the floor.
         efe: Expected-free-energy terms.
         mcts: Tree search.
         relocalise: Re-localisation mode.
@@ -210,6 +212,7 @@ class PlannerConfig(_Section):
     goal_path_max_m: float = Field(default=1.5, gt=0)
     step_window: int = Field(default=10_000, ge=1)
     max_skipped_states: int = Field(default=5, ge=1)
+    state_dir: str | None = None
     efe: EfeConfig = EfeConfig()
     mcts: MctsConfig = MctsConfig()
     relocalise: RelocaliseConfig = RelocaliseConfig()

@@ -99,7 +99,9 @@ def test_chaos_quick_recovers_every_process_and_loses_nothing(tmp_path):
     result = json.loads(out.stdout)
     assert result["recovered"] == {v: True for v in ("simulator", "perception", "belief", "planner", "motion",
                                                      "router")}, result["per_service"]
-    assert result["places_lost"] == 0 and result["views_lost"] == 0
+    assert result["killed_before_complete"] == 6, "every kill lands before the exploration is complete"
+    assert result["lost_total"] == 0, result["per_service"]  # places and views compared by id and content
+    assert all(p["places_before"] > 0 for p in result["per_service"].values())
     assert result["run"]["interventions"] == 0
 
 
