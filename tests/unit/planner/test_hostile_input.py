@@ -158,7 +158,6 @@ def test_a_restarted_planner_never_reuses_a_goal_id(tmp_path):
     """Before: a planner restarted on the same belief state sent the goal id its predecessor had used; motion
     skipped it as a repeat (it had cancelled it when the planner's liveliness vanished) and the loop stalled."""
     from services.planner.adapter import PlannerHandler
-    from services.planner.config import PlannerConfig
     from tests.fakes import FakeBus
     from tests.unit.planner.test_adapter import CFG
 
@@ -169,4 +168,3 @@ def test_a_restarted_planner_never_reuses_a_goal_id(tmp_path):
     restarted = PlannerHandler(config, FakeBus())
     again = _feed(restarted, u, Mission(mission_id=1, kind=MissionKind.EXPLORE), belief_at(u, HERE, step=3))
     assert again[1].goal_id > out[1].goal_id
-    assert isinstance(PlannerConfig, type)
