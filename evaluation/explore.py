@@ -99,6 +99,8 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
     else:
         sim["world"] = args.world
     sim["seed"] = args.seed
+    limits = Limits()
+    sim["interventions"] = {"enabled": True, "no_progress_s": limits.no_progress_s, "progress_m": limits.progress_m}
     sim["start_index"] = args.start_index
     if args.start is not None:
         sim["start"] = list(args.start)

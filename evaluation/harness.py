@@ -2,9 +2,11 @@
 
 It listens to everything (ground truth included: it is the evaluator, not an agent service), keeps
 a ``RunRecord`` for the report, and ends the run when the planner says exploration is complete or a
-limit is hit. Interventions follow the paper: when the robot makes no progress for
-``no_progress_s`` of simulated time, one intervention is counted and the robot is put back at the
-last place it reached. If the loop goes quiet for ``kick_after_s`` of wall time, or a service's
+limit is hit. Interventions follow the paper (when the robot makes no progress for
+``no_progress_s`` of simulated time it is put back at the last place it reached); the simulator
+applies the rule in simulated time (``SimulatorConfig.interventions``, so they happen at the same
+tick on any machine) and the harness counts them from ``TruthState.interventions``.
+If the loop goes quiet for ``kick_after_s`` of wall time, or a service's
 liveliness token comes back (it restarted), the current mission is re-sent with the *same* id: a
 service that lost it (a restarted planner) gets it again, the others ignore it, and nothing the
 robot decides depends on when the harness grew impatient (mission ids count up from the record's
@@ -15,7 +17,6 @@ error in its ``Health`` (or that its supervisor reports failed) ends the run ``f
 from __future__ import annotations
 
 import logging
-import math
 import queue
 import time
 from collections.abc import Callable
@@ -33,10 +34,10 @@ from schemas.base import Message, Point2D
 from schemas.belief import BeliefState, GridRequest, MapSnapshot, MapSnapshotRequest, OccupancyGrid
 from schemas.health import Health
 from schemas.mission import Mission, MissionKind
-from schemas.motion import MoveResult, MoveStatus
+from schemas.motion import MoveResult
 from schemas.perception import Observation
 from schemas.planner import Decision
-from schemas.simulator import SimCommand, TruthState
+from schemas.simulator import TruthState
 
 log = logging.getLogger(__name__)
 
@@ -77,12 +78,9 @@ class Harness:
         self.health: dict[str, Health] = {}
         self.truth: TruthState | None = None
         self.belief: BeliefState | None = None
-        self.last_reached: tuple[float, float, float] | None = None
-        self.anchor: tuple[float, float, float] | None = None  # (x, y, sim time) of the last progress
         self.mission_id = record.last_mission_id
         self.mission: Mission | None = None
         self.check_failed = check_failed
-        self.command_id = 0
         self.done_reason = ""
         self._seen_events: set[tuple[str, int]] = set()
         self._last_new = False
@@ -328,8 +326,6 @@ class Harness:
                     self.done_reason = "max_steps"
             case MoveResult():
                 self._last_result_goal_id = max(self._last_result_goal_id, msg.goal_id)
-                if msg.status == MoveStatus.REACHED and self.truth is not None:
-                    self.last_reached = (self.truth.true_x_m, self.truth.true_y_m, self.truth.true_yaw_rad)
             case Observation():
                 if self.truth is not None:
                     self.record.observation_points.append((self.truth.true_x_m, self.truth.true_y_m))
@@ -346,21 +342,10 @@ class Harness:
                                              t.distance_m, t.coverage_fraction, t.covered_m2))
         if t.distance_m >= self._distance_limit_m:
             self.done_reason = "max_distance_m"
-        if self.anchor is None or math.hypot(t.true_x_m - self.anchor[0], t.true_y_m - self.anchor[1]) >= \
-                self.limits.progress_m:
-            self.anchor = (t.true_x_m, t.true_y_m, t.sim_time_s)
-        elif t.sim_time_s - self.anchor[2] >= self.limits.no_progress_s:
-            self._intervene(t)
-
-    def _intervene(self, t: TruthState) -> None:
-        target = self.last_reached or self.record.start_pose
-        self.record.interventions += 1
-        self.command_id += 1
-        log.warning("no progress for %.0f s of simulated time: intervention %d, robot put back at (%.2f, %.2f)",
-                    self.limits.no_progress_s, self.record.interventions, target[0], target[1])
-        self.bus.publish(SimCommand(command_id=self.command_id, kind="teleport", true_x_m=target[0],
-                                    true_y_m=target[1], true_yaw_rad=target[2]))
-        self.anchor = (target[0], target[1], t.sim_time_s)
+        if t.interventions > self.record.interventions:  # the simulator's count (kept in its checkpoint)
+            self.record.interventions = t.interventions
+            log.warning("no progress for %.0f s of simulated time: intervention %d, robot put back at (%.2f, %.2f)",
+                        self.limits.no_progress_s, self.record.interventions, t.true_x_m, t.true_y_m)
 
     def _on_belief(self, b: BeliefState) -> None:
         self.belief = b

@@ -21,9 +21,10 @@ from typing import Any
 
 import cv2
 
-from evaluation.explore import build_compose, composition, parse_pose, world_of
+from evaluation.explore import build_compose, composition, parse_pose
 from evaluation.harness import Harness, Limits, ProgressDisplay
 from evaluation.paths import shortest_path_m
+from evaluation.preflight import world_of
 from evaluation.report import RunRecord, load_record, write_decisions
 from runtime.files import write_json_atomic
 from schemas.base import Image, Point2D

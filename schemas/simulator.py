@@ -129,6 +129,7 @@ class TruthState(Message):
     Change log:
         v1 (rev 1): ``start_x_m``, ``start_y_m``, ``start_yaw_rad`` (optional, default 0; a rev-0
         payload still decodes).
+        v1 (rev 2): ``interventions`` (optional, default 0).
     """
 
     SERVICE = "sim"
@@ -147,6 +148,8 @@ class TruthState(Message):
     start_x_m: Metres = Field(default=0.0, description="True start pose (origin of the odom frame), world x.")
     start_y_m: Metres = 0.0
     start_yaw_rad: Radians = 0.0
+    interventions: Count = Field(default=0, description="Times the robot was carried back for making no "
+                                 "progress (the simulator's intervention rule).")
 
 
 class SimCommand(Message):

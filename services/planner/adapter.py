@@ -54,8 +54,7 @@ SPEC = ServiceSpec(
     name="planner",
     subscribes=(BeliefState, MapUpdate, Mission, LaserScan, Odometry, MoveResult),
     publishes=(Decision, MoveTo),
-    latest_only=(LaserScan, Odometry),
-    republish=(MoveTo,),
+    republish=(MoveTo,),  # scans and odometry in order, every tick: the frontier grid must not depend on speed
 )
 
 

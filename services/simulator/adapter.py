@@ -5,7 +5,9 @@ Lockstep (default, ``ARCHITECTURE.md``): the simulator publishes ``LaserScan``, 
 tick ``k + 1``; a ``Twist`` for any other tick is ignored; while nobody drives, tick ``k`` is
 re-published once per ``republish_period_s`` for late joiners. Realtime: ``on_idle`` steps on the
 wall clock (``tick_s / speed_factor``) with the latest ``Twist``, zero after ``command_timeout_s`` of
-silence. ``SimCommand`` teleports (tick unchanged, tick ``k`` re-published). No domain logic here.
+silence. ``SimCommand`` teleports (tick unchanged, tick ``k`` re-published). A ``MoveResult`` that
+reached its goal marks where an intervention (``config.interventions``) carries the robot back to.
+No domain logic here.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from runtime.files import describe_os_error
 from runtime.service import ServiceSpec
 from schemas.base import Message
 from schemas.errors import ServiceFailure
-from schemas.motion import Twist
+from schemas.motion import MoveResult, MoveStatus, Twist
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry, SimCommand, TruthState
 from services.simulator import checkpoint
 from services.simulator.config import SimulatorConfig
@@ -32,7 +34,7 @@ log = logging.getLogger(__name__)
 
 SPEC = ServiceSpec(
     name="simulator",
-    subscribes=(Twist, SimCommand),
+    subscribes=(Twist, SimCommand, MoveResult),
     publishes=(LaserScan, Odometry, TruthState),
     serves=((CameraRequest, CameraFrames),),
     latest_only=(Twist,),
@@ -105,6 +107,10 @@ class SimulatorAdapter:
                 self.sim.step(msg.v_mps, msg.w_radps)
                 self._checkpoint()
                 return self._publish_tick()
+            case MoveResult():
+                if msg.status is MoveStatus.REACHED:
+                    self.sim.mark_reached()  # motion publishes a result before its last Twist: still tick k
+                return []
             case SimCommand():
                 if msg.command_id in self._seen_commands:
                     return []

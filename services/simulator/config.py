@@ -91,6 +91,21 @@ class OdometryConfig(_Model):
     w_noise_frac: float = Field(default=0.01, ge=0)
 
 
+class InterventionConfig(_Model):
+    """The person watching the run (the paper's interventions), as a rule of the world.
+
+    When the robot has not moved ``progress_m`` for ``no_progress_s`` of simulated time, it is carried
+    back to the last place a move reached (``MoveResult`` REACHED; else its start), wheels still, and
+    ``TruthState.interventions`` counts it. Decided on simulated time inside the simulator, so an
+    intervention happens at the same tick however loaded the machine is (the harness used to send a
+    teleport that landed whenever it arrived).
+    """
+
+    enabled: bool = False
+    no_progress_s: float = Field(default=60.0, gt=0)
+    progress_m: float = Field(default=0.5, gt=0)
+
+
 class SimulatorConfig(_Model):
     """Configuration of the simulator service (``--set lidar.noise_std_m=0`` etc.).
 
@@ -122,6 +137,7 @@ class SimulatorConfig(_Model):
     lidar: LidarConfig = LidarConfig()
     camera: CameraRigConfig = CameraRigConfig()
     odometry: OdometryConfig = OdometryConfig()
+    interventions: InterventionConfig = InterventionConfig()
 
 
 CONFIG_MODEL = SimulatorConfig

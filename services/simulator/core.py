@@ -100,6 +100,9 @@ class Simulator:
         self.tick = 0
         self.distance_m = 0.0
         self.contacts = 0
+        self.interventions = 0
+        self.last_reached: Pose | None = None
+        self._anchor: tuple[float, float, float] = (start[0], start[1], 0.0)  # x, y, sim time of progress
         self._obstacle_poses: dict[str, tuple[float, float, float]] = {}
         self._apply_scenario(-1.0, 0.0)
         self._invalidate()
@@ -195,6 +198,33 @@ class Simulator:
         moved = (x1, y1) != (x0, y0) or result.w_radps != 0.0
         if moved or self._scenario_changed:
             self._update_coverage()
+        self._watch_progress()
+
+    def mark_reached(self) -> None:
+        """A move reached its goal here: an intervention carries the robot back to this pose."""
+        self.last_reached = self.physics.pose
+
+    def _watch_progress(self) -> None:
+        """The person's rule (``config.interventions``), in simulated time."""
+        rule = self.config.interventions
+        if not rule.enabled:
+            return
+        x, y, _ = self.physics.pose
+        ax, ay, at = self._anchor
+        if math.hypot(x - ax, y - ay) >= rule.progress_m:
+            self._anchor = (x, y, self.sim_time_s)
+        elif self.sim_time_s - at >= rule.no_progress_s - 1e-9:
+            target = self.last_reached or self.start_pose
+            try:
+                self.teleport(*target)
+            except PoseError:  # something stands there now: the start, else nowhere to carry it
+                target = self.start_pose
+                try:
+                    self.teleport(*target)
+                except PoseError:
+                    return
+            self.interventions += 1
+            self._anchor = (target[0], target[1], self.sim_time_s)
 
     def teleport(self, x_m: float, y_m: float, yaw_rad: float, *, move_odometry: bool = False) -> None:
         """Carry the robot to a world pose (at rest). The tick does not change.
@@ -259,7 +289,9 @@ class Simulator:
         out: dict[str, object] = {
             "world": self.world.name, "tick": self.tick, "true_pose": list(self.physics.pose),
             "odom": [s.x_m, s.y_m, s.yaw_rad], "distance_m": self.distance_m, "contacts": self.contacts,
-            "start_pose": list(self.start_pose),
+            "start_pose": list(self.start_pose), "interventions": self.interventions,
+            "last_reached": list(self.last_reached) if self.last_reached is not None else None,
+            "anchor": list(self._anchor),
         }
         if self.coverage is not None:
             out["coverage_seen"] = self.coverage.seen
@@ -285,6 +317,13 @@ class Simulator:
         if "start_pose" in state:  # older checkpoints lack it: the configured start stands
             sx, sy, syaw = (float(v) for v in state["start_pose"])  # type: ignore[union-attr]
             self.start_pose = (sx, sy, syaw)
+        self.interventions = int(state.get("interventions", 0))  # type: ignore[arg-type]
+        reached = state.get("last_reached")
+        if isinstance(reached, list):
+            self.last_reached = (float(reached[0]), float(reached[1]), float(reached[2]))
+        anchor = state.get("anchor")
+        self._anchor = ((float(anchor[0]), float(anchor[1]), float(anchor[2])) if isinstance(anchor, list)
+                        else (x, y, self.sim_time_s))
         seen = state.get("coverage_seen")
         if self.coverage is not None and isinstance(seen, np.ndarray):
             self.coverage.load(seen)
@@ -329,7 +368,7 @@ class Simulator:
                 true_yaw_rad=yaw, distance_m=self.distance_m, covered_m2=cov.covered_m2 if cov else 0.0,
                 coverage_fraction=min(1.0, cov.fraction) if cov else 0.0, free_area_m2=self.world.free_area_m2,
                 contacts=self.contacts, start_x_m=self.start_pose[0], start_y_m=self.start_pose[1],
-                start_yaw_rad=self.start_pose[2])
+                start_yaw_rad=self.start_pose[2], interventions=self.interventions)
         return self._truth
 
     def tick_messages(self) -> list[LaserScan | Odometry | TruthState]:

@@ -68,7 +68,7 @@ EXAMPLES: dict[type[Message], Message] = {
     TruthState: TruthState(stamp_ns=100_000_000, tick=1, sim_time_s=0.1, true_x_m=1.0, true_y_m=2.0,
                            true_yaw_rad=0.5, distance_m=0.026, covered_m2=40.5, coverage_fraction=0.17,
                            free_area_m2=237.5, contacts=0, start_x_m=0.5,
-                           start_y_m=1.5, start_yaw_rad=0.25),
+                           start_y_m=1.5, start_yaw_rad=0.25, interventions=1),
     SimCommand: SimCommand(command_id=1, kind="teleport", true_x_m=1.0, true_y_m=2.0, true_yaw_rad=0.0),
     Twist: Twist(stamp_ns=100_000_000, tick=1, v_mps=0.2, w_radps=-0.3),
     MoveResult: _RESULT,

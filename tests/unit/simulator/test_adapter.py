@@ -6,7 +6,7 @@ import time
 import pytest
 
 from runtime.service import run_service
-from schemas.motion import Twist
+from schemas.motion import MoveResult, Twist
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry, SimCommand, TruthState
 from services.simulator.adapter import SPEC, SimulatorAdapter, build
 from services.simulator.config import SimulatorConfig
@@ -27,7 +27,7 @@ def kinds(messages) -> list[tuple[str, int]]:
 def test_spec_speaks_the_contract() -> None:
     assert SPEC.name == "simulator"
     assert set(SPEC.publishes) == {LaserScan, Odometry, TruthState}
-    assert set(SPEC.subscribes) == {Twist, SimCommand}
+    assert set(SPEC.subscribes) == {Twist, SimCommand, MoveResult}
     assert SPEC.serves == ((CameraRequest, CameraFrames),)
     assert LaserScan.key("tb3") == "cogmap/tb3/sim/scan/v1"
 

@@ -80,3 +80,28 @@ def test_scan_ranges_are_float32_of_beam_count() -> None:
     r = sim.scan_ranges()
     assert r.dtype == np.float32 and r.shape == (360,)
     assert np.all((r == 0) | ((r >= 0.12) & (r <= 12.0)))
+
+
+def test_an_intervention_carries_the_robot_back_at_a_tick_of_simulated_time():
+    """Before (issue 17, finding 7): the harness sent the teleport and it landed at whatever tick it arrived."""
+    from services.simulator.config import InterventionConfig, SimulatorConfig
+    from services.simulator.core import Simulator
+
+    config = SimulatorConfig(world="warehouse_mini", interventions=InterventionConfig(enabled=True, no_progress_s=3.0))
+    runs = []
+    for _ in range(2):
+        sim = Simulator.from_config(config)
+        start = sim.true_pose
+        for _ in range(5):
+            sim.step(0.2, 0.0)
+        sim.mark_reached()
+        reached = sim.true_pose
+        ticks = []
+        for _ in range(60):  # spinning on the spot: no progress
+            sim.step(0.0, 1.0)
+            if sim.interventions and not ticks:
+                ticks.append(sim.tick)
+        assert sim.interventions >= 1 and sim.truth_message().interventions == sim.interventions
+        assert sim.true_pose[:2] == pytest.approx(reached[:2]) and reached != start
+        runs.append(ticks[0])
+    assert runs[0] == runs[1] == 30  # three simulated seconds after the last progress (0.5 m): the start
