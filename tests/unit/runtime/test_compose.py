@@ -36,3 +36,11 @@ def test_a_service_of_its_own_keeps_its_body(tmp_path: Path) -> None:
     compose = load_compose(path)
     assert compose.params_of("belief")["body"] == {"radius_m": 0.25}
     assert compose.params_of("motion")["body"]["radius_m"] == 0.3
+
+
+def test_a_service_module_declares_its_configuration_model():
+    from runtime.compose import service_config_model
+    from services.planner.config import PlannerConfig
+
+    assert service_config_model("services.planner") is PlannerConfig
+    assert service_config_model("tests.integration.echo_service") is None  # a module without a config package
