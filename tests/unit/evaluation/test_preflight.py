@@ -91,6 +91,13 @@ def test_a_bad_map_is_one_line_before_anything_starts(tmp_path, capsys, no_proce
     assert message in line
 
 
+def test_a_bad_scenario_is_one_line(tmp_path, capsys, no_process):
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text("this is = = not toml")
+    line = run(capsys, "--world", "warehouse_mini", "--scenario", str(scenario), "--out", str(tmp_path / "out"))
+    assert "bad.toml" in line
+
+
 def test_a_missing_world_file_is_one_line(tmp_path, capsys, no_process):
     line = run(capsys, "--map", str(tmp_path / "nothing.yaml"), "--out", str(tmp_path / "out"))
     assert "no such file" in line
