@@ -1,7 +1,9 @@
 """Chaos: kill each process of a running exploration with SIGKILL and measure how it recovers.
 
-During one ``cogmap explore`` run the victims (``simulator, perception, belief, planner, motion,
-router`` by default) are killed one after the other at decisions ``--first``, ``--first + --every``,
+During one ``cogmap explore`` run the victims (``simulator, perception, belief, motion, router,
+planner`` by default: a restarted planner reloads the belief's map snapshot, whose novelty is exact
+where the deltas it had were up to ``novelty_publish_delta_m2`` stale per step, and it may then find
+the exploration complete at once, so it goes last) are killed one after the other at decisions ``--first``, ``--first + --every``,
 ..., spread over the run before it completes (a kill is never made after the planner said the
 exploration is complete: the run is not prolonged to make room for one). For each kill it reports
 the recovery time (kill to the victim's liveliness token back, and kill to the next decision) and
@@ -31,7 +33,7 @@ from runtime.supervisor import Supervisor
 from schemas.belief import MapSnapshot, MapSnapshotRequest
 from schemas.perception import ViewDigestRequest, ViewDigests
 
-VICTIMS = ("simulator", "perception", "belief", "planner", "motion", "router")
+VICTIMS = ("simulator", "perception", "belief", "motion", "router", "planner")
 POSE_TOLERANCE_M = 1e-6
 """A place whose pose moved more than this across a kill is another place under the same id."""
 MEASURE_AFTER_COMPLETE_S = 30.0
