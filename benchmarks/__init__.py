@@ -6,7 +6,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-NAMES = ("transport", "sim", "perception", "motion", "belief", "planner", "explore", "chaos", "runtime")
+NAMES = ("transport", "sim", "perception", "motion", "belief", "planner", "explore", "chaos", "runtime",
+         "determinism")
 
 
 def main(argv: Sequence[str]) -> int:

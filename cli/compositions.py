@@ -39,6 +39,9 @@ def main_up(argv: Sequence[str]) -> int:
     parser.add_argument("--tls-host", action="append", default=[], metavar="NAME",
                         help="secure profile with TLS: a host name or IP address the router's certificate also "
                         "names (besides localhost, 127.0.0.1), the one a remote module dials; repeatable")
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                        help="another endpoint for the router, e.g. tls/0.0.0.0:7449 so that remote modules can "
+                        "reach it (the composition's own endpoints are loopback only); repeatable")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s supervisor %(levelname)s %(message)s")
     try:
@@ -49,6 +52,9 @@ def main_up(argv: Sequence[str]) -> int:
                                   "(e.g. compose/secure.toml)")
             compose = compose.model_copy(update={"security": compose.security.model_copy(
                 update={"tls_hosts": [*compose.security.tls_hosts, *args.tls_host]})})
+        if args.listen:
+            compose = compose.model_copy(update={"router": compose.router.model_copy(
+                update={"listen": [*compose.router.listen, *args.listen]})})
         if args.name:
             compose = compose.model_copy(update={"name": args.name})
         if args.only:
@@ -74,7 +80,9 @@ def main_up(argv: Sequence[str]) -> int:
 def main_ps(argv: Sequence[str]) -> int:
     """``cogmap ps``: list the services of running compositions."""
     parser = argparse.ArgumentParser(prog="cogmap ps", description="List each service of the running "
-                                     "compositions (cogmap up and cogmap explore) with pid, state, restarts, uptime.")
+                                     "compositions (cogmap up and cogmap explore) with pid, state, restarts, uptime "
+                                     "and the reason of the last restart or failure (a crash, the watchdog, a "
+                                     "fatal error).")
     parser.add_argument("--json", action="store_true", help="print JSON")
     args = parser.parse_args(argv)
     comps = running_compositions()
@@ -87,10 +95,10 @@ def main_ps(argv: Sequence[str]) -> int:
     for comp in comps:
         sys.stdout.write(f"{comp['name']}  robot={comp['robot_id']}  router={comp['endpoint']}  "
                          f"supervisor pid={comp['supervisor_pid']}\n")
-        sys.stdout.write(f"  {'SERVICE':<12} {'PID':>7} {'STATE':<8} {'RESTARTS':>8} {'UPTIME':>9}\n")
+        sys.stdout.write(f"  {'SERVICE':<12} {'PID':>7} {'STATE':<8} {'RESTARTS':>8} {'UPTIME':>9}  LAST REASON\n")
         for svc in comp["services"]:
             sys.stdout.write(f"  {svc['name']:<12} {svc['pid'] or '-':>7} {svc['state']:<8} "
-                             f"{svc['restarts']:>8} {svc['uptime_s']:>8.1f}s\n")
+                             f"{svc['restarts']:>8} {svc['uptime_s']:>8.1f}s  {svc.get('reason') or ''}\n")
     return 0
 
 

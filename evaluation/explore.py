@@ -28,17 +28,18 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.harness import Harness, Limits, ProgressDisplay
+from evaluation.preflight import check_run, world_param
 from evaluation.record import free_path, recording
 from evaluation.report import RunRecord, load_record, write_report
 from evaluation.view import attached_view
 from runtime.bus import ZenohBus
 from runtime.compose import Compose, load_compose
+from runtime.files import describe_os_error
 from runtime.supervisor import Supervisor, parse_service_sets
 from schemas.errors import CogmapError, ConfigError
 from schemas.mission import MissionKind
 from worlds.errors import WorldError
-from worlds.maps import WORLD_NAMES, load_world, resolve_yaml
-from worlds.scenario import load_scenario
+from worlds.maps import WORLD_NAMES, resolve_yaml
 
 log = logging.getLogger(__name__)
 AGENT_SERVICES = ("simulator", "perception", "belief", "planner", "motion")
@@ -57,6 +58,10 @@ def cache_dir(given: Path | None = None) -> Path:
         return given
     env = os.environ.get("COGMAP_CACHE_DIR")
     return Path(env) if env else Path.home() / ".cache" / "cogmap"
+
+
+class RunFailed(CogmapError):
+    """A service stopped on a fatal error (a full or read-only disk, a bad checkpoint); the message says which."""
 
 
 def parse_pose(text: str) -> tuple[float, float, float]:
@@ -114,6 +119,8 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
     else:
         sim["world"] = args.world
     sim["seed"] = args.seed
+    limits = Limits()
+    sim["interventions"] = {"enabled": True, "no_progress_s": limits.no_progress_s, "progress_m": limits.progress_m}
     sim["start_index"] = args.start_index
     if args.start is not None:
         sim["start"] = list(args.start)
@@ -126,12 +133,13 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
     services["belief"].params["checkpoint_dir"] = str((out / "state" / "belief").resolve())
     sim["ceiling_cache_dir"] = str((cache_dir(getattr(args, "cache", None)) / "ceilings").resolve())
     planner = services["planner"]
+    planner.params["state_dir"] = str((out / "state" / "planner").resolve())
     if args.planner == "oracle":
         if compose.security.enabled:
             raise ConfigError("--planner oracle reads the ground truth, which the secure profile's access control "
                               "keeps from the planner: run it with --compose sim")
         planner.module = "evaluation.oracle"
-        planner.params["world"] = _world_param(sim)
+        planner.params["world"] = world_param(sim)
     else:
         planner.params["strategy"] = args.planner
     planner.params["seed"] = args.seed
@@ -139,15 +147,6 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
         "name": name, "services": services,
         "router": compose.router.model_copy(update={"listen": ["tcp/127.0.0.1:0"]}),
     })
-
-
-def _world_param(sim: dict[str, Any]) -> str:
-    """The world a simulator with these parameters loads (a scenario's own world wins)."""
-    if sim.get("scenario"):
-        scenario = load_scenario(sim["scenario"])
-        if scenario.world:
-            return scenario.world
-    return str(sim.get("map_path") or sim["world"])
 
 
 @contextmanager
@@ -172,6 +171,8 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
         with ZenohBus.open(supervisor.client_settings(), robot_id=compose.robot_id) as bus:
             deadline = time.monotonic() + startup_s
             while (missing := set(AGENT_SERVICES) - bus.alive_services()) and time.monotonic() < deadline:
+                if (failed := supervisor.failure()) is not None:
+                    raise RunFailed(failed)
                 time.sleep(0.1)
             if missing:
                 raise ConfigError(f"services did not come up within {startup_s:.0f} s: {sorted(missing)} "
@@ -181,11 +182,6 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
         stop.set()
         watcher.join(2)
         supervisor.stop()
-
-
-def world_of(compose: Compose) -> str:
-    """The world the simulator will load: a scenario's own world wins over the configured one."""
-    return _world_param(compose.services["simulator"].params)
 
 
 def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool, resume: bool = False,
@@ -202,12 +198,12 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
             (``cogmap bench chaos`` kills processes from here).
         record_run: Record the run to ``out/run.mcap`` (``run-2.mcap``... if it exists), see ``evaluation/record.py``.
     """
-    out.mkdir(parents=True, exist_ok=True)
+    compose = build_compose(args, out, name=f"explore-{os.getpid()}")
+    extra_args = parse_service_sets(args.set)
+    world = check_run(args, compose, extra_args, out, flag="--resume" if resume else "--out")
     if not resume:
         for stale in (out / "state").glob("*/*") if (out / "state").exists() else []:
             stale.unlink()
-    compose = build_compose(args, out, name=f"explore-{os.getpid()}")
-    world = load_world(world_of(compose))
     record_path = out / "state" / "harness.json"
     saved = load_record(record_path) if resume else None
     record = saved or RunRecord(world=world.name, parameters={
@@ -220,19 +216,31 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
     display = ProgressDisplay("explore") if show_progress else None
     try:
         startup_s = ORACLE_STARTUP_S if args.planner == "oracle" else STARTUP_S
-        with composition(compose, out, extra_args=parse_service_sets(args.set), startup_s=startup_s) as \
+        with composition(compose, out, extra_args=extra_args, startup_s=startup_s) as \
                 (supervisor, bus), \
                 attached_view(bus, world, port=getattr(args, "view_port", None)), \
                 recording(bus, free_path(out / "run.mcap") if record_run else None):
             harness = Harness(bus, record, limits=limits, progress=display,
                               record_path=record_path,
-                              on_tick=(lambda h: during(h, supervisor)) if during is not None else None)
+                              on_tick=(lambda h: during(h, supervisor)) if during is not None else None,
+                              check_failed=supervisor.failure)
             harness.run(MissionKind.EXPLORE, return_home=bool(getattr(args, "return_home", False)))
             harness.close()
     finally:
         if display is not None:
             display.close()
-    return write_report(out, record, world)
+    if record.failure:
+        raise RunFailed(record.failure)
+    try:
+        return write_report(out, record, world)
+    except OSError as exc:
+        raise RunFailed(describe_os_error(exc, f"cannot write the report to {out}")) from exc
+
+
+def fail(prog: str, line: str) -> int:
+    """Write ``PROG: error: LINE`` (one line, as argparse does) to stderr; the exit code 2."""
+    sys.stderr.write(f"{prog}: error: {' '.join(line.split())}\n")
+    return 2
 
 
 def _interrupt(*_: object) -> None:
@@ -270,8 +278,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None,
                                   record_run=args.record)
     except CogmapError as exc:
-        log.error("%s", exc)
-        return 2
+        return fail("cogmap explore", str(exc))
+    except OSError as exc:
+        return fail("cogmap explore", describe_os_error(exc, f"cannot write to {out}"))
     except KeyboardInterrupt:
         log.error("interrupted: every process was stopped; checkpoints are in %s (cogmap explore --resume %s)",
                   out / "state", out)

@@ -2,19 +2,21 @@
 
 It listens to everything (ground truth included: it is the evaluator, not an agent service), keeps
 a ``RunRecord`` for the report, and ends the run when the planner says exploration is complete or a
-limit is hit. Interventions follow the paper: when the robot makes no progress for
-``no_progress_s`` of simulated time, one intervention is counted and the robot is put back at the
-last place it reached. If the loop goes quiet for ``kick_after_s`` of wall time (a lost message: no
-event and no simulated tick), the mission is re-sent so perception looks again; those kicks are
-counted too. A robot that drives is not quiet: a long move under a loaded machine used to be
-kicked, and the kick's second observation then kept two decisions in flight for the whole run,
-each move cancelling the other.
+limit is hit. Interventions follow the paper (when the robot makes no progress for
+``no_progress_s`` of simulated time it is put back at the last place it reached); the simulator
+applies the rule in simulated time (``SimulatorConfig.interventions``, so they happen at the same
+tick on any machine) and the harness counts them from ``TruthState.interventions``.
+If the loop goes quiet for ``kick_after_s`` of wall time, or a service's
+liveliness token comes back (it restarted), the current mission is re-sent with the *same* id: a
+service that lost it (a restarted planner) gets it again, the others ignore it, and nothing the
+robot decides depends on when the harness grew impatient (mission ids count up from the record's
+``last_mission_id``, never from the clock). Those kicks are counted. A service that reports a fatal
+error in its ``Health`` (or that its supervisor reports failed) ends the run ``failed``.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import queue
 import time
 from collections.abc import Callable
@@ -27,14 +29,15 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn
 
 from evaluation.report import BeliefSample, DecisionSample, RunRecord, TruthSample, save_record
 from runtime.bus import Bus
+from runtime.files import describe_os_error
 from schemas.base import Message, Point2D
 from schemas.belief import BeliefState, GridRequest, MapSnapshot, MapSnapshotRequest, OccupancyGrid
 from schemas.health import Health
 from schemas.mission import Mission, MissionKind
-from schemas.motion import MoveResult, MoveStatus
+from schemas.motion import MoveResult
 from schemas.perception import Observation
 from schemas.planner import Decision
-from schemas.simulator import SimCommand, TruthState
+from schemas.simulator import TruthState
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +65,8 @@ class Harness:
 
     def __init__(self, bus: Bus, record: RunRecord, *, limits: Limits,
                  progress: Callable[[dict[str, Any]], None] | None = None, record_path: Path | None = None,
-                 on_tick: Callable[[Harness], None] | None = None):
+                 on_tick: Callable[[Harness], None] | None = None,
+                 check_failed: Callable[[], str | None] | None = None):
         self.bus = bus
         self.record = record
         self.record_path = record_path
@@ -74,10 +78,9 @@ class Harness:
         self.health: dict[str, Health] = {}
         self.truth: TruthState | None = None
         self.belief: BeliefState | None = None
-        self.last_reached: tuple[float, float, float] | None = None
-        self.anchor: tuple[float, float, float] | None = None  # (x, y, sim time) of the last progress
-        self.mission_id = int(time.time()) % 1_000_000
-        self.command_id = 0
+        self.mission_id = record.last_mission_id
+        self.mission: Mission | None = None
+        self.check_failed = check_failed
         self.done_reason = ""
         self._seen_events: set[tuple[str, int]] = set()
         self._last_new = False
@@ -108,9 +111,17 @@ class Harness:
         log.debug("harness ignored a bad payload on %s: %s", key, exc)
 
     def send_mission(self, kind: MissionKind, **fields: Any) -> None:
-        """Publish a mission with a new id."""
+        """Publish a mission with a new id (saved in the record first, so a resumed run never reuses it)."""
         self.mission_id += 1
-        self.bus.publish(Mission(mission_id=self.mission_id, kind=kind, **fields))
+        self.record.last_mission_id = self.mission_id
+        self._save()
+        self.mission = Mission(mission_id=self.mission_id, kind=kind, **fields)
+        self.bus.publish(self.mission)
+
+    def resend_mission(self) -> None:
+        """Publish the current mission again, same id: only a service that lost it acts on it."""
+        if self.mission is not None:
+            self.bus.publish(self.mission)
 
     def run(self, mission_kind: MissionKind = MissionKind.EXPLORE, *, return_home: bool = False,
             **mission: Any) -> RunRecord:
@@ -136,21 +147,21 @@ class Harness:
         if self.record.home_from_distance_m is None:
             self._follow(mission_kind, mission, wall_deadline=t0 + self.limits.max_wall_s)
             self.record.finished = self.done_reason
-        if self.record.return_home:
+        if self.record.return_home and not self.record.failure:
             self._go_home()
         self.record.wall_s = self._wall_before + time.monotonic() - t0
         if self.progress is not None:
             self.progress(self.status(self.record.wall_s))
-        self.record.snapshot = self.bus.query(MapSnapshotRequest(), MapSnapshot, timeout_s=5.0)
-        if self.record.snapshot is not None:
-            self.record.places = len(self.record.snapshot.places)
-        self.record.grid = self.bus.query(GridRequest(), OccupancyGrid, timeout_s=5.0)
+        if not self.record.failure:
+            self.record.snapshot = self.bus.query(MapSnapshotRequest(), MapSnapshot, timeout_s=5.0)
+            if self.record.snapshot is not None:
+                self.record.places = len(self.record.snapshot.places)
+            self.record.grid = self.bus.query(GridRequest(), OccupancyGrid, timeout_s=5.0)
         self.send_mission(MissionKind.STOP)
         self.record.rejected_messages = sum(h.rejected_total for h in self.health.values())
         self.record.service_handle_ms = {name: {"p50": round(h.handle_ms_p50, 3), "max": round(h.handle_ms_max, 3)}
                                          for name, h in sorted(self.health.items())}
-        if self.record_path is not None:
-            save_record(self.record_path, self.record)
+        self._save()
         return self.record
 
     def _go_home(self) -> None:
@@ -204,13 +215,16 @@ class Harness:
             if returned:
                 log.info("%s came back: re-sending the mission", ", ".join(sorted(returned)))
                 self.record.recovery_missions += 1
-                self.send_mission(mission_kind, **mission)
+                self.resend_mission()
                 last_activity = now
             elif now - last_activity > self.limits.kick_after_s:
                 log.warning("no activity for %.0f s: re-sending the mission", self.limits.kick_after_s)
                 self.record.kicks += 1
-                self.send_mission(mission_kind, **mission)
+                self.resend_mission()
                 last_activity = now
+            failed = self.check_failed() if self.check_failed is not None else None
+            if failed and not self.record.failure:
+                self._fail(failed)
             if now > wall_deadline:
                 self.done_reason = "max_wall_s"
             if self.progress is not None and now >= next_progress:
@@ -218,10 +232,25 @@ class Harness:
                 next_progress = now + 0.5
             if self.record_path is not None and now >= next_save:
                 self.record.wall_s = self._wall_before + now - self._t0
-                save_record(self.record_path, self.record)
+                self._save()
                 next_save = now + 2.0
             if self.on_tick is not None:
                 self.on_tick(self)
+
+    def _save(self) -> None:
+        """Save the record (``--resume`` goes on from it); a disk that refuses it stops the run."""
+        if self.record_path is None:
+            return
+        try:
+            save_record(self.record_path, self.record)
+        except OSError as exc:
+            if not self.record.failure:
+                self._fail(describe_os_error(exc, f"harness: cannot save the run record to {self.record_path}"))
+
+    def _fail(self, line: str) -> None:
+        log.info("%s: the run stops", line)  # the caller reports it (once)
+        self.record.failure = line
+        self.done_reason = "failed"
 
     def _take_returned(self) -> set[str]:
         names = set()
@@ -299,13 +328,13 @@ class Harness:
                     self.done_reason = "max_steps"
             case MoveResult():
                 self._last_result_goal_id = max(self._last_result_goal_id, msg.goal_id)
-                if msg.status == MoveStatus.REACHED and self.truth is not None:
-                    self.last_reached = (self.truth.true_x_m, self.truth.true_y_m, self.truth.true_yaw_rad)
             case Observation():
                 if self.truth is not None:
                     self.record.observation_points.append((self.truth.true_x_m, self.truth.true_y_m))
             case Health():
                 self.health[msg.service] = msg
+                if msg.error and not self.record.failure:
+                    self._fail(msg.error)
 
     def _on_truth(self, t: TruthState) -> None:
         if self.truth is not None and t.tick <= self.truth.tick and t.distance_m == self.truth.distance_m and \
@@ -319,21 +348,10 @@ class Harness:
         self.record.reachable_area_m2 = t.reachable_area_m2
         if t.distance_m >= self._distance_limit_m:
             self.done_reason = "max_distance_m"
-        if self.anchor is None or math.hypot(t.true_x_m - self.anchor[0], t.true_y_m - self.anchor[1]) >= \
-                self.limits.progress_m:
-            self.anchor = (t.true_x_m, t.true_y_m, t.sim_time_s)
-        elif t.sim_time_s - self.anchor[2] >= self.limits.no_progress_s:
-            self._intervene(t)
-
-    def _intervene(self, t: TruthState) -> None:
-        target = self.last_reached or self.record.start_pose
-        self.record.interventions += 1
-        self.command_id += 1
-        log.warning("no progress for %.0f s of simulated time: intervention %d, robot put back at (%.2f, %.2f)",
-                    self.limits.no_progress_s, self.record.interventions, target[0], target[1])
-        self.bus.publish(SimCommand(command_id=self.command_id, kind="teleport", true_x_m=target[0],
-                                    true_y_m=target[1], true_yaw_rad=target[2]))
-        self.anchor = (target[0], target[1], t.sim_time_s)
+        if t.interventions > self.record.interventions:  # the simulator's count (kept in its checkpoint)
+            self.record.interventions = t.interventions
+            log.warning("no progress for %.0f s of simulated time: intervention %d, robot put back at (%.2f, %.2f)",
+                        self.limits.no_progress_s, self.record.interventions, t.true_x_m, t.true_y_m)
 
     def _on_belief(self, b: BeliefState) -> None:
         self.belief = b

@@ -21,9 +21,10 @@ from typing import Any
 
 import cv2
 
-from evaluation.explore import build_compose, composition, parse_pose, world_of
+from evaluation.explore import build_compose, composition, parse_pose
 from evaluation.harness import Harness, Limits, ProgressDisplay
 from evaluation.paths import shortest_path_m
+from evaluation.preflight import world_of
 from evaluation.report import RunRecord, load_record, write_decisions
 from runtime.files import write_json_atomic
 from schemas.base import Image, Point2D
@@ -75,7 +76,7 @@ def run_reach(source: Path, out: Path, *, goal_pose: tuple[float, float] | None 
     if (out / "state").exists():
         shutil.rmtree(out / "state")
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copytree(source / "state", out / "state", ignore=shutil.ignore_patterns("harness.json"))
+    shutil.copytree(source / "state", out / "state", ignore=shutil.ignore_patterns("harness.json*"))
     args = argparse.Namespace(world=metrics["world"], map=None, seed=metrics.get("seed", 0), start=None,
                               start_index=metrics.get("start_index", 0), planner="aif",
                               scenario=Path(metrics["scenario"]) if metrics.get("scenario") else None, set=[],
@@ -93,7 +94,7 @@ def run_reach(source: Path, out: Path, *, goal_pose: tuple[float, float] | None 
     else:
         assert goal_image is not None
         fields["goal_image"] = image_message(goal_image)
-    record = RunRecord(world=world.name, start_pose=explored.start_pose)
+    record = RunRecord(world=world.name, start_pose=explored.start_pose, last_mission_id=explored.last_mission_id)
     limits = Limits(max_steps=max_steps, max_distance_m=1e9, max_wall_s=max_wall_s)
     display = ProgressDisplay("reach") if show_progress else None
     try:

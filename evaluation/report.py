@@ -20,18 +20,19 @@ import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
-from matplotlib.figure import Figure
 
-from evaluation.charts import Curve, coverage_figure, write_figure
 from evaluation.export import write_cognitive_map, write_ros_map
-from runtime.files import write_atomic, write_json_atomic, write_text_atomic
+from runtime.files import DamagedFile, read_verified, write_atomic, write_json_atomic, write_text_atomic, write_verified
 from schemas.belief import MapSnapshot, OccupancyGrid
 from worlds.maps import World
 from worlds.scenario import load_scenario
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 BGR = tuple[int, int, int]
 HOME_RADIUS_M = 0.5
@@ -97,7 +98,9 @@ class RunRecord:
     ``snapshot`` (the final cognitive map) and ``grid`` (the belief's final occupancy grid, believed
     frame) are asked of the belief at the end of the run and are not saved with the record. The
     ``home_*`` fields describe the way home of ``--return-home``: where it began (distance travelled,
-    decisions so far) and how it ended.
+    decisions so far) and how it ended. ``last_mission_id`` is the id of the last mission sent (a
+    resumed run or a reach from this run goes on counting), ``failure`` the one line of a service
+    that stopped on a fatal error (the run then ended ``failed``).
     """
 
     world: str
@@ -125,19 +128,31 @@ class RunRecord:
     home_finished: str = ""
     grid: OccupancyGrid | None = None
     reachable_area_m2: float = 0.0
+    last_mission_id: int = 0
+    failure: str = ""
 
 
 def save_record(path: Path, record: RunRecord) -> None:
-    """Write ``record`` as JSON (atomically), so that ``--resume`` can go on with the same metrics."""
+    """Write ``record`` as JSON (atomically, verified, one generation kept), so ``--resume`` can go on with it.
+
+    Raises:
+        OSError: The folder cannot be written (a full or read-only disk).
+    """
     data = dataclasses.asdict(dataclasses.replace(record, snapshot=None, grid=None))
-    write_json_atomic(path, data, indent=None)
+    write_verified(path, json.dumps(data).encode())
 
 
 def load_record(path: Path) -> RunRecord | None:
-    """A record saved by ``save_record``, or None if there is none or it is unreadable."""
+    """A record saved by ``save_record``, or None if there is none or no intact generation of it.
+
+    A damaged file is set aside and the previous generation used (``runtime.files.read_verified``).
+    """
     try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+        payload = read_verified(path)
+        if payload is None:
+            return None
+        data = json.loads(payload)
+    except (DamagedFile, OSError, ValueError):
         return None
     data["truth"] = [TruthSample(**t) for t in data.get("truth", [])]
     data["beliefs"] = [BeliefSample(**b) for b in data.get("beliefs", [])]
@@ -389,6 +404,8 @@ def draw_drift(record: RunRecord, world: World) -> np.ndarray:
 
 def draw_coverage(record: RunRecord) -> Figure:
     """Coverage of the ceiling against distance, where it crossed 90/95/99 %, and the way home if any."""
+    from evaluation.charts import Curve, coverage_figure  # matplotlib only when a report is drawn
+
     xs = [t.distance_m for t in record.truth]
     ceiling = coverage_ceiling(record.truth) or 1.0
     ys = [t.coverage_fraction / ceiling for t in record.truth]
@@ -462,6 +479,8 @@ def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, An
                for t in record.truth))
     write_decisions(out_dir / "decisions.csv", record)
     write_image(out_dir / "map.png", draw_map(record, world))
+    from evaluation.charts import write_figure
+
     write_figure(out_dir / "coverage.png", draw_coverage(record))
     write_image(out_dir / "drift.png", draw_drift(record, world))
     if record.grid is not None and record.grid.width_cells and record.grid.height_cells:

@@ -8,11 +8,16 @@ and ``PR_SET_PDEATHSIG`` so that it dies with a killed supervisor: no orphan pro
 child is restarted with exponential back-off up to ``max_restarts``; its count resets after
 ``reset_after_s`` of healthy uptime. State is written atomically to
 ``$COGMAP_STATE_DIR/<name>.json`` (default ``~/.local/state/cogmap``) on every change.
+
+Watchdog: every service gets a pipe (``COGMAP_HEARTBEAT_FD``) on which its loop writes a beat with
+each ``Health``. A service whose beats stop for ``watchdog_s`` (a handler that never returns, a
+stopped process) is killed and restarted like a crashed one, and ``cogmap ps`` says why. A service
+that exits with ``EXIT_FAILED`` (it stopped on a fatal error, e.g. a full disk, and sent the reason
+down its pipe) is not restarted: its state is ``failed`` with that reason.
 """
 
 from __future__ import annotations
 
-import ctypes
 import json
 import logging
 import os
@@ -22,12 +27,12 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from runtime.compose import Compose, RestartPolicy
-from runtime.files import write_json_atomic
+from runtime.child import Child, pid_alive
+from runtime.compose import Compose
+from runtime.files import write_atomic, write_json_atomic
 from runtime.security import (
     OPERATOR,
     Credentials,
@@ -37,13 +42,11 @@ from runtime.security import (
 )
 from runtime.settings import parse_value, set_dotted
 from runtime.zconfig import ZenohSettings
-from schemas.errors import ConfigError
+from schemas.errors import EXIT_FAILED, ConfigError
 
 log = logging.getLogger(__name__)
 
-REPO = Path(__file__).resolve().parents[1]
 STOP_GRACE_S = 2.0
-PR_SET_PDEATHSIG = 1
 
 
 def state_dir() -> Path:
@@ -53,68 +56,6 @@ def state_dir() -> Path:
         return Path(env)
     base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
     return Path(base) / "cogmap"
-
-
-def _die_with_parent() -> None:
-    libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-
-
-def pid_alive(pid: int) -> bool:
-    """True if process ``pid`` exists (and is not a zombie we can see)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(")")[-1].split()[0] != "Z"
-    except OSError:
-        return True
-
-
-@dataclass
-class Child:
-    """One supervised process."""
-
-    name: str
-    argv: list[str]
-    policy: RestartPolicy
-    log_path: Path
-    env: dict[str, str] = field(default_factory=dict)
-    proc: subprocess.Popen[bytes] | None = None
-    state: str = "stopped"
-    restarts: int = 0
-    started_at: float = 0.0
-    next_start_at: float = 0.0
-    exit_code: int | None = None
-    failures: int = 0
-
-    def start(self) -> None:
-        """Spawn the process (logs appended to ``log_path``)."""
-        self.log_path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.log_path, "ab") as out:
-            self.proc = subprocess.Popen(
-                self.argv, cwd=REPO, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
-                start_new_session=True, preexec_fn=_die_with_parent, env={**os.environ, **self.env},
-            )
-        self.state = "running"
-        self.started_at = time.time()
-        self.exit_code = None
-
-    @property
-    def pid(self) -> int | None:
-        """The pid of the running process, if any."""
-        return self.proc.pid if self.proc is not None and self.state == "running" else None
-
-    def describe(self) -> dict[str, Any]:
-        """A JSON-able summary for ``cogmap ps``."""
-        return {
-            "name": self.name, "pid": self.pid, "state": self.state, "restarts": self.restarts,
-            "started_at": self.started_at, "exit_code": self.exit_code, "log": str(self.log_path),
-        }
 
 
 class Supervisor:
@@ -168,9 +109,9 @@ class Supervisor:
         for name, entry in self.compose.services.items():
             if not entry.enabled:
                 continue
-            env = {"COGMAP_ZENOH_PASSWORD": self.credentials.password(name)} if self.credentials else {}
+            env = self._service_env(name)
             child = Child(name=name, argv=self._service_argv(name), policy=self.compose.restart_of(name),
-                          log_path=self.run_dir / "logs" / f"{name}.log", env=env)
+                          log_path=self.run_dir / "logs" / f"{name}.log", env=env, heartbeat=True)
             self.children[name] = child
             child.start()
             log.info("started %s (pid %s)", name, child.pid)
@@ -190,7 +131,11 @@ class Supervisor:
                                                  tls=self.certificates, publishes=publishes))
         if self.certificates is not None:
             listen.append("tls/127.0.0.1:0")
-        argv = [self.python, "-m", "runtime.router", "--config-json", json.dumps(config)]
+        config_file = self.run_dir / "secrets" / "router.json"  # the router's password: never in argv
+        config_file.parent.mkdir(parents=True, exist_ok=True)
+        os.chmod(config_file.parent, 0o700)
+        write_atomic(config_file, json.dumps(config).encode(), mode=0o600)
+        argv = [self.python, "-m", "runtime.router", "--config-file", str(config_file)]
         for ep in listen:
             argv += ["--listen", ep]
         self.router = Child(name="router", argv=argv, policy=self.compose.restart,
@@ -202,7 +147,8 @@ class Supervisor:
             if out_path.exists() and out_path.read_text().strip():
                 endpoints = out_path.read_text().split()
                 self.endpoint = next((e for e in endpoints if e.startswith("tcp/")), endpoints[0])
-                self.tls_endpoint = next((e for e in endpoints if e.startswith("tls/")), None)
+                self.tls_endpoint = next((e for e in endpoints if e.startswith("tls/127.0.0.1:")),
+                                         next((e for e in endpoints if e.startswith("tls/")), None))
                 break
             if self.router.proc is not None and self.router.proc.poll() is not None:
                 raise ConfigError(f"the router exited at start (see {self.router.log_path})")
@@ -210,9 +156,13 @@ class Supervisor:
         else:
             raise ConfigError(f"the router did not report its endpoint within {timeout_s} s")
         # A restarted router must come back on the same ports, even when the file said port 0.
-        self.router.argv = argv[:5] + ["--listen", self.endpoint]
-        if self.tls_endpoint:
-            self.router.argv += ["--listen", self.tls_endpoint]
+        fixed = []
+        for ep in listen:
+            if ep.endswith(":0"):
+                prefix = ep[:-1]
+                ep = next((e for e in endpoints if e.startswith(prefix)), ep)
+            fixed += ["--listen", ep]
+        self.router.argv = argv[:5] + fixed
         log.info("router listening on %s (pid %s)", self.endpoint, self.router.pid)
 
     def _service_argv(self, name: str) -> list[str]:
@@ -223,8 +173,15 @@ class Supervisor:
         if self.credentials is not None:
             argv += ["--user", name]
         elif entry.user:
-            argv += ["--user", entry.user, "--password", entry.password or ""]
+            argv += ["--user", entry.user]  # its password goes by environment (_service_env), never in argv
         return argv + entry.args + self.extra_args.get(name, [])
+
+    def _service_env(self, name: str) -> dict[str, str]:
+        """A service's password, by environment: argv is readable by every user in ``/proc``."""
+        if self.credentials is not None:
+            return {"COGMAP_ZENOH_PASSWORD": self.credentials.password(name)}
+        entry = self.compose.services[name]
+        return {"COGMAP_ZENOH_PASSWORD": entry.password or ""} if entry.user else {}
 
     def client_settings(self) -> ZenohSettings:
         """How a tool of this composition (harness, monitor) connects: as the operator when secure."""
@@ -281,19 +238,31 @@ class Supervisor:
 
     def _poll_child(self, child: Child, now: float) -> bool:
         if child.state == "running" and child.proc is not None:
+            child.read_beats(now)
             code = child.proc.poll()
             if code is None:
                 if child.failures and now - child.started_at > child.policy.reset_after_s:
                     child.failures = 0
-                return False
+                return self._watchdog(child, now)
+            child.read_beats(now)
             child.exit_code = code
+            if code == EXIT_FAILED:
+                child.state = "failed"
+                child.reason = child.failure or f"stopped on a fatal error (exit code {code}; see {child.log_path})"
+                log.error("%s stopped on a fatal error and is not restarted: %s", child.name, child.reason)
+                return True
             wants = child.policy.policy == "always" or (child.policy.policy == "on-failure" and code != 0)
             if not wants or self.stop_event.is_set():
                 child.state = "exited"
                 log.info("%s exited with %s", child.name, code)
                 return True
+            if not child.reason.startswith("watchdog"):
+                child.reason = f"exited with code {code}"
+            else:
+                child.reason += f"; exited with code {code}"
             if child.failures >= child.policy.max_restarts:
                 child.state = "failed"
+                child.reason = f"{child.name} exited with {code} {child.failures + 1} times (see {child.log_path})"
                 log.error("%s exited with %s and has failed %d times: giving up", child.name, code, child.failures)
                 return True
             delay = min(child.policy.backoff_initial_s * (2 ** child.failures), child.policy.backoff_max_s)
@@ -309,6 +278,31 @@ class Supervisor:
             return True
         return False
 
+    def _watchdog(self, child: Child, now: float) -> bool:
+        """Kill a running service whose beats stopped for ``watchdog_s`` (it is then restarted as crashed)."""
+        limit = child.policy.watchdog_s
+        if not child.heartbeat or limit <= 0 or child.last_beat is None or child.proc is None:
+            return False
+        silent = now - child.last_beat
+        if silent < limit:
+            return False
+        child.reason = (f"watchdog: no health for {silent:.0f} s (a handler that does not return, or a stopped "
+                        f"process); killed")
+        log.error("%s: %s", child.name, child.reason)
+        try:
+            os.killpg(child.proc.pid, signal.SIGKILL)
+        except OSError:
+            child.proc.kill()
+        child.last_beat = None
+        return True
+
+    def failure(self) -> str | None:
+        """The reason of the first child that stopped on a fatal error (or gave up restarting), if any."""
+        for child in ([self.router] if self.router else []) + list(self.children.values()):
+            if child.state == "failed":
+                return child.reason or f"{child.name} failed (see {child.log_path})"
+        return None
+
     def stop(self) -> None:
         """SIGTERM every service, then the router; SIGKILL what is left after the grace time."""
         self.stop_event.set()
@@ -322,11 +316,14 @@ class Supervisor:
                 try:
                     proc.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
-                    log.warning("%s did not stop on SIGTERM: killing it", name)
+                    log.info("%s did not stop on SIGTERM within the grace time: killing it", name)
                     proc.kill()
                     proc.wait(1.0)
             for c in group:
-                c.state = "stopped"
+                if c.state != "failed":
+                    c.state = "stopped"
+                c.read_beats(time.time())
+                c._close_beats()
         self.write_state(final=True)
 
     def run_forever(self, stop: threading.Event, *, period_s: float = 0.1) -> None:

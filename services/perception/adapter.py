@@ -5,11 +5,21 @@ decides *when* (``ARCHITECTURE.md``, the loop):
 
 - On a ``Mission`` (explore or reach) with a new ``mission_id``: take a look and publish
   ``Observation`` (step 0 the first time, the next step afterwards; ``move`` None).
-- On every ``MoveResult``: query ``CameraFrames`` at once (the robot stands still, time stands
-  still in lockstep), then wait for the ``LaserScan`` of tick >= the move's final tick; publish
-  ``Observation(step + 1, ..., move=result)`` with the latest ``Odometry`` pose. If the scan does
+- On every ``MoveResult`` of tick ``k``: take the ``LaserScan`` and ``Odometry`` of tick ``k`` (every
+  tick's are kept for a while, not only the latest), wait until the simulator has moved on to tick
+  ``k + 1`` (motion answers the tick of a result with a last, zero ``Twist``; then, in lockstep, time
+  stands still and the robot is at rest), query ``CameraFrames`` then, and publish
+  ``Observation(step + 1, ..., move=result)`` with the odometry pose of tick ``k``. So what is
+  observed never depends on which message happened to arrive first. If the scan does
   not come within ``scan_wait_s`` the observation goes out with the latest scan there is (all
-  sectors 0.0, i.e. blocked, if there is none), logged as a WARNING.
+  sectors 0.0, i.e. blocked, if there is none), logged as a WARNING; a scan whose tick went back
+  (the simulator restarted from an older checkpoint) is taken at once. Both timers are fault
+  timers, generous enough (10 s) that a loaded machine never reaches them: what is observed is
+  decided by ticks and message order, not by the wall clock.
+- A restarted perception that is handed the result it observed last (motion re-publishes it) before
+  it has published anything observes it again under the same step: the belief either already has
+  that step (a repeat, not learned twice) or never got it (the loop goes on).
+- Every observation names the mission it was taken under (``Observation.mission_id``).
 - The view is the panorama plus the scan's range profile (``profiles``), both aligned with the
   odometry yaw of the observation: a stored view matches only if both agree. A scan older than
   the move's final tick (the timed-out case) gives no profile, so the view is decided, and stored,
@@ -30,6 +40,7 @@ without profiles (format 1) keep their ids and match on appearance alone (logged
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 import math
 import time
@@ -41,11 +52,13 @@ import cv2
 import numpy as np
 
 from runtime.bus import Bus
+from runtime.files import describe_os_error
 from runtime.service import ServiceSpec
 from schemas.base import Message, Pose2D
+from schemas.errors import ServiceFailure
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult
-from schemas.perception import Observation, ViewMatch, ViewQuery
+from schemas.perception import Observation, ViewDigest, ViewDigestRequest, ViewDigests, ViewMatch, ViewQuery
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry
 from services.perception.config import PerceptionConfig
 from services.perception.errors import PerceptionError, ScanError
@@ -67,24 +80,25 @@ log = logging.getLogger(__name__)
 SPEC = ServiceSpec(
     name="perception",
     subscribes=(Mission, MoveResult, LaserScan, Odometry),
-    latest_only=(LaserScan, Odometry),
     publishes=(Observation,),
-    serves=((ViewQuery, ViewMatch),),
+    serves=((ViewQuery, ViewMatch), (ViewDigestRequest, ViewDigests)),
     republish=(Observation,),
 )
 
 PANORAMA_ASPECT = 3.0
+HISTORY_TICKS = 64
+"""Scans and odometry kept per tick (an observation takes those of its move's final tick)."""
 """A query image at least this many times wider than high is taken for a 360-degree panorama."""
 
 
 @dataclass
 class _Pending:
-    """An observation waiting for its scan: the frames taken, the move (None at a mission start)."""
+    """An observation waiting for its scan and odometry: the move (None at a mission start)."""
 
-    frames: CameraFrames | None
     move: MoveResult | None
-    required_tick: int
     deadline_s: float
+    repeat: bool = False
+    latest: bool = False
 
 
 class PerceptionHandler:
@@ -101,6 +115,10 @@ class PerceptionHandler:
         self.odom: Odometry | None = None
         self.pending: deque[_Pending] = deque()
         self.rig: list[PinholeCamera] = []
+        self._published = False  # anything observed since this process started
+        self._scans: dict[int, LaserScan] = {}
+        self._odoms: dict[int, Odometry] = {}
+        self._rewound_from: int | None = None  # the last tick before the simulator's tick went back
         if config.state_dir is not None:
             self._restore(config.state_dir)
 
@@ -110,8 +128,7 @@ class PerceptionHandler:
                                 width_px=self.config.panorama.width_px)
             self.progress = load_progress(state_dir)
         except PerceptionError as exc:
-            log.error("perception: %s; starting with an empty view memory", exc)
-            return
+            raise ServiceFailure(f"{exc}; move the state folder {state_dir} aside to start with no views") from exc
         if memory is not None:
             self.memory = memory
             missing = sum(not memory.has_profile(v) for v in range(len(memory)))
@@ -125,62 +142,104 @@ class PerceptionHandler:
         """Dispatch one message; return the observations that are complete."""
         match msg:
             case LaserScan():
+                if self.scan is not None and msg.tick < self.scan.tick:
+                    self._tick_went_back(msg.tick)
                 self.scan = msg
+                self._keep(self._scans, msg)
             case Odometry():
+                if self.odom is not None and msg.tick < self.odom.tick:
+                    self._tick_went_back(msg.tick)
                 self.odom = msg
+                self._keep(self._odoms, msg)
             case MoveResult():
-                if msg.goal_id != self.progress.last_goal_id and all(
-                        p.move is None or p.move.goal_id != msg.goal_id for p in self.pending):
-                    self._capture(move=msg, required_tick=msg.tick)
+                known = any(p.move is not None and p.move.goal_id == msg.goal_id for p in self.pending)
+                if msg.goal_id != self.progress.last_goal_id and not known:
+                    self._capture(move=msg)
+                elif msg.goal_id == self.progress.last_goal_id and not self._published and not known \
+                        and self.progress.step >= 0:
+                    log.info("perception: move %d was observed before a restart; observing it again as step %d",
+                             msg.goal_id, self.progress.step)
+                    self._capture(move=msg, repeat=True)
             case Mission():
                 if msg.kind in (MissionKind.EXPLORE, MissionKind.REACH) and msg.mission_id != self.progress.mission_id:
                     self.progress = dataclasses.replace(self.progress, mission_id=msg.mission_id)
-                    self._capture(move=None, required_tick=0)
+                    self._capture(move=None)
         return self._flush(self.clock())
+
+    @staticmethod
+    def _keep(history: dict[int, LaserScan] | dict[int, Odometry], msg: LaserScan | Odometry) -> None:
+        history[msg.tick] = msg  # type: ignore[assignment]
+        if len(history) > HISTORY_TICKS:
+            for tick in sorted(history)[: len(history) - HISTORY_TICKS]:
+                del history[tick]
+
+    def _tick_went_back(self, tick: int) -> None:
+        """The simulator restarted from an older checkpoint: what waits takes the latest sensors now."""
+        log.warning("perception: the simulator's tick went back to %d (it restarted)", tick)
+        self._rewound_from = max([tick, *self._scans, *self._odoms, self._rewound_from or 0])
+        for history in (self._scans, self._odoms):
+            for old in [t for t in history if t > tick]:
+                del history[old]
+        for item in self.pending:
+            item.latest = True
 
     def on_idle(self, now_s: float) -> Iterable[Message]:
         """Publish the observations whose scan did not come in time."""
         return self._flush(self.clock())
 
-    def _capture(self, *, move: MoveResult | None, required_tick: int) -> None:
+    def _capture(self, *, move: MoveResult | None, repeat: bool = False) -> None:
+        self.pending.append(_Pending(move=move, deadline_s=self.clock() + self.config.scan_wait_s, repeat=repeat))
+
+    def _sensors(self, item: _Pending) -> tuple[LaserScan | None, Odometry | None] | None:
+        """The scan and odometry ``item`` is observed with, None while they (or the robot's rest) are awaited."""
+        k = item.move.tick if item.move is not None else 0
+        if self._rewound_from is not None and self.scan is not None and self.scan.tick < k <= self._rewound_from:
+            item.latest = True  # a result from before the simulator restarted: its tick will not come again
+        if item.move is None or item.latest:
+            return (self.scan, self.odom) if self.scan is not None and self.odom is not None else None
+        scan, odom = self._scans.get(k), self._odoms.get(k)
+        moved_on = max(self._scans, default=-1) > k or max(self._odoms, default=-1) > k
+        return (scan, odom) if scan is not None and odom is not None and moved_on else None
+
+    def _frames(self) -> CameraFrames | None:
         frames = self.bus.query(CameraRequest(), CameraFrames, timeout_s=self.config.camera_timeout_s)
         if frames is None:
             log.warning("perception: no camera frames within %.1f s; the view will be -1",
                         self.config.camera_timeout_s)
-        self.pending.append(_Pending(frames=frames, move=move, required_tick=required_tick,
-                                     deadline_s=self.clock() + self.config.scan_wait_s))
+        return frames
 
     def _flush(self, now_s: float) -> list[Message]:
         out: list[Message] = []
         while self.pending:
             item = self.pending[0]
-            scan_ready = self.scan is not None and self.scan.tick >= item.required_tick
-            odom_ready = item.move is not None or self.odom is not None
-            if not (scan_ready and odom_ready):
+            sensors = self._sensors(item)
+            if sensors is None:
                 if now_s < item.deadline_s:
                     break
-                log.warning("perception: no scan of tick >= %d within %.1f s (latest %s); publishing anyway",
-                            item.required_tick, self.config.scan_wait_s,
-                            "none" if self.scan is None else self.scan.tick)
+                needed = item.move.tick if item.move is not None else 0
+                log.warning("perception: no scan of tick %d within %.1f s (latest %s); publishing anyway",
+                            needed, self.config.scan_wait_s, "none" if self.scan is None else self.scan.tick)
+                sensors = (self.scan, self.odom)
             self.pending.popleft()
-            out.append(self._observe(item))
+            out.append(self._observe(item, self._frames(), *sensors))
         return out
 
-    def _pose(self, item: _Pending) -> Pose2D:
-        if self.odom is not None and (item.move is None or self.odom.tick >= item.move.tick):
-            return Pose2D(x_m=self.odom.odom_x_m, y_m=self.odom.odom_y_m, yaw_rad=self.odom.odom_yaw_rad)
+    @staticmethod
+    def _pose(item: _Pending, odom: Odometry | None) -> Pose2D:
+        if odom is not None and (item.move is None or odom.tick >= item.move.tick):
+            return Pose2D(x_m=odom.odom_x_m, y_m=odom.odom_y_m, yaw_rad=odom.odom_yaw_rad)
         if item.move is not None:
             return item.move.final_odom
         return Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.0)
 
-    def _profile(self, item: _Pending, yaw_rad: float) -> np.ndarray | None:
+    def _profile(self, item: _Pending, scan: LaserScan | None, yaw_rad: float) -> np.ndarray | None:
         """The range profile of the scan taken where the frames were, None if there is no such scan."""
-        if self.scan is None or self.scan.tick < item.required_tick:
+        if scan is None or (item.move is not None and scan.tick < item.move.tick):
             return None
         try:
-            return scan_range_profile(self.scan, odom_yaw_rad=yaw_rad, width_px=self.config.panorama.width_px)
+            return scan_range_profile(scan, odom_yaw_rad=yaw_rad, width_px=self.config.panorama.width_px)
         except ScanError as exc:
-            log.warning("perception: no range profile from the scan of tick %d: %s", self.scan.tick, exc)
+            log.warning("perception: no range profile from the scan of tick %d: %s", scan.tick, exc)
             return None
 
     def _view(self, frames: CameraFrames | None, yaw_rad: float, profile: np.ndarray | None) -> ViewMatchResult:
@@ -202,39 +261,53 @@ class PerceptionHandler:
             try:
                 save_views(self.memory, self.config.state_dir)
             except OSError as exc:
-                log.error("perception: could not save the view memory: %s", exc)
+                raise ServiceFailure(describe_os_error(exc, f"cannot save the view memory to {self.config.state_dir}")
+                                     ) from exc
         return result
 
-    def _observe(self, item: _Pending) -> Observation:
-        pose = self._pose(item)
-        view = self._view(item.frames, pose.yaw_rad, self._profile(item, pose.yaw_rad))
+    def _observe(self, item: _Pending, frames: CameraFrames | None, scan: LaserScan | None,
+                 odom: Odometry | None) -> Observation:
+        pose = self._pose(item, odom)
+        view = self._view(frames, pose.yaw_rad, self._profile(item, scan, pose.yaw_rad))
         n = self.config.body.sector_count
-        if self.scan is not None:
-            sectors = scan_sector_distances(self.scan, odom_yaw_rad=pose.yaw_rad, config=self.config.sectors)
+        if scan is not None:
+            sectors = scan_sector_distances(scan, odom_yaw_rad=pose.yaw_rad, config=self.config.sectors)
             sector_list = [float(d) for d in sectors]
-            tick, stamp = self.scan.tick, self.scan.stamp_ns
+            tick, stamp = scan.tick, scan.stamp_ns
         else:
             sector_list = [0.0] * n
-            tick = item.move.tick if item.move is not None else (item.frames.tick if item.frames else 0)
-            stamp = item.frames.stamp_ns if item.frames is not None else 0
-        step = self.progress.step + 1
+            tick = item.move.tick if item.move is not None else (frames.tick if frames else 0)
+            stamp = frames.stamp_ns if frames is not None else 0
+        step = self.progress.step if item.repeat else self.progress.step + 1
+        self._published = True
         last_goal = item.move.goal_id if item.move is not None else self.progress.last_goal_id
         self.progress = Progress(step=step, mission_id=self.progress.mission_id, last_goal_id=last_goal)
         if self.config.state_dir is not None:
             try:
                 save_progress(self.progress, self.config.state_dir)
             except OSError as exc:
-                log.error("perception: could not save progress: %s", exc)
+                raise ServiceFailure(describe_os_error(exc, f"cannot save the progress to {self.config.state_dir}")
+                                     ) from exc
         log.debug("perception: step %d view %d score %.3f new %s", step, view.view_id, view.score, view.is_new_view)
         return Observation(
             stamp_ns=stamp, step=step, view_id=view.view_id, match_score=_clip_score(view.score),
             is_new_view=view.is_new_view, view_count=len(self.memory), sector_free_m=sector_list, odom=pose,
             heading_offset_rad=view.heading_offset_rad if view.view_id >= 0 else 0.0, move=item.move, tick=tick,
-            scan=self.scan,
+            scan=scan, mission_id=max(-1, self.progress.mission_id),
         )
 
     def serve(self, request: Message) -> Message:
-        """Answer a ``ViewQuery``: which stored view the image shows (see the module docstring)."""
+        """Answer a ``ViewQuery`` or a ``ViewDigestRequest``.
+
+        A ``ViewQuery``: which stored view the image shows (see the module docstring). A
+        ``ViewDigestRequest``: every stored view's id and the SHA-256 of its panorama and range profile.
+        """
+        if isinstance(request, ViewDigestRequest):
+            panoramas, profiles = self.memory.panoramas(), self.memory.profiles()
+            return ViewDigests(views=[
+                ViewDigest(view_id=v, sha256=hashlib.sha256(np.ascontiguousarray(panoramas[v]).tobytes()
+                                                            + np.ascontiguousarray(profiles[v]).tobytes()).hexdigest())
+                for v in range(len(self.memory))])
         if not isinstance(request, ViewQuery):
             raise PerceptionError(f"perception serves ViewQuery, not {type(request).__name__}")
         try:

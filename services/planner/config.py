@@ -191,6 +191,12 @@ class PlannerConfig(_Section):
         max_candidates: Candidates reported per decision (the best by value).
         goal_path_max_m: Longest stretch of the shortest known path to a known goal sent in one
             ``MoveTo``, metres (at least one place; the rest after the next observation).
+        step_window: A ``BeliefState`` whose step is more than this beyond the last one decided on is
+            refused (counted in ``Health.rejected``); a new mission re-reads the belief's step.
+        max_skipped_states: States skipped in a row because they do not answer the move in flight,
+            after which the planner decides anyway (a lost move result must not stall the loop).
+        state_dir: Where the next goal id is kept (``goals.json``), so a restarted planner never reuses
+            one (motion and perception skip a goal id they handled); None: the belief's step is the floor.
         efe: Expected-free-energy terms.
         mcts: Tree search.
         relocalise: Re-localisation mode.
@@ -206,6 +212,9 @@ class PlannerConfig(_Section):
     snapshot_timeout_s: float = Field(default=5.0, gt=0)
     max_candidates: int = Field(default=64, ge=1, le=64)
     goal_path_max_m: float = Field(default=1.5, gt=0)
+    step_window: int = Field(default=10_000, ge=1)
+    max_skipped_states: int = Field(default=5, ge=1)
+    state_dir: str | None = None
     efe: EfeConfig = EfeConfig()
     mcts: MctsConfig = MctsConfig()
     relocalise: RelocaliseConfig = RelocaliseConfig()
@@ -215,3 +224,7 @@ class PlannerConfig(_Section):
     @classmethod
     def _share_body(cls, data: Any) -> Any:
         return share_body(data, "frontier")
+
+
+CONFIG_MODEL = PlannerConfig
+"""The model of this service's whole configuration (``runtime.compose.service_config_model`` finds it)."""

@@ -5,7 +5,9 @@ Lockstep (default, ``ARCHITECTURE.md``): the simulator publishes ``LaserScan``, 
 tick ``k + 1``; a ``Twist`` for any other tick is ignored; while nobody drives, tick ``k`` is
 re-published once per ``republish_period_s`` for late joiners. Realtime: ``on_idle`` steps on the
 wall clock (``tick_s / speed_factor``) with the latest ``Twist``, zero after ``command_timeout_s`` of
-silence. ``SimCommand`` teleports (tick unchanged, tick ``k`` re-published). No domain logic here.
+silence. ``SimCommand`` teleports (tick unchanged, tick ``k`` re-published). A ``MoveResult`` that
+reached its goal marks where an intervention (``config.interventions``) carries the robot back to.
+No domain logic here.
 """
 
 from __future__ import annotations
@@ -19,21 +21,23 @@ from pathlib import Path
 import numpy as np
 
 from runtime.bus import Bus
+from runtime.files import describe_os_error
 from runtime.service import ServiceSpec
 from schemas.base import Message
-from schemas.motion import Twist
+from schemas.errors import ServiceFailure
+from schemas.motion import MoveResult, MoveStatus, Twist
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry, SimCommand, TruthState
 from services.simulator import checkpoint
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
-from services.simulator.errors import PoseError
+from services.simulator.errors import CheckpointError, PoseError
 from worlds.visibility import CeilingBuilder
 
 log = logging.getLogger(__name__)
 
 SPEC = ServiceSpec(
     name="simulator",
-    subscribes=(Twist, SimCommand),
+    subscribes=(Twist, SimCommand, MoveResult),
     publishes=(LaserScan, Odometry, TruthState),
     serves=((CameraRequest, CameraFrames),),
     latest_only=(Twist,),
@@ -116,15 +120,19 @@ class SimulatorAdapter:
                 checkpoint.save(self.sim.state(), self.state_dir,
                                 with_coverage=force or self.sim.tick % (10 * every) == 0)
             except OSError as exc:
-                log.error("simulator: could not write the checkpoint: %s", exc)
+                raise ServiceFailure(describe_os_error(exc, f"cannot save the checkpoint of tick {self.sim.tick} "
+                                                            f"to {self.state_dir}")) from exc
 
     def _publish_tick(self) -> list[Message]:
         self._last_publish_s = time.monotonic()
         return list(self.sim.tick_messages())
 
     def on_stop(self) -> None:
-        """Save the final checkpoint."""
-        self._checkpoint(force=True)
+        """Save the final checkpoint (a disk that refuses it was already reported: nothing more to do)."""
+        try:
+            self._checkpoint(force=True)
+        except ServiceFailure as exc:
+            log.error("simulator: %s", exc)
 
     def on_start(self) -> list[Message]:
         """Publish tick 0 (or the current tick)."""
@@ -147,6 +155,10 @@ class SimulatorAdapter:
                 self.sim.step(msg.v_mps, msg.w_radps)
                 self._checkpoint()
                 return self._publish_tick()
+            case MoveResult():
+                if msg.status is MoveStatus.REACHED:
+                    self.sim.mark_reached()  # motion publishes a result before its last Twist: still tick k
+                return []
             case SimCommand():
                 if msg.command_id in self._seen_commands:
                     return []
@@ -200,7 +212,10 @@ def build(config: SimulatorConfig, bus: Bus) -> tuple[ServiceSpec, SimulatorAdap
     """Make the service spec and adapter from the configuration (loads world and scenario files)."""
     sim = Simulator.from_config(config)
     if config.state_dir is not None:
-        saved = checkpoint.load(Path(config.state_dir))
+        try:
+            saved = checkpoint.load(Path(config.state_dir))
+        except CheckpointError as exc:
+            raise ServiceFailure(f"{exc}; move it aside to start the world afresh") from exc
         if saved is not None:
             try:
                 sim.restore(saved)

@@ -27,7 +27,7 @@ from schemas.codec import encode
 from schemas.health import Health
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus, Twist
-from schemas.perception import Observation, ViewMatch, ViewQuery
+from schemas.perception import Observation, ViewDigest, ViewDigestRequest, ViewDigests, ViewMatch, ViewQuery
 from schemas.planner import CandidateTerms, Decision, DecisionDiagnostics, DecisionStage, MoveTo, PlannerMode
 from schemas.simulator import (
     CameraExtrinsics,
@@ -68,7 +68,8 @@ EXAMPLES: dict[type[Message], Message] = {
     TruthState: TruthState(stamp_ns=100_000_000, tick=1, sim_time_s=0.1, true_x_m=1.0, true_y_m=2.0,
                            true_yaw_rad=0.5, distance_m=0.026, covered_m2=40.5, coverage_fraction=0.17,
                            free_area_m2=237.5, contacts=0, start_x_m=0.5,
-                           start_y_m=1.5, start_yaw_rad=0.25, reachable_area_m2=227.25, coverage_ceiling=0.995),
+                           start_y_m=1.5, start_yaw_rad=0.25, reachable_area_m2=227.25, coverage_ceiling=0.995,
+                           interventions=1),
     SimCommand: SimCommand(command_id=1, kind="teleport", true_x_m=1.0, true_y_m=2.0, true_yaw_rad=0.0),
     Twist: Twist(stamp_ns=100_000_000, tick=1, v_mps=0.2, w_radps=-0.3),
     MoveResult: _RESULT,
@@ -83,9 +84,12 @@ EXAMPLES: dict[type[Message], Message] = {
                                                        step_cost_nats=2.1, value_nats=2.1)),
     Observation: Observation(stamp_ns=5_000_000_000, step=4, view_id=2, match_score=0.83, is_new_view=False,
                              view_count=3, sector_free_m=[1.0] * 12, odom=Pose2D(x_m=0.5, y_m=0.4, yaw_rad=0.7),
-                             heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN),
+                             heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN, mission_id=1),
     ViewQuery: ViewQuery(image=_IMG),
     ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3),
+    ViewDigestRequest: ViewDigestRequest(),
+    ViewDigests: ViewDigests(views=[ViewDigest(view_id=0, sha256="0" * 63 + "1"),
+                                    ViewDigest(view_id=1, sha256="ab" * 32)]),
     MapUpdate: MapUpdate(seq=9, places=_PLACES, edges=_EDGES, action_count=13),
     MapSnapshotRequest: MapSnapshotRequest(),
     GridRequest: GridRequest(),
@@ -96,13 +100,13 @@ EXAMPLES: dict[type[Message], Message] = {
     BeliefState: BeliefState(seq=9, step=4, map_seq=9, current_place_id=0,
                              top_places=[PlaceProbability(place_id=0, probability=0.97)], confidence=0.97,
                              entropy_nats=0.15, believed=Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.7), localised=True,
-                             place_count=2, view_count=3),
+                             place_count=2, view_count=3, move_goal_id=3, mission_id=1),
     Mission: Mission(mission_id=1, kind=MissionKind.REACH, goal_view_id=2, preference_weight=5.0),
     Health: Health(service="planner", pid=1234, uptime_s=12.5, handled=40, published=80, rejected_total=1,
                    rejected={"cogmap/tb3/belief/state/v1|decode": 1}, dropped=0, handler_errors=0,
                    inbox_depth=0, handle_ms_p50=2.0, handle_ms_max=9.5, handle_ms_p99=8.0, rss_peak_mb=96.5,
                    subscribes=["belief.BeliefState", "belief.MapUpdate"], publishes=["planner.Decision"],
-                   serves=[]),
+                   serves=[], slow_handlers=1),
 }
 
 
