@@ -5,6 +5,10 @@ Usage: ``cogmap sim snapshot --world warehouse_mini --pose=0.13,6.02,0.5 --out s
 (lighter where only the tall band, e.g. shelf boards, is solid), scenario obstacles outlined, the
 robot disc with its heading, the lidar beams (dropped beams left out) and hits, and below it the
 rig's images side by side, left camera first so that the strip reads as a panorama. OpenCV only.
+
+``cogmap sim camera`` saves a goal picture (front camera or panorama) with the pose it was rendered
+from, the world and the camera in the PNG's metadata (``evaluation.pictures``), so that ``cogmap
+reach`` judges an image goal from the truth.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from evaluation.pictures import PictureTruth, write_picture
 from schemas.errors import CogmapError
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
@@ -139,13 +144,14 @@ def _parser() -> argparse.ArgumentParser:
     snap.add_argument("--scale", type=int, default=None, help="pixels per map cell (default: about 900 px)")
     cam = sub.add_parser("camera", help="save what the cameras see at a pose as a PNG (a goal picture)",
                          description="Save the front camera image (or the 360-degree panorama) at a pose as a "
-                                     "PNG, e.g. for 'cogmap reach --goal-image'. Write --pose=X,Y,YAW when X is "
-                                     "negative.")
+                                     "PNG, e.g. for 'cogmap reach --goal-image'. The PNG's metadata (a tEXt chunk "
+                                     "'cogmap:truth') holds the pose, world and camera, so that 'cogmap reach' "
+                                     "judges success from the truth. Write --pose=X,Y,YAW when X is negative.")
     cam.add_argument("--world", default="warehouse_small",
                      help=f"world name ({', '.join(WORLD_NAMES)}) or map yaml path")
     cam.add_argument("--pose", type=parse_pose, required=True, help="robot pose X,Y[,YAW] in metres, radians")
     cam.add_argument("--view", choices=("front", "panorama"), default="front", help="which picture (default front)")
-    cam.add_argument("--out", type=Path, required=True, help="output PNG file")
+    cam.add_argument("--out", type=Path, required=True, help="output PNG file (always PNG: the truth is a PNG chunk)")
     cam.add_argument("--scenario", default=None, help="scenario TOML (obstacles, faults) to apply")
     cam.add_argument("--seed", type=int, default=0, help="random seed (camera noise)")
     return parser
@@ -161,11 +167,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CogmapError as exc:
         sys.stderr.write(f"cogmap sim {args.tool}: {exc}\n")
         return 2
-    image = snapshot(sim, scale=args.scale) if args.tool == "snapshot" else goal_picture(sim, view=args.view)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(args.out), image):
-        sys.stderr.write(f"cogmap sim {args.tool}: cannot write {args.out}\n")
-        return 1
+    if args.tool == "snapshot":
+        image = snapshot(sim, scale=args.scale)
+        if not cv2.imwrite(str(args.out), image):
+            sys.stderr.write(f"cogmap sim {args.tool}: cannot write {args.out}\n")
+            return 1
+    else:
+        image = goal_picture(sim, view=args.view)
+        x, y, yaw = sim.true_pose
+        truth = PictureTruth(world=sim.world.name, x_m=round(x, 4), y_m=round(y, 4), yaw_rad=round(yaw, 4),
+                             camera=args.view)
+        try:
+            write_picture(args.out, image, truth)
+        except (OSError, ValueError) as exc:
+            sys.stderr.write(f"cogmap sim {args.tool}: cannot write {args.out}: {exc}\n")
+            return 1
     sys.stdout.write(f"{args.out}: {image.shape[1]}x{image.shape[0]}\n")
     return 0
 

@@ -54,6 +54,25 @@ class Limits:
     home_max_wall_s: float = 300.0
 
 
+@dataclass(frozen=True)
+class MissionSpan:
+    """One mission of several in a record (``Harness.pursue``): how it ended and where its samples are.
+
+    ``truth_from`` is the last truth sample before the mission began (its start), the other ranges
+    are the samples the mission added (``[from, to)`` slices of the record's lists).
+    """
+
+    finished: str
+    truth_from: int
+    truth_to: int
+    decisions_from: int
+    decisions_to: int
+    beliefs_from: int
+    beliefs_to: int
+    interventions: int
+    wall_s: float
+
+
 class Harness:
     """Runs one mission over ``bus`` and records it."""
 
@@ -157,16 +176,57 @@ class Harness:
             record.home_from_distance_m = self.truth.distance_m if self.truth is not None else 0.0
             record.home_from_steps = record.steps
         assert record.home_from_steps is not None
-        # A decision of the exploration still in flight must not end the way home: only decisions on
-        # a belief step after the last one seen answer the reach mission.
-        self._done_after_step = max((d.step for d in record.decisions), default=-1)
-        self._step_limit = record.home_from_steps + limits.home_max_steps
-        self._distance_limit_m = record.home_from_distance_m + limits.home_max_distance_m
-        self.done_reason = ""
         log.info("going home from %.1f m: a reach mission to the believed origin", record.home_from_distance_m)
+        self._next_mission(steps_from=record.home_from_steps, max_steps=limits.home_max_steps,
+                           distance_from_m=record.home_from_distance_m, max_distance_m=limits.home_max_distance_m)
         self._follow(MissionKind.REACH, {"goal_believed": Point2D(x_m=0.0, y_m=0.0), "exploration_weight": 0.0},
                      wall_deadline=time.monotonic() + limits.home_max_wall_s)
         record.home_finished = self.done_reason
+
+    def _next_mission(self, *, steps_from: int, max_steps: int, distance_from_m: float, max_distance_m: float) -> None:
+        """Limits and the done rule of a mission that follows another (the way home, the next goal)."""
+        # A decision of the previous mission still in flight must not end this one: only decisions on
+        # a belief step after the last one seen answer it.
+        self._done_after_step = max((d.step for d in self.record.decisions), default=-1)
+        self._step_limit = steps_from + max_steps
+        self._distance_limit_m = distance_from_m + max_distance_m
+        self.done_reason = ""
+
+    def wait_for_truth(self, timeout_s: float = 10.0) -> bool:
+        """Handle the bus until the simulator's truth arrives (at most ``timeout_s``); whether it did."""
+        deadline = time.monotonic() + timeout_s
+        while self.truth is None and time.monotonic() < deadline:
+            self._drain(0.1)
+        return self.truth is not None
+
+    def pursue(self, mission_kind: MissionKind, mission: dict[str, Any], *, max_steps: int, max_distance_m: float,
+               max_wall_s: float) -> MissionSpan:
+        """Run one more mission from where the robot stands, after the previous one has settled.
+
+        Several goals in a row (``evaluation.goals``): each starts at rest, with its own limits
+        counted from where it began, and ends on the planner's ``done`` or a limit.
+
+        Returns:
+            Where the mission's samples lie in the record, and how it ended.
+        """
+        if self.record.decisions:
+            self._settle()
+        truth_from, decisions_from, beliefs_from = len(self.record.truth), len(self.record.decisions), \
+            len(self.record.beliefs)
+        distance_from = self.truth.distance_m if self.truth is not None else 0.0
+        interventions_from = self.record.interventions
+        t0 = time.monotonic()
+        self._next_mission(steps_from=self.record.steps, max_steps=max_steps, distance_from_m=distance_from,
+                           max_distance_m=max_distance_m)
+        self.anchor = None
+        self._follow(mission_kind, mission, wall_deadline=t0 + max_wall_s)
+        self.record.wall_s += time.monotonic() - t0
+        return MissionSpan(finished=self.done_reason, truth_from=max(0, truth_from - 1),
+                           truth_to=len(self.record.truth),
+                           decisions_from=decisions_from, decisions_to=len(self.record.decisions),
+                           beliefs_from=beliefs_from, beliefs_to=len(self.record.beliefs),
+                           interventions=self.record.interventions - interventions_from,
+                           wall_s=time.monotonic() - t0)
 
     def _settle(self, *, timeout_s: float = 20.0, quiet_s: float = 0.5) -> None:
         """Stop the planner and let the robot's last move end, so that the next mission starts at rest.
