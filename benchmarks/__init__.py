@@ -6,7 +6,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-NAMES = ("transport", "sim", "perception", "motion", "belief", "planner", "explore", "chaos")
+NAMES = ("transport", "sim", "perception", "recognition", "motion", "belief", "planner", "explore", "reach", "chaos")
 
 
 def main(argv: Sequence[str]) -> int:

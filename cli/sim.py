@@ -14,7 +14,6 @@ reach`` judges an image goal from the truth.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,6 +25,7 @@ from evaluation.pictures import PictureTruth, write_picture
 from schemas.errors import CogmapError
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
+from services.simulator.pictures import goal_picture, rig_strip
 from worlds.maps import WORLD_NAMES
 
 _FREE_BGR = (245, 245, 245)
@@ -90,11 +90,7 @@ def draw_map(sim: Simulator, scale: int) -> np.ndarray:
 
 def panorama(sim: Simulator, width: int) -> np.ndarray:
     """The rig's images side by side, ordered by decreasing camera yaw, scaled to ``width``, BGR uint8."""
-    images = sim.camera_images()
-    order = sorted(range(len(images)), key=lambda i: -((sim.config.camera.cameras[i].yaw_rad + np.pi) % (2 * np.pi)))
-    strip = np.hstack([images[i] for i in order])
-    height = max(1, int(round(strip.shape[0] * width / strip.shape[1])))
-    return cv2.resize(strip, (width, height), interpolation=cv2.INTER_NEAREST)
+    return rig_strip(sim, width)
 
 
 def snapshot(sim: Simulator, *, scale: int | None = None) -> np.ndarray:
@@ -108,25 +104,6 @@ def snapshot(sim: Simulator, *, scale: int | None = None) -> np.ndarray:
     cv2.putText(top, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     gap = np.full((6, top.shape[1], 3), 255, np.uint8)
     return np.vstack([top, gap, bottom])
-
-
-def front_camera(sim: Simulator) -> np.ndarray:
-    """The image of the rig camera looking most nearly ahead (mount yaw closest to 0), BGR uint8."""
-    images = sim.camera_images()
-    k = min(range(len(images)), key=lambda i: abs(math.remainder(sim.config.camera.cameras[i].yaw_rad, 2 * math.pi)))
-    return images[k]
-
-
-def goal_picture(sim: Simulator, *, view: str = "front") -> np.ndarray:
-    """A goal picture at the robot's pose (BGR uint8).
-
-    The front camera image, or the 360-degree ``panorama``: the rig side by side at its native
-    height, the ``ViewQuery`` panorama format.
-    """
-    if view == "front":
-        return front_camera(sim)
-    images = sim.camera_images()
-    return panorama(sim, sum(im.shape[1] for im in images))
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -133,9 +133,10 @@ def goals_figure(world: World, goals: Sequence[dict[str, Any]], *, title: str) -
     """Goal reaching (the paper's Fig. 7): where each goal was and where each run ended, and path lengths.
 
     Left: the world's free space with, per goal, where the run started (the end of the exploration,
-    small circle), the goal pose (star) and where the robot ended (cross), joined by a line; green
-    reached, red not. Right: path driven against the shortest collision-free path, with the ratio-1
-    line.
+    or of the goal before: small circle), the goal pose (star), the path driven (thin line, when the
+    result has ``path_true``) and where the robot ended (cross), joined to the goal by a dashed
+    line; green reached, red not (a false reach: the planner claimed it). Right: path driven
+    against the shortest collision-free path, with the ratio-1 line.
 
     Args:
         world: The true map (world frame).
@@ -157,11 +158,16 @@ def goals_figure(world: World, goals: Sequence[dict[str, Any]], *, title: str) -
             start = g.get("start_true")
             if start:
                 ax_map.plot([start[0]], [start[1]], marker="o", markersize=4, color="0.2", linestyle="none",
-                            label="start (end of exploration)" if first and outcome else "_nolegend_", zorder=3)
+                            label="start" if first and outcome else "_nolegend_", zorder=3)
+            path = g.get("path_true")
+            if path and len(path) >= 2:
+                xs, ys = zip(*path, strict=True)
+                ax_map.plot(xs, ys, color=colour, linewidth=0.7, alpha=0.55, zorder=2,
+                            label=f"path, {text}" if first else "_nolegend_")
             ax_map.plot([gx], [gy], marker="*", markersize=12, color=colour, markeredgecolor="black",
                         linestyle="none", label=f"goal, {text}" if first else "_nolegend_", zorder=4)
             if end:
-                ax_map.plot([gx, end[0]], [gy, end[1]], color=colour, linewidth=1.0, zorder=3)
+                ax_map.plot([gx, end[0]], [gy, end[1]], color=colour, linewidth=1.0, linestyle="--", zorder=3)
                 ax_map.plot([end[0]], [end[1]], marker="x", markersize=8, color=colour, linestyle="none",
                             label=f"where it ended, {text}" if first else "_nolegend_", zorder=5)
             first = False

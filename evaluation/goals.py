@@ -11,8 +11,11 @@ decision of the goal was ``goal_reached``), ``not_found`` that it reported the g
 after exploring everything; ``success`` is the truth: the final true position within the goal's
 tolerance of where the goal really is (a pose goal's pose, a picture's rendering pose read from
 its PNG, ``evaluation.pictures``), and None when that is unknown. A claim that the truth
-contradicts is a **false reach**. ``path_ratio`` is the distance driven over the shortest
-collision-free path on the true map (``evaluation.paths``).
+contradicts is a **false reach** when the robot ended far from the goal (more than
+``FALSE_REACH_FACTOR`` times the tolerance: 1 m from a pose, 2 m from a picture's pose) and a
+**near miss** when it ended beyond the tolerance but not that far; both are failures.
+``path_ratio`` is the distance driven over the shortest collision-free path on the true map
+(``evaluation.paths``).
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ POSE_TOLERANCE_M = 0.5
 IMAGE_TOLERANCE_M = 1.0
 """A picture goal is reached within this of where the picture was taken: a picture tells the place, not
 the centimetre (places are 0.5 m apart, and a panorama is recognised over about a metre)."""
+FALSE_REACH_FACTOR = 2.0
+"""A claim that ends farther than this many tolerances from the goal is a false reach (nearer: a near miss)."""
 PATH_POINTS = 400
 """Most true-path points kept per goal result (for the pictures)."""
 
@@ -171,8 +176,9 @@ def judge(spec: GoalSpec, span: MissionSpan, record: RunRecord, paths: ShortestP
 
     Returns:
         JSON-able: ``success`` (None when the truth is unknown), ``planner_says_reached``,
-        ``false_reach``, ``not_found``, ``outcome`` (``reached``, ``false_reach``, ``not_found``,
-        ``stopped``: the planner ended it otherwise, or the limit that ended it, or ``unknown``),
+        ``false_reach``, ``near_miss``, ``not_found``, ``outcome`` (``reached``, ``false_reach``,
+        ``near_miss``, ``not_found``, ``stopped``: the planner ended it otherwise, or the limit that
+        ended it, or ``unknown``),
         ``final_error_m``, ``path_m``, ``shortest_m``, ``path_ratio``, poses and counts.
     """
     truth = record.truth[span.truth_from:span.truth_to]
@@ -191,7 +197,8 @@ def judge(spec: GoalSpec, span: MissionSpan, record: RunRecord, paths: ShortestP
         **spec.extra,
     }
     if not truth:
-        result.update({"success": None, "false_reach": None, "outcome": "unknown", "path_m": None})
+        result.update({"success": None, "false_reach": None, "near_miss": None, "outcome": "unknown",
+                       "path_m": None})
         return result
     first, last = truth[0], truth[-1]
     start_xy, final_xy = (first.x_m, first.y_m), (last.x_m, last.y_m)
@@ -200,24 +207,29 @@ def judge(spec: GoalSpec, span: MissionSpan, record: RunRecord, paths: ShortestP
                    "final_true": [round(v, 3) for v in final_xy],
                    "path_true": _thin([(t.x_m, t.y_m) for t in truth], PATH_POINTS)})
     if spec.true_xy is None:
-        result.update({"success": None, "false_reach": None, "goal_true": None, "final_error_m": None,
+        result.update({"success": None, "false_reach": None, "near_miss": None, "goal_true": None,
+                       "final_error_m": None,
                        "shortest_m": None, "path_ratio": None,
                        "outcome": "not_found" if not_found else "unknown"})
         return result
     error = math.dist(final_xy, spec.true_xy)
     success = error <= spec.tolerance
+    false_reach = says_reached and error > FALSE_REACH_FACTOR * spec.tolerance
+    near_miss = says_reached and not success and not false_reach
     shortest = paths.length_m(start_xy, spec.true_xy) if paths is not None else math.inf
     if success:
         outcome = "reached"
-    elif says_reached:
+    elif false_reach:
         outcome = "false_reach"
+    elif near_miss:
+        outcome = "near_miss"
     elif not_found:
         outcome = "not_found"
     else:
         outcome = "stopped" if complete else (span.finished or "stopped")
     result.update({
         "goal_true": [round(v, 3) for v in spec.true_xy], "final_error_m": round(error, 3), "success": success,
-        "false_reach": says_reached and not success, "outcome": outcome,
+        "false_reach": false_reach, "near_miss": near_miss, "outcome": outcome,
         "shortest_m": round(shortest, 3) if math.isfinite(shortest) else None,
         "path_ratio": round(path_m / shortest, 3) if math.isfinite(shortest) and shortest > 0.3 else None,
     })
@@ -303,6 +315,7 @@ def rates(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         return round(float(np.quantile(values, p)), 3) if values else None
 
     return {"goals": len(results), "judged": n, "success_rate": share("success"),
-            "false_reach_rate": share("false_reach"), "not_found_rate": share("not_found"),
+            "false_reach_rate": share("false_reach"), "near_miss_rate": share("near_miss"),
+            "not_found_rate": share("not_found"),
             "path_ratio_median": q(ratios, 0.5), "path_ratio_p90": q(ratios, 0.9),
             "final_error_m_median": q(errors, 0.5), "interventions": sum(r.get("interventions", 0) for r in results)}

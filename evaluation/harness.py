@@ -359,6 +359,7 @@ class Harness:
             case Observation():
                 if self.truth is not None:
                     self.record.observation_points.append((self.truth.true_x_m, self.truth.true_y_m))
+                    self.record.observation_views.append(msg.view_id)
             case Health():
                 self.health[msg.service] = msg
 

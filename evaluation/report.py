@@ -96,7 +96,9 @@ class RunRecord:
     ``snapshot`` (the final cognitive map) and ``grid`` (the belief's final occupancy grid, believed
     frame) are asked of the belief at the end of the run and are not saved with the record. The
     ``home_*`` fields describe the way home of ``--return-home``: where it began (distance travelled,
-    decisions so far) and how it ended.
+    decisions so far) and how it ended. ``observation_points`` are the true positions where
+    perception took a panorama, ``observation_views`` the view id it gave each (same order; shorter
+    in records written before it existed).
     """
 
     world: str
@@ -104,6 +106,7 @@ class RunRecord:
     truth: list[TruthSample] = field(default_factory=list)
     beliefs: list[BeliefSample] = field(default_factory=list)
     observation_points: list[tuple[float, float]] = field(default_factory=list)
+    observation_views: list[int] = field(default_factory=list)
     decision_ms: list[float] = field(default_factory=list)
     decisions: list[DecisionSample] = field(default_factory=list)
     steps: int = 0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
-from schemas.base import Image, Message, Pose2D
+from schemas.base import Frozen, Image, Message, Pose2D
 from schemas.motion import MoveResult
 from schemas.simulator import LaserScan
 
@@ -45,7 +45,14 @@ class Observation(Message):
 
 
 class ViewQuery(Message):
-    """Ask perception (queryable) which stored view an image shows (goal given as a picture)."""
+    """Ask perception (queryable) which places an image shows (goal given as a picture).
+
+    The image is a front camera image of the rig (any size: projected with the intrinsics of a
+    rig camera of that size, else a pinhole of the configured field of view), a panorama made of
+    the rig's images side by side in order of decreasing mount yaw (``cogmap sim camera --view
+    panorama``), or a 360-degree panorama in the format perception stores (at least three times
+    wider than high); its heading is unknown.
+    """
 
     SERVICE = "perception"
     TOPIC = "view_query"
@@ -53,8 +60,33 @@ class ViewQuery(Message):
     image: Image
 
 
+class LookCandidate(Frozen):
+    """A place a goal picture may show: its best look, how well it matches, and how likely it is the place.
+
+    ``probability`` is calibrated (``cogmap bench recognition``): the chance that the look was
+    taken within 1 m of where the picture was.
+    """
+
+    place_id: int = Field(ge=-1, description="The belief's place at the look, -1 if unknown.")
+    view_id: int = Field(ge=-1)
+    step: int = Field(ge=0, description="The observation step of the look.")
+    score: float = Field(ge=-1, le=1, description="Colour SSIM at the best heading.")
+    gap: float = Field(ge=-2, le=2, description="Score minus the best score of a look 2 m or more away.")
+    probability: float = Field(ge=0, le=1)
+
+
 class ViewMatch(Message):
-    """Reply to ``ViewQuery``: ``view_id`` -1 means no stored view matches above the threshold."""
+    """Reply to ``ViewQuery``: ``view_id`` -1 means no stored view matches above the threshold.
+
+    ``candidates`` are the places the picture may show, best score first (one per place, from
+    every look perception took, ``services/perception/looks.py``); ``here`` compares the picture
+    with the latest look (the robot's current panorama, observation ``here.step``), so a planner at
+    a candidate verifies it with a fresh look.
+
+    Change log:
+        v1 (rev 1): ``candidates``, ``here``, ``look_count`` and ``picture`` (optional; a rev-0
+        payload still decodes).
+    """
 
     SERVICE = "perception"
     TOPIC = "view_match"
@@ -62,3 +94,7 @@ class ViewMatch(Message):
     view_id: int = Field(ge=-1)
     match_score: float = Field(ge=-1, le=1)
     view_count: int = Field(ge=0)
+    candidates: list[LookCandidate] = Field(default_factory=list, max_length=32)
+    here: LookCandidate | None = None
+    look_count: int = Field(default=0, ge=0)
+    picture: str = Field(default="", max_length=16, description="front, panorama or empty (not understood).")

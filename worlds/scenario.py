@@ -3,7 +3,8 @@
 A scenario can set the world, start pose and seed, odometry drift (``[drift]``, the fields of
 ``OdometryConfig``), sensor faults (``[faults]``: a constant lidar dropout share, dropout intervals,
 camera blackout intervals), obstacles that appear, move and disappear at given simulated times
-(``[[obstacles]]``, optionally lidar-invisible), and teleports (``[[teleports]]``, kidnapping).
+(``[[obstacles]]``, optionally lidar-invisible), teleports (``[[teleports]]``, kidnapping, at a time
+or at a coverage) and what the run must show (``[expect.kidnap]``, judged from the truth).
 Example (the paper's moved box)::
 
     name = "moved box"
@@ -150,11 +151,58 @@ class Faults(_Model):
 
 
 class Teleport(_Model):
-    """At ``at_s`` the robot is carried to ``pose`` (world frame); odometry follows if ``move_odometry``."""
+    """The robot is carried away (a kidnapping): when, and where to.
 
-    at_s: float = Field(ge=0)
-    pose: PoseTuple
+    When: at ``at_s`` simulated seconds, or once the lidar coverage first reaches ``at_coverage``
+    (a fraction of the free area). Where: to ``pose`` (world frame), or, with ``to_start``, back to
+    where the run started moved by ``offset`` (``[dx_m, dy_m, dyaw_rad]`` in the start's frame), a
+    spot the robot has mapped in any world. Odometry follows only if ``move_odometry``.
+    """
+
+    at_s: float | None = Field(default=None, ge=0)
+    at_coverage: float | None = Field(default=None, gt=0, lt=1)
+    pose: PoseTuple | None = None
+    to_start: bool = False
+    offset: PoseTuple = (0.0, 0.0, 0.0)
     move_odometry: bool = False
+
+    @model_validator(mode="after")
+    def _check(self) -> Teleport:
+        if (self.at_s is None) == (self.at_coverage is None):
+            raise ValueError("a teleport needs exactly one of at_s or at_coverage")
+        if (self.pose is None) == (not self.to_start):
+            raise ValueError("a teleport needs exactly one of pose or to_start = true")
+        return self
+
+    def target(self, start: PoseTuple) -> PoseTuple:
+        """Where the robot goes (world frame), given the run's true start pose."""
+        if self.pose is not None:
+            return self.pose
+        sx, sy, syaw = start
+        dx, dy, dyaw = self.offset
+        c, s = math.cos(syaw), math.sin(syaw)
+        return sx + c * dx - s * dy, sy + s * dx + c * dy, math.remainder(syaw + dyaw, 2 * math.pi)
+
+
+class KidnapExpectation(_Model):
+    """What a kidnapped scenario asserts, judged from the truth after every teleport (``evaluation.report``).
+
+    The belief stops claiming to be localised within ``detected_within_steps`` observations,
+    is localised within ``relocalised_error_m`` of the truth within ``relocalised_within_steps``,
+    and, over the whole run, never claims to be localised while its pose is more than
+    ``localised_error_bound_m`` from the truth.
+    """
+
+    detected_within_steps: int = Field(default=3, ge=1)
+    relocalised_within_steps: int = Field(default=10, ge=1)
+    relocalised_error_m: float = Field(default=0.5, gt=0)
+    localised_error_bound_m: float = Field(default=1.0, gt=0)
+
+
+class Expectations(_Model):
+    """What a scenario asserts about the run (checked in the report, ``metrics.json`` ``expectations``)."""
+
+    kidnap: KidnapExpectation | None = None
 
 
 class Scenario(_Model):
@@ -169,6 +217,7 @@ class Scenario(_Model):
     faults: Faults = Faults()
     obstacles: list[ObstacleSpec] = Field(default_factory=list)
     teleports: list[Teleport] = Field(default_factory=list)
+    expect: Expectations = Expectations()
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
@@ -199,8 +248,14 @@ class Scenario(_Model):
         return any(interval.contains(t_s) for interval in self.faults.camera_blackout)
 
     def teleports_in(self, t0_s: float, t1_s: float) -> list[Teleport]:
-        """Teleports with ``t0_s < at_s <= t1_s``, in time order."""
-        return sorted((t for t in self.teleports if t0_s < t.at_s <= t1_s), key=lambda t: t.at_s)
+        """Timed teleports with ``t0_s < at_s <= t1_s``, in time order."""
+        timed = [t for t in self.teleports if t.at_s is not None and t0_s < t.at_s <= t1_s]
+        return sorted(timed, key=lambda t: t.at_s or 0.0)
+
+    def coverage_teleports(self, coverage: float, fired: frozenset[int]) -> list[int]:
+        """Indices of the coverage-triggered teleports due at ``coverage`` that have not ``fired`` yet."""
+        return [k for k, t in enumerate(self.teleports)
+                if t.at_coverage is not None and k not in fired and coverage >= t.at_coverage]
 
 
 def parse_scenario(text: str, *, source: str = "<scenario>") -> Scenario:

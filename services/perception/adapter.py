@@ -16,14 +16,21 @@ decides *when* (``ARCHITECTURE.md``, the loop):
   on appearance alone.
 - Cameras that give nothing (no reply, ``blackout``, a failed panorama) give ``view_id`` -1,
   ``match_score`` 0 and ``is_new_view`` False; the service never stops for them.
-- ``ViewQuery`` -> ``ViewMatch``: the image is either a 360-degree panorama (width at least 3x its
-  height, any size, ``mono8`` or ``bgr8``: the format this service stores, e.g. a view the report
-  saved; resized to the canvas and matched at every heading) or a single camera image (narrower;
-  projected with the intrinsics of a rig camera of the same size if one was seen, else a pinhole
-  of ``query_camera_hfov_rad``, and matched as a partial panorama at every heading).
+- Every look (the grey panorama and its colour twin, ``panorama.project_rig_lab``) goes into the
+  look log (``looks``) with its step and view; the ``BeliefState`` of that step adds the place the
+  belief put it at (when localised) and the believed position.
+- ``ViewQuery`` -> ``ViewMatch``: the image is the rig's images side by side (as wide as the rig's
+  cameras together, as high as one, in order of decreasing mount yaw: projected with the rig's
+  calibration at an unknown heading), another 360-degree panorama (width at least 3x its height,
+  any size, ``mono8`` or ``bgr8``: the format this service stores, resized to the canvas), or a
+  single camera image (narrower; projected with the intrinsics of a rig camera of the same size
+  if one was seen, else a pinhole of ``query_camera_hfov_rad``, and matched as a partial panorama
+  at every heading). The reply's ``candidates`` are the places whose looks match best, with a
+  calibrated probability, and ``here`` the picture against the latest look; ``view_id`` is the
+  view of the best candidate when its probability reaches ``goal_view_probability``.
 
-The view memory (panoramas and range profiles) and the step counter are saved to ``state_dir``
-(``storage``) so a restarted perception continues where it stopped; views restored from a file
+The view memory (panoramas and range profiles), the look log and the step counter are saved to
+``state_dir`` (``storage``) so a restarted perception continues where it stopped; views restored from a file
 without profiles (format 1) keep their ids and match on appearance alone (logged as a WARNING).
 """
 
@@ -43,30 +50,44 @@ import numpy as np
 from runtime.bus import Bus
 from runtime.service import ServiceSpec
 from schemas.base import Message, Pose2D
+from schemas.belief import BeliefState
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult
-from schemas.perception import Observation, ViewMatch, ViewQuery
+from schemas.perception import LookCandidate, Observation, ViewMatch, ViewQuery
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry
 from services.perception.config import PerceptionConfig
 from services.perception.errors import PerceptionError, ScanError
+from services.perception.looks import GoalPicture, LookLog, LookMatch
 from services.perception.panorama import (
     PinholeCamera,
     default_vertical_extent,
     image_to_array,
     panorama_from_frames,
-    project_single_image,
+    project_rig,
+    project_rig_lab,
+    project_single_lab,
     to_gray,
+    to_lab,
 )
 from services.perception.profiles import scan_range_profile
 from services.perception.sectors import scan_sector_distances
-from services.perception.storage import Progress, load_progress, load_views, save_progress, save_views
+from services.perception.storage import (
+    Progress,
+    load_looks,
+    load_progress,
+    load_views,
+    save_look,
+    save_look_places,
+    save_progress,
+    save_views,
+)
 from services.perception.views import ViewMatchResult, ViewMemory
 
 log = logging.getLogger(__name__)
 
 SPEC = ServiceSpec(
     name="perception",
-    subscribes=(Mission, MoveResult, LaserScan, Odometry),
+    subscribes=(Mission, MoveResult, LaserScan, Odometry, BeliefState),
     latest_only=(LaserScan, Odometry),
     publishes=(Observation,),
     serves=((ViewQuery, ViewMatch),),
@@ -101,6 +122,8 @@ class PerceptionHandler:
         self.odom: Odometry | None = None
         self.pending: deque[_Pending] = deque()
         self.rig: list[PinholeCamera] = []
+        self.looks = LookLog(config.looks, config.views, height_px=config.panorama.height_px,
+                             width_px=config.panorama.width_px)
         if config.state_dir is not None:
             self._restore(config.state_dir)
 
@@ -112,6 +135,11 @@ class PerceptionHandler:
         except PerceptionError as exc:
             log.error("perception: %s; starting with an empty view memory", exc)
             return
+        try:
+            self.looks = load_looks(state_dir, self.config.looks, self.config.views,
+                                    height_px=self.config.panorama.height_px, width_px=self.config.panorama.width_px)
+        except PerceptionError as exc:
+            log.error("perception: %s; starting with an empty look log", exc)
         if memory is not None:
             self.memory = memory
             missing = sum(not memory.has_profile(v) for v in range(len(memory)))
@@ -128,6 +156,8 @@ class PerceptionHandler:
                 self.scan = msg
             case Odometry():
                 self.odom = msg
+            case BeliefState():
+                self._annotate(msg)
             case MoveResult():
                 if msg.goal_id != self.progress.last_goal_id and all(
                         p.move is None or p.move.goal_id != msg.goal_id for p in self.pending):
@@ -183,7 +213,35 @@ class PerceptionHandler:
             log.warning("perception: no range profile from the scan of tick %d: %s", self.scan.tick, exc)
             return None
 
-    def _view(self, frames: CameraFrames | None, yaw_rad: float, profile: np.ndarray | None) -> ViewMatchResult:
+    def _annotate(self, belief: BeliefState) -> None:
+        """The belief's place (if localised) and believed position of the look of ``belief.step``."""
+        place = belief.current_place_id if belief.localised else -1
+        if self.looks.annotate(belief.step, place, (belief.believed.x_m, belief.believed.y_m)) and \
+                self.config.state_dir is not None:
+            try:
+                save_look_places(self.looks, self.config.state_dir)
+            except OSError as exc:
+                log.error("perception: could not save the look places: %s", exc)
+
+    def _log_look(self, step: int, frames: CameraFrames, pano: np.ndarray, yaw_rad: float, view_id: int) -> None:
+        """Add the look (grey and colour panorama) to the log, and save it."""
+        if self.config.panorama.method != "calibrated" or len(self.looks) >= self.config.looks.max_looks:
+            return
+        try:
+            images = [image_to_array(cam.image) for cam in frames.cameras]
+            lab = project_rig_lab(images, self.rig, config=self.config.panorama, yaw_rad=yaw_rad)
+        except PerceptionError as exc:
+            log.warning("perception: no colour panorama at tick %d: %s", frames.tick, exc)
+            return
+        index = self.looks.add(step, pano, lab, view_id=view_id)
+        if self.config.state_dir is not None:
+            try:
+                save_look(self.looks, index, self.config.state_dir)
+            except OSError as exc:
+                log.error("perception: could not save look %d: %s", index, exc)
+
+    def _view(self, frames: CameraFrames | None, yaw_rad: float, profile: np.ndarray | None,
+              step: int = 0) -> ViewMatchResult:
         if frames is None or frames.blackout:
             return ViewMatchResult(view_id=-1, score=0.0)
         try:
@@ -203,11 +261,12 @@ class PerceptionHandler:
                 save_views(self.memory, self.config.state_dir)
             except OSError as exc:
                 log.error("perception: could not save the view memory: %s", exc)
+        self._log_look(step, frames, pano, yaw_rad, result.view_id)
         return result
 
     def _observe(self, item: _Pending) -> Observation:
         pose = self._pose(item)
-        view = self._view(item.frames, pose.yaw_rad, self._profile(item, pose.yaw_rad))
+        view = self._view(item.frames, pose.yaw_rad, self._profile(item, pose.yaw_rad), step=self.progress.step + 1)
         n = self.config.body.sector_count
         if self.scan is not None:
             sectors = scan_sector_distances(self.scan, odom_yaw_rad=pose.yaw_rad, config=self.config.sectors)
@@ -234,26 +293,43 @@ class PerceptionHandler:
         )
 
     def serve(self, request: Message) -> Message:
-        """Answer a ``ViewQuery``: which stored view the image shows (see the module docstring)."""
+        """Answer a ``ViewQuery``: which places the image shows (see the module docstring)."""
         if not isinstance(request, ViewQuery):
             raise PerceptionError(f"perception serves ViewQuery, not {type(request).__name__}")
         try:
-            result = self._match_image(request)
+            picture, kind = self._goal_picture(request)
         except PerceptionError as exc:
-            log.warning("perception: view query %dx%d not matched: %s", request.image.width_px,
+            log.warning("perception: view query %dx%d not understood: %s", request.image.width_px,
                         request.image.height_px, exc)
-            result = ViewMatchResult(view_id=-1, score=0.0)
-        return ViewMatch(view_id=result.view_id, match_score=_clip_score(result.score), view_count=len(self.memory))
+            return ViewMatch(view_id=-1, match_score=0.0, view_count=len(self.memory), look_count=len(self.looks))
+        matches = self.looks.match(picture, kind=kind)
+        here = self.looks.compare(picture, len(self.looks) - 1, kind=kind, rivals=matches) if len(self.looks) else None
+        best = matches[0] if matches else None
+        view_id = best.view_id if best is not None and best.probability >= self.config.goal_view_probability else -1
+        return ViewMatch(view_id=view_id, match_score=_clip_score(best.score if best else 0.0),
+                         view_count=len(self.memory), candidates=[_candidate(m) for m in matches],
+                         here=_candidate(here) if here is not None else None, look_count=len(self.looks),
+                         picture=kind)
 
-    def _match_image(self, request: ViewQuery) -> ViewMatchResult:
-        gray = to_gray(image_to_array(request.image))
-        height, width = gray.shape
+    def _goal_picture(self, request: ViewQuery) -> tuple[GoalPicture, str]:
+        """The query image on the canvas and its kind (``front`` or ``panorama``)."""
+        pixels = image_to_array(request.image)
+        height, width = pixels.shape[:2]
         cfg = self.config.panorama
+        if len(self.rig) > 1 and all(c.height_px == height for c in self.rig) and \
+                sum(c.width_px for c in self.rig) == width:
+            order = sorted(self.rig, key=lambda c: -((c.yaw_rad + math.pi) % (2 * math.pi)))
+            images, at = [], 0
+            for cam in order:
+                images.append(pixels[:, at:at + cam.width_px])
+                at += cam.width_px
+            return GoalPicture(project_rig(images, order, config=cfg), project_rig_lab(images, order, config=cfg),
+                               is_panorama=True), "panorama"
         if width >= PANORAMA_ASPECT * height:
-            if gray.shape != (cfg.height_px, cfg.width_px):
-                gray = np.asarray(cv2.resize(gray, (cfg.width_px, cfg.height_px), interpolation=cv2.INTER_AREA),
-                                  dtype=np.uint8)
-            return self.memory.match(gray, full_rotation=True)
+            size = (cfg.width_px, cfg.height_px)
+            grey = np.asarray(cv2.resize(to_gray(pixels), size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+            lab = np.asarray(cv2.resize(to_lab(pixels), size, interpolation=cv2.INTER_AREA), dtype=np.uint8)
+            return GoalPicture(grey, lab, is_panorama=True), "panorama"
         camera = next((c for c in self.rig if (c.width_px, c.height_px) == (width, height)), None)
         if camera is None:
             fx = (width / 2.0) / math.tan(self.config.query_camera_hfov_rad / 2.0)
@@ -265,8 +341,16 @@ class PerceptionHandler:
         extent_cfg = cfg
         if cfg.vertical_half_extent is None and self.rig:
             extent_cfg = cfg.model_copy(update={"vertical_half_extent": default_vertical_extent(self.rig)})
-        strip, _columns = project_single_image(gray, camera, config=extent_cfg)
-        return self.memory.match_strip(strip)
+        grey, lab = project_single_lab(pixels, camera, config=extent_cfg)
+        if not 2 * 5 < grey.shape[1] <= cfg.width_px:
+            raise PerceptionError(f"the picture covers {grey.shape[1]} panorama columns: too few to match")
+        return GoalPicture(grey, lab, is_panorama=False), "front"
+
+
+def _candidate(match: LookMatch) -> LookCandidate:
+    return LookCandidate(place_id=match.place_id, view_id=match.view_id, step=match.step,
+                         score=_clip_score(match.score), gap=float(np.clip(match.gap, -2.0, 2.0)),
+                         probability=float(np.clip(match.probability, 0.0, 1.0)))
 
 
 def _clip_score(score: float) -> float:

@@ -391,3 +391,51 @@ def project_single_image(image: npt.NDArray[np.uint8], camera: PinholeCamera, *,
         filled = cv2.GaussianBlur(filled, (0, 0), config.smoothing_sigma_px, borderType=cv2.BORDER_REFLECT)
     strip = np.clip(np.rint(filled[:, columns]), 0, 255).astype(np.uint8)
     return strip, columns
+
+
+def to_lab(image: npt.NDArray[np.uint8]) -> U8Array:
+    """CIE L*a*b* of a BGR uint8 image (OpenCV's 8-bit scaling: L 0-255, a and b centred on 128).
+
+    A grey image becomes L with neutral chroma.
+    """
+    if image.ndim == 2:
+        lab = np.empty((*image.shape, 3), np.uint8)
+        lab[:, :, 0] = cv2.cvtColor(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR), cv2.COLOR_BGR2LAB)[:, :, 0]
+        lab[:, :, 1:] = 128
+        return lab
+    if image.ndim == 3 and image.shape[2] == 3:
+        return np.asarray(cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2LAB), dtype=np.uint8)
+    raise ImageShapeError(f"expected an (H, W) or (H, W, 3) image, got shape {image.shape}")
+
+
+def project_rig_lab(images: Sequence[npt.NDArray[np.uint8]], cameras: Sequence[PinholeCamera], *,
+                    config: PanoramaConfig, yaw_rad: float = 0.0) -> U8Array:
+    """The colour panorama of a calibrated rig: ``project_rig`` of each L*a*b* channel.
+
+    Args:
+        images: One BGR (or grey) uint8 image per camera.
+        cameras: Their calibration.
+        config: Canvas.
+        yaw_rad: Robot yaw the panorama is aligned to, radians.
+
+    Returns:
+        The (height_px, width_px, 3) uint8 L*a*b* panorama (``to_lab`` scaling).
+    """
+    labs = [to_lab(im) for im in images]
+    return np.stack([project_rig([lab[:, :, c] for lab in labs], cameras, config=config, yaw_rad=yaw_rad)
+                     for c in range(3)], axis=2)
+
+
+def project_single_lab(image: npt.NDArray[np.uint8], camera: PinholeCamera, *,
+                       config: PanoramaConfig) -> tuple[U8Array, U8Array]:
+    """One camera image on the canvas, grey and colour: ``project_single_image`` of grey and each L*a*b* channel.
+
+    Returns:
+        ``(grey_strip, lab_strip)``: (height_px, n) and (height_px, n, 3) uint8 over the same columns.
+    """
+    grey, columns = project_single_image(to_gray(image), camera, config=config)
+    lab = to_lab(image)
+    channels = [project_single_image(lab[:, :, c], camera, config=config)[0] for c in range(3)]
+    if any(ch.shape != grey.shape for ch in channels):
+        raise PanoramaError(f"colour strips {[ch.shape for ch in channels]} differ from the grey one {grey.shape}")
+    return grey, np.stack(channels, axis=2)

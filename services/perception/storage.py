@@ -7,6 +7,10 @@ This module does file I/O (used by the adapter only). Layout of ``state_dir``:
   A format-1 file (panoramas only) still loads: its views keep their ids and have no range
   profile, so they match on appearance alone. Any other version is refused.
 - ``progress.json``: ``{"step": int, "mission_id": int}``, the last published observation.
+- ``looks/NNNNNN.npz``: one file per look of the look log (``looks``), written once when the look
+  is taken: ``step``, ``view_id``, ``grey`` (H, W) and ``lab`` (H, W, 3) uint8; and
+  ``looks/places.json``: ``{"<index>": [place_id, x_m, y_m], ...}``, the belief's place of each
+  look, rewritten as places come in. Per-look files keep a save cheap however long the log.
 
 Every write goes to a temporary file in the same directory, is flushed to disk and then
 ``os.replace``-d over the old file, so a crash leaves either the old or the new file, never half
@@ -23,11 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from runtime.files import write_atomic
-from services.perception.config import ViewMemoryConfig
+from services.perception.config import LookConfig, ViewMemoryConfig
 from services.perception.errors import StorageError
+from services.perception.looks import LookLog
 from services.perception.views import ViewMemory
 
 VIEWS_FILE = "views.npz"
+LOOKS_DIR = "looks"
+PLACES_FILE = "places.json"
 PROGRESS_FILE = "progress.json"
 FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)
@@ -119,3 +126,52 @@ def load_progress(state_dir: str | Path) -> Progress:
                         last_goal_id=int(data.get("last_goal_id", -1)))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise StorageError(f"{path}: cannot read the saved progress: {exc}") from exc
+
+
+def save_look(log: LookLog, index: int, state_dir: str | Path) -> Path:
+    """Write look ``index`` of ``log`` to ``state_dir/looks/`` (atomically); returns the path."""
+    path = Path(state_dir) / LOOKS_DIR / f"{index:06d}.npz"
+    grey, lab = np.ascontiguousarray(log.grey(index)), np.ascontiguousarray(log.lab(index))
+    step, view_id = np.int64(log.steps[index]), np.int64(log.view_ids[index])
+    write_atomic(path, lambda f: np.savez(f, step=step, view_id=view_id, grey=grey, lab=lab), durable=False)
+    return path
+
+
+def save_look_places(log: LookLog, state_dir: str | Path) -> Path:
+    """Write every known look place and position to ``state_dir/looks/places.json`` (atomically)."""
+    path = Path(state_dir) / LOOKS_DIR / PLACES_FILE
+    places = {str(i): [p, round(xy[0], 4), round(xy[1], 4)] for i, (p, xy) in
+              enumerate(zip(log.place_ids, log.xy, strict=True)) if p >= 0 and np.isfinite(xy).all()}
+    write_atomic(path, json.dumps(places).encode(), durable=False)
+    return path
+
+
+def load_looks(state_dir: str | Path, config: LookConfig, views: ViewMemoryConfig, *, height_px: int,
+               width_px: int) -> LookLog:
+    """The look log saved in ``state_dir`` (empty if none); stops at the first missing or unreadable look.
+
+    Raises:
+        StorageError: a look of another canvas size, or an unreadable ``places.json``.
+    """
+    log = LookLog(config, views, height_px=height_px, width_px=width_px)
+    folder = Path(state_dir) / LOOKS_DIR
+    places: dict[str, list[float]] = {}
+    if (folder / PLACES_FILE).exists():
+        try:
+            places = json.loads((folder / PLACES_FILE).read_text())
+        except (OSError, ValueError) as exc:
+            raise StorageError(f"{folder / PLACES_FILE}: cannot read the look places: {exc}") from exc
+    index = 0
+    while (path := folder / f"{index:06d}.npz").exists():
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                step, view_id, grey, lab = int(data["step"]), int(data["view_id"]), data["grey"], data["lab"]
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+            break
+        if grey.shape != (height_px, width_px) or lab.shape != (height_px, width_px, 3):
+            raise StorageError(f"{path}: look of shape {grey.shape}/{lab.shape}, the canvas is ({height_px}, "
+                               f"{width_px})")
+        place, x, y = places.get(str(index), [-1, float("nan"), float("nan")])
+        log.add(step, grey, lab, view_id=view_id, place_id=int(place), xy=(float(x), float(y)))
+        index += 1
+    return log

@@ -362,11 +362,37 @@ class ViewMemory:
         Returns:
             The match against every heading; ``view_id`` -1 at or below the threshold.
         """
+        ranked = self.strip_candidates(strip)
+        if not ranked:
+            return ViewMatchResult(view_id=-1, score=0.0)
+        best = ranked[0]
+        matched = best.view_id if best.score > self.config.new_view_threshold else -1
+        return ViewMatchResult(view_id=matched, score=best.score, shift_px=best.shift_px,
+                               heading_offset_rad=best.heading_offset_rad, best_view_id=best.view_id)
+
+    def strip_candidates(self, strip: npt.NDArray[np.uint8], *, top_k: int | None = None) -> list[ViewMatchResult]:
+        """The views that best contain a partial panorama at any heading, best SSIM first.
+
+        The coarse prefilter (normalised cross-correlation of the strip's descriptor with every
+        view's, at every offset) keeps ``top_k`` views (default ``config.top_k``); each gets the
+        exact SSIM at the best column offset near its coarse one.
+
+        Args:
+            strip: (height_px, n) uint8, ``2 * CROP_PX < n <= width_px``: contiguous panorama columns.
+            top_k: How many views to rank.
+
+        Returns:
+            Up to ``top_k`` results (``view_id`` and ``best_view_id`` the view, ``score`` its SSIM,
+            ``shift_px`` the column where the strip starts in it); empty with no view stored.
+
+        Raises:
+            ImageShapeError: the strip is not of the memory's height or too narrow or wide.
+        """
         height, n_cols = strip.shape
         if height != self.height_px or not 2 * CROP_PX < n_cols <= self.width_px:
             raise ImageShapeError(f"strip is {strip.shape}, expected ({self.height_px}, 11..{self.width_px})")
         if self._size == 0:
-            return ViewMatchResult(view_id=-1, score=0.0)
+            return []
         hd, wd = self.config.descriptor_height_px, self.config.descriptor_width_px
         step = self.width_px / wd
         n_small = max(1, round(n_cols / step))
@@ -382,20 +408,50 @@ class ViewMemory:
         ncc = num / np.sqrt(np.maximum(energy, 1e-12))
         best_offset = ncc.argmax(axis=1)
         coarse = ncc[np.arange(self._size), best_offset]
-        k = min(self.config.top_k, self._size)
+        k = min(top_k or self.config.top_k, self._size)
         candidates = np.argpartition(-coarse, k - 1)[:k] if k < self._size else np.arange(self._size)
         query = ssim_stats(strip, wrap=False)
         reach = math.ceil(step)
-        best = (-2.0, -1)
         cols = np.arange(n_cols)
+        out = []
         for view_id in candidates.tolist():
             centre = round(best_offset[view_id] * step)
+            best = (-2.0, 0)
             for offset in range(centre - reach, centre + reach + 1):
                 window = self._panoramas[view_id][:, (offset + cols) % self.width_px]
                 score = ssim_from_stats(query, ssim_stats(window, wrap=False))
                 if score > best[0]:
-                    best = (score, view_id)
-        score, view_id = best
-        matched = view_id if score > self.config.new_view_threshold else -1
-        return ViewMatchResult(view_id=matched, score=float(score), best_view_id=view_id)
+                    best = (score, offset % self.width_px)
+            out.append(ViewMatchResult(view_id=view_id, score=float(best[0]), shift_px=best[1],
+                                       best_view_id=view_id))
+        return sorted(out, key=lambda r: (-r.score, r.view_id))
 
+    def candidates(self, panorama: npt.NDArray[np.uint8], *, top_k: int | None = None) -> list[ViewMatchResult]:
+        """The views that best match a panorama of unknown heading, best SSIM first (appearance only).
+
+        Args:
+            panorama: (height_px, width_px) uint8, any heading.
+            top_k: How many views the coarse prefilter keeps (default ``config.top_k``).
+
+        Returns:
+            Up to ``top_k`` results (``view_id`` the view, ``score`` its SSIM at the best rotation,
+            ``shift_px`` / ``heading_offset_rad`` that rotation); empty with no view stored.
+
+        Raises:
+            ImageShapeError: on a panorama of another size.
+        """
+        pano = self._check(panorama)
+        if self._size == 0:
+            return []
+        coarse, _shift = self.coarse_scores(pano, full_rotation=True)
+        k = min(top_k or self.config.top_k, self._size)
+        chosen = np.argpartition(-coarse, k - 1)[:k] if k < self._size else np.arange(self._size)
+        shifts = self._fine_shifts(pano, chosen, self.width_px // 2)
+        query = ssim_stats(pano, wrap=True)
+        out = []
+        for view_id, shift in zip(chosen.tolist(), shifts.tolist(), strict=True):
+            stored = ssim_stats(np.roll(self._panoramas[view_id], -shift, axis=1), wrap=True)
+            out.append(ViewMatchResult(view_id=view_id, score=float(ssim_from_stats(query, stored, crop=CROP_PX)),
+                                       shift_px=int(shift), heading_offset_rad=shift_to_heading(shift, self.width_px),
+                                       best_view_id=view_id))
+        return sorted(out, key=lambda r: (-r.score, r.view_id))

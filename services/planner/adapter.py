@@ -2,8 +2,11 @@
 
 No domain logic here: the decision is ``core.decide``. The adapter owns the two mutable structures
 of the core (``PlaceGraph``, ``FrontierState``), asks the belief for a ``MapSnapshot`` when a delta
-was missed, asks perception which view a goal image shows (again at every step while unknown),
-measures the decision latency and turns a ``Plan`` into ``Decision`` + ``MoveTo``.
+was missed, asks perception which places a goal picture may show (at every step),
+measures the decision latency and turns a ``Plan`` into ``Decision`` + ``MoveTo``. For a goal given
+as a picture it asks perception at every decision which places the picture may show and how it
+compares with the latest look (``ViewQuery``), and folds the reply into the goal
+(``picture.update``) before deciding.
 
 Trigger: one decision per new ``BeliefState.step`` while a mission is active, for both strategies
 (the frontier baseline therefore moves at the same rhythm as the belief, one move per
@@ -16,6 +19,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Iterable
+from dataclasses import replace
 
 from runtime.bus import Bus
 from runtime.service import Handler, ServiceSpec
@@ -30,6 +34,7 @@ from services.planner.config import PlannerConfig
 from services.planner.core import decide
 from services.planner.frontier import FrontierState
 from services.planner.graph import PlaceGraph
+from services.planner.picture import PictureGoal, update
 from services.planner.plan import Goal, Plan, PlanContext
 
 log = logging.getLogger(__name__)
@@ -125,23 +130,28 @@ class PlannerHandler:
         self.frontier = self.frontier.for_new_mission()
         xy = (mission.goal_believed.x_m, mission.goal_believed.y_m) if mission.goal_believed else None
         kind = "reach" if mission.kind is MissionKind.REACH else "explore"
+        picture = PictureGoal() if kind == "reach" and mission.goal_image is not None else None
         self.goal = Goal(kind, view_id=mission.goal_view_id, believed_xy_m=xy,
                          exploration_weight=mission.exploration_weight,
-                         preference_weight=mission.preference_weight)
-        self._resolve_goal_image()
-        log.info("planner: mission %d %s (goal view %d, pose %s)", mission.mission_id, kind,
-                 self.goal.view_id, xy)
+                         preference_weight=mission.preference_weight, picture=picture)
+        log.info("planner: mission %d %s (goal view %d, pose %s%s)", mission.mission_id, kind,
+                 self.goal.view_id, xy, ", a picture" if picture is not None else "")
 
-    def _resolve_goal_image(self) -> None:
+    def _look_for_picture(self, belief: BeliefState, graph: PlaceGraph) -> None:
+        """Fold perception's view of the goal picture into the goal (``picture.update``)."""
         mission, goal = self.mission, self.goal
-        if mission is None or goal is None or mission.goal_image is None or goal.view_id >= 0:
+        if mission is None or goal is None or goal.picture is None or mission.goal_image is None:
             return
         match = self.bus.query(ViewQuery(image=mission.goal_image), ViewMatch,
                                timeout_s=self.config.view_query_timeout_s)
-        if match is not None and match.view_id >= 0:
-            self.goal = Goal(goal.kind, view_id=match.view_id, believed_xy_m=goal.believed_xy_m,
-                             exploration_weight=goal.exploration_weight, preference_weight=goal.preference_weight)
-            log.info("planner: goal image is view %d (score %.2f)", match.view_id, match.match_score)
+        if match is None:
+            log.warning("planner: no answer from perception about the goal picture at step %d", belief.step)
+        seen = update(goal.picture, match, graph, place_id=belief.current_place_id, step=belief.step,
+                      localised=belief.localised, config=self.config.picture)
+        if seen.rejected != goal.picture.rejected:
+            log.info("planner: step %d: the fresh look at place %d does not show the goal (p %.2f): dropped",
+                     belief.step, belief.current_place_id, seen.here_probability)
+        self.goal = replace(goal, picture=seen)
 
     def _on_move_result(self, result: MoveResult) -> None:
         if result.goal_id == self.frontier.goal_id and result.status is not MoveStatus.REACHED:
@@ -156,9 +166,8 @@ class PlannerHandler:
         self.last_step = belief.step
         t0 = time.perf_counter()
         self._sync_map(belief.map_seq)
-        if self.goal.kind == "reach" and not self.goal.is_specified:
-            self._resolve_goal_image()
         graph = self.graph or PlaceGraph(DEFAULT_ACTION_COUNT, step_m=self.config.body.step_m)
+        self._look_for_picture(belief, graph)
         plan = decide(PlanContext(graph, belief, self.goal, self.frontier, self._goal_place), self.config)
         self._goal_place = plan.goal_place_id
         latency_ms = (time.perf_counter() - t0) * 1000.0

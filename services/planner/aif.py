@@ -11,14 +11,14 @@ search (``mcts``) with the value fields beyond its horizon (``fields``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from schemas.base import Point2D
 from schemas.belief import BeliefState
 from schemas.planner import CandidateTerms, DecisionDiagnostics, DecisionStage, PlannerMode
-from services.planner import efe, goal_field
+from services.planner import efe, goal_field, picture
 from services.planner.config import PlannerConfig
 from services.planner.efe import UNKNOWN, choose_action
 from services.planner.fields import Fields, compute_fields, goal_scores
@@ -124,6 +124,15 @@ def _at_goal(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
     """
     graph, belief, goal = ctx.graph, ctx.belief, ctx.goal
     cfg = config.efe
+    if goal.kind == "reach" and goal.picture is not None:
+        seen = goal.picture
+        if seen.accepted_place_id == belief.current_place_id and seen.accepted_step == belief.step and \
+                belief.localised:
+            return Plan(PlannerMode.GOAL, -1, belief.current_place_id, done=True,
+                        reason=f"goal reached at place {belief.current_place_id}: the fresh look matches the picture "
+                               f"(p {seen.here_probability:.2f}, posterior {seen.posterior:.2f})",
+                        diagnostics=DecisionDiagnostics(stage=DecisionStage.GOAL_REACHED, path_steps=0.0))
+        return score
     known = goal.kind == "reach" and bool(np.any(score >= cfg.goal_reached_score))
     if known and score[root] >= cfg.goal_reached_score and belief.localised:
         return Plan(PlannerMode.GOAL, -1, belief.current_place_id, done=True,
@@ -183,6 +192,7 @@ def _explore(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
     time_cost = cfg.explore_step_cost_nats
     lidar = efe.novelty_known(graph)
     bound = cfg.min_novelty_gain_nats if lidar else cfg.min_info_gain_nats
+    bonus = picture.search_bonus(graph, goal.picture, config.picture) if goal.picture is not None else None
     cg = goal_field.confident_graph(graph, min_probability=cfg.confident_probability)
     if lidar and time_cost > 0:
         cg = goal_field.confident_graph(graph, min_probability=cfg.explore_probability,
@@ -192,6 +202,8 @@ def _explore(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
         commit = graph.index_of(ctx.previous_goal_place_id)
     fields = compute_fields(graph, cg, score, w_e=w_e, w_p=0.0, time_cost=time_cost, config=config,
                             nonadditive=lidar, commit=commit)
+    if bonus is not None and bonus.any():  # the preference over observations: look where the goal may be seen
+        fields = replace(fields, info_gain=fields.info_gain + bonus)
     reachable = goal_field.reachable_from(cg, root)
     best = float(fields.info_gain[reachable].max()) if reachable.size else 0.0
     if best < bound:

@@ -123,6 +123,28 @@ class RelocaliseConfig(_Section):
     local_mass: float = Field(default=0.8, gt=0, le=1)
 
 
+class PictureConfig(_Section):
+    """A goal given as a picture (``picture``).
+
+    Attributes:
+        accept_probability: The goal is reached where a fresh look makes its hypothesis at least
+            this likely (against every other and "nowhere seen").
+        reject_probability: A goal place whose fresh look is less likely than this is dropped.
+        distinct_m: Candidate places closer than this are one hypothesis.
+        min_candidate_probability: Candidates below this are ignored.
+        approach_odds_share: Hypotheses with at least this share of the best one's odds are driven to.
+        search_nats: Information gain added, times the posterior, to unvisited places near a
+            hypothesis while exploring for the goal.
+    """
+
+    accept_probability: float = Field(default=0.8, gt=0, le=1)
+    reject_probability: float = Field(default=0.2, ge=0, le=1)
+    distinct_m: float = Field(default=2.0, gt=0)
+    min_candidate_probability: float = Field(default=0.05, ge=0, le=1)
+    approach_odds_share: float = Field(default=0.5, gt=0, le=1)
+    search_nats: float = Field(default=1.0, ge=0)
+
+
 class FrontierConfig(_Section):
     """Frontier-exploration baseline (explore_lite-like) on a lidar occupancy grid.
 
@@ -192,6 +214,7 @@ class PlannerConfig(_Section):
         efe: Expected-free-energy terms.
         mcts: Tree search.
         relocalise: Re-localisation mode.
+        picture: Goals given as a picture.
         frontier: Frontier baseline.
     """
 
@@ -207,6 +230,7 @@ class PlannerConfig(_Section):
     efe: EfeConfig = EfeConfig()
     mcts: MctsConfig = MctsConfig()
     relocalise: RelocaliseConfig = RelocaliseConfig()
+    picture: PictureConfig = PictureConfig()
     frontier: FrontierConfig = FrontierConfig()
 
     @model_validator(mode="before")

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.planner import efe, goal_field
+from services.planner import efe, goal_field, picture
 from services.planner.config import PlannerConfig
 from services.planner.graph import FloatArray, PlaceGraph
 from services.planner.plan import Goal
@@ -41,6 +41,8 @@ def goal_scores(graph: PlaceGraph, goal: Goal, config: PlannerConfig) -> FloatAr
     """Goal score of every place (zeros when the goal is not specified). Shape ``(graph.size,)``."""
     if goal.kind != "reach":
         return np.zeros(graph.size)
+    if goal.picture is not None:
+        return picture.goal_scores(graph, goal.picture, config.picture)
     if goal.view_id >= 0:
         return efe.view_goal_score(graph, goal.view_id)
     if goal.believed_xy_m is not None:

@@ -13,6 +13,7 @@ from schemas.belief import BeliefState
 from schemas.planner import CandidateTerms, DecisionDiagnostics, PlannerMode
 from services.planner.config import PlannerConfig
 from services.planner.graph import PlaceGraph
+from services.planner.picture import PictureGoal
 
 
 @dataclass(frozen=True, slots=True)
@@ -25,6 +26,7 @@ class Goal:
         believed_xy_m: Goal pose in the believed frame, or None.
         exploration_weight: Mission override of the exploration weight, or None.
         preference_weight: Mission override of the preference weight, or None.
+        picture: A goal given as a picture: the belief over the places it may show (``picture``).
     """
 
     kind: Literal["explore", "reach"]
@@ -32,11 +34,12 @@ class Goal:
     believed_xy_m: tuple[float, float] | None = None
     exploration_weight: float | None = None
     preference_weight: float | None = None
+    picture: PictureGoal | None = None
 
     @property
     def is_specified(self) -> bool:
-        """Whether the goal can be scored on the map (a view id or a pose)."""
-        return self.view_id >= 0 or self.believed_xy_m is not None
+        """Whether the goal can be scored on the map (a view id, a pose or a picture)."""
+        return self.view_id >= 0 or self.believed_xy_m is not None or self.picture is not None
 
 
 @dataclass(frozen=True, slots=True)

@@ -101,6 +101,7 @@ class Simulator:
         self.distance_m = 0.0
         self.contacts = 0
         self._obstacle_poses: dict[str, tuple[float, float, float]] = {}
+        self.teleports_fired: frozenset[int] = frozenset()  # coverage-triggered teleports done
         self._apply_scenario(-1.0, 0.0)
         self._invalidate()
         self._update_coverage()
@@ -238,8 +239,14 @@ class Simulator:
             self._obstacle_poses = wanted
             self._scenario_changed = True
         for jump in scenario.teleports_in(t0_s, t1_s):
-            self.teleport(*jump.pose, move_odometry=jump.move_odometry)
+            self.teleport(*jump.target(self.start_pose), move_odometry=jump.move_odometry)
             self._scenario_changed = True
+        if self.coverage is not None and t1_s > 0:
+            for k in scenario.coverage_teleports(self.coverage.fraction, self.teleports_fired):
+                jump = scenario.teleports[k]
+                self.teleports_fired = self.teleports_fired | {k}
+                self.teleport(*jump.target(self.start_pose), move_odometry=jump.move_odometry)
+                self._scenario_changed = True
 
     def _update_coverage(self) -> None:
         if self.coverage is None:
@@ -259,7 +266,7 @@ class Simulator:
         out: dict[str, object] = {
             "world": self.world.name, "tick": self.tick, "true_pose": list(self.physics.pose),
             "odom": [s.x_m, s.y_m, s.yaw_rad], "distance_m": self.distance_m, "contacts": self.contacts,
-            "start_pose": list(self.start_pose),
+            "start_pose": list(self.start_pose), "teleports_fired": sorted(self.teleports_fired),
         }
         if self.coverage is not None:
             out["coverage_seen"] = self.coverage.seen
@@ -285,6 +292,7 @@ class Simulator:
         if "start_pose" in state:  # older checkpoints lack it: the configured start stands
             sx, sy, syaw = (float(v) for v in state["start_pose"])  # type: ignore[union-attr]
             self.start_pose = (sx, sy, syaw)
+        self.teleports_fired = frozenset(int(k) for k in state.get("teleports_fired", []))  # type: ignore[union-attr]
         seen = state.get("coverage_seen")
         if self.coverage is not None and isinstance(seen, np.ndarray):
             self.coverage.load(seen)

@@ -27,7 +27,7 @@ from schemas.codec import encode
 from schemas.health import Health
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus, Twist
-from schemas.perception import Observation, ViewMatch, ViewQuery
+from schemas.perception import LookCandidate, Observation, ViewMatch, ViewQuery
 from schemas.planner import CandidateTerms, Decision, DecisionDiagnostics, DecisionStage, MoveTo, PlannerMode
 from schemas.simulator import (
     CameraExtrinsics,
@@ -85,7 +85,13 @@ EXAMPLES: dict[type[Message], Message] = {
                              view_count=3, sector_free_m=[1.0] * 12, odom=Pose2D(x_m=0.5, y_m=0.4, yaw_rad=0.7),
                              heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN),
     ViewQuery: ViewQuery(image=_IMG),
-    ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3),
+    ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3,
+                         candidates=[LookCandidate(place_id=4, view_id=2, step=17, score=0.88, gap=0.12,
+                                                   probability=0.93),
+                                     LookCandidate(place_id=9, view_id=5, step=40, score=0.76, gap=-0.12,
+                                                   probability=0.05)],
+                         here=LookCandidate(place_id=4, view_id=2, step=52, score=0.86, gap=0.10, probability=0.9),
+                         look_count=53, picture="front"),
     MapUpdate: MapUpdate(seq=9, places=_PLACES, edges=_EDGES, action_count=13),
     MapSnapshotRequest: MapSnapshotRequest(),
     GridRequest: GridRequest(),

@@ -41,7 +41,8 @@ def test_reached_within_the_tolerance_of_the_true_goal(paths):
     image = judge(GoalSpec("panorama", true_xy=(3.5, 1.7)), span, record, paths)
     assert image["success"] and not image["false_reach"] and image["tolerance_m"] == 1.0
     pose = judge(GoalSpec("pose", true_xy=(3.5, 1.7), pose_xy=(3.5, 1.7)), span, record, paths)
-    assert not pose["success"] and pose["false_reach"], "0.5 m for a pose goal"
+    assert not pose["success"] and not pose["false_reach"], "0.5 m for a pose goal"
+    assert pose["near_miss"] and pose["outcome"] == "near_miss", "0.67 m: beyond 0.5 m, within 1 m"
 
 
 def test_success_is_unknown_without_the_truth_and_not_found_is_honest(paths):

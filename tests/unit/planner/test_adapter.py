@@ -5,8 +5,8 @@ from schemas.base import Image, Pose2D
 from schemas.belief import MapSnapshot, MapSnapshotRequest, MapUpdate
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus
-from schemas.perception import ViewMatch, ViewQuery
-from schemas.planner import Decision, MoveTo, PlannerMode
+from schemas.perception import LookCandidate, ViewMatch, ViewQuery
+from schemas.planner import Decision, DecisionStage, MoveTo, PlannerMode
 from schemas.simulator import LaserScan, Odometry
 from services.planner.adapter import SPEC, PlannerHandler
 from services.planner.config import MctsConfig, PlannerConfig
@@ -83,17 +83,59 @@ def test_exploration_done_publishes_done_and_no_move():
     assert _feed(h, belief_at(u, 0, step=2)) == []
 
 
-def test_goal_image_is_asked_to_perception_until_known():
+def _match(candidates, here=None, looks=10):
+    return ViewMatch(view_id=-1, match_score=0.5, view_count=3, look_count=looks, picture="front",
+                     candidates=[LookCandidate(place_id=p, view_id=-1, step=0, score=0.8, gap=0.1, probability=q)
+                                 for p, q in candidates],
+                     here=None if here is None else LookCandidate(place_id=-1, view_id=-1, step=here[0], score=0.8,
+                                                                   gap=0.1, probability=here[1]))
+
+
+def test_a_goal_picture_is_driven_to_verified_by_a_fresh_look_and_only_then_reached():
     h, bus = _handler()
-    cells = {(i, 0): (True, 7 if i == 3 else i) for i in range(4)}
+    cells = {(i, 0): (i < 7, i) for i in range(8)}  # place 7 unvisited: something left to explore
     u = lattice_map(cells, diagonal=False)
-    replies = iter([ViewMatch(view_id=-1, match_score=0.2, view_count=2),
-                    ViewMatch(view_id=7, match_score=0.9, view_count=4)])
+    replies = iter([_match([], here=(1, 0.01)),                          # nothing yet: explore
+                    _match([(6, 0.97)], here=(2, 0.02)),                 # place 6 is likely: go there
+                    _match([(6, 0.97)], here=(3, 0.97))])                # the fresh look at place 6 agrees
+    asked = []
+    bus.replies[ViewQuery] = lambda req: (asked.append(req), next(replies))[1]
+    img = Image(width_px=1, height_px=1, encoding="mono8", data=b"\x00")
+    _feed(h, u, Mission(mission_id=1, kind=MissionKind.REACH, goal_image=img))
+    first = _feed(h, belief_at(u, 0, step=1))
+    assert not first[0].done and first[0].mode is not PlannerMode.GOAL
+    second = _feed(h, belief_at(u, 0, step=2))
+    assert second[0].mode is PlannerMode.GOAL and second[1].waypoints[-1].x_m > 0.65
+    third = _feed(h, belief_at(u, 6, step=3))
+    assert len(third) == 1 and third[0].done and third[0].diagnostics.stage is DecisionStage.GOAL_REACHED
+    assert len(asked) == 3, "perception is asked at every decision"
+
+
+def test_a_candidate_the_fresh_look_disproves_is_dropped_and_the_next_one_tried():
+    h, bus = _handler()
+    cells = {(i, 0): (True, i) for i in range(8)}
+    u = lattice_map(cells, diagonal=False)
+    replies = iter([_match([(2, 0.9), (7, 0.85)], here=(1, 0.05)),
+                    _match([(2, 0.9), (7, 0.85)], here=(2, 0.05))])  # at place 2 the picture does not match
     bus.replies[ViewQuery] = lambda req: next(replies)
     img = Image(width_px=1, height_px=1, encoding="mono8", data=b"\x00")
     _feed(h, u, Mission(mission_id=1, kind=MissionKind.REACH, goal_image=img))
     out = _feed(h, belief_at(u, 0, step=1))
-    assert out[0].mode is PlannerMode.GOAL and out[1].target_place_id == 1
+    assert out[0].mode is PlannerMode.GOAL and not out[0].done
+    out = _feed(h, belief_at(u, 2, step=2))
+    assert not out[0].done and 2 in h.goal.picture.rejected
+    assert out[0].mode is PlannerMode.GOAL and out[1].waypoints[-1].x_m > 2 * 0.65, "on to place 7"
+
+
+def test_a_goal_picture_nothing_shows_is_not_found_once_everything_is_explored():
+    h, bus = _handler()
+    u = lattice_map({(i, 0): (True, i) for i in range(4)}, diagonal=False)
+    bus.replies[ViewQuery] = lambda req: _match([(3, 0.01)], here=(1, 0.01))
+    img = Image(width_px=1, height_px=1, encoding="mono8", data=b"\x00")
+    _feed(h, u, Mission(mission_id=1, kind=MissionKind.REACH, goal_image=img))
+    out = _feed(h, belief_at(u, 0, step=1))
+    assert len(out) == 1 and out[0].done and out[0].diagnostics.stage is DecisionStage.EXPLORE_COMPLETE
+    assert "goal not found" in out[0].reason
 
 
 def test_frontier_strategy_from_scans_and_odometry():

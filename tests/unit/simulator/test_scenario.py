@@ -38,7 +38,8 @@ def test_drift_scenario_sets_five_percent() -> None:
     ("[[obstacles]]\nid = 'a'\npose = [0, 0, 0]\nsize_m = [1, -1]\n", "size_m must be positive"),
     ("colour = 'red'\n", "colour"),
     ("[[faults.camera_blackout]]\nstart_s = 5\nend_s = 1\n", "must follow start_s"),
-    ("[[teleports]]\nat_s = 1\n", "teleports.0.pose"),
+    ("[[teleports]]\nat_s = 1\n", "exactly one of pose or to_start"),
+    ("[[teleports]]\npose = [0, 0, 0]\n", "exactly one of at_s or at_coverage"),
     ("this is not toml", "not valid TOML"),
     ("[drift]\nscale_error = 0.9\n", "drift.scale_error"),
 ])
@@ -79,6 +80,22 @@ def test_kidnapping_teleports_without_odometry(room4x3) -> None:
         sim.step(0.0, 0.0)
     assert sim.true_pose == pytest.approx((3.0, 2.5, 1.0))
     assert sim.odom_pose == (0.0, 0.0, 0.0)
+
+
+def test_a_kidnapping_at_a_coverage_back_to_the_start_fires_once(room4x3) -> None:
+    scenario = Scenario.model_validate({"teleports": [{"at_coverage": 0.05, "to_start": True,
+                                                       "offset": [0.5, 0.0, 1.5]}]})
+    sim = Simulator(room4x3, quiet_config(), scenario=scenario, start=(1.0, 1.0, 0.0))
+    sim.teleport(3.0, 2.0, 0.0)
+    sim.step(0.0, 0.0)
+    assert sim.true_pose == pytest.approx((1.5, 1.0, 1.5)), "carried back next to the start, turned"
+    assert sim.teleports_fired == {0}
+    sim.teleport(3.0, 2.0, 0.0)
+    sim.step(0.0, 0.0)
+    assert sim.true_pose[:2] == pytest.approx((3.0, 2.0)), "only once"
+    restored = Simulator(room4x3, quiet_config(), scenario=scenario, start=(1.0, 1.0, 0.0))
+    restored.restore(sim.state())
+    assert restored.teleports_fired == {0}
 
 
 def test_dropout_interval(room4x3) -> None:
