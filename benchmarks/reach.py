@@ -84,12 +84,15 @@ def draw_goal_poses(world: World, observation_points: list[tuple[float, float]],
 
 def goal_specs(world_spec: str, world: World, poses: list[tuple[float, float, float, str]], pictures_dir: Path, *,
                kinds: Sequence[str], max_steps: int, max_wall_s: float) -> list[GoalSpec]:
-    """The goals of each pose, kind by kind; pictures rendered in-process and saved (with their truth)."""
+    """The goals, kind after kind, each kind's in pose order; pictures rendered in-process and saved with their truth.
+
+    Kind after kind, so that no goal starts where the goal of another kind at the same pose ended.
+    """
     sim = Simulator.from_world(world_spec, seed=0)
     specs = []
-    for k, (x, y, yaw, band) in enumerate(poses):
-        sim.teleport(x, y, yaw)
-        for kind in kinds:
+    for kind in kinds:
+        for k, (x, y, yaw, band) in enumerate(poses):
+            sim.teleport(x, y, yaw)
             limits = {"max_steps": max_steps, "max_distance_m": 120.0, "max_wall_s": max_wall_s, "label": band}
             extra = {"goal_index": k, "goal_yaw_rad": round(yaw, 3)}
             if kind == "pose":

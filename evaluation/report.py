@@ -244,8 +244,16 @@ def compute_metrics(record: RunRecord, world: World) -> dict[str, Any]:
         "service_handle_ms": record.service_handle_ms,
         "finished": record.finished,
         **home_metrics(record),
+        **truth_metrics(record),
         **record.parameters,
     }
+
+
+def truth_metrics(record: RunRecord) -> dict[str, Any]:
+    """Where the map's places are, and how the belief took teleports (``evaluation.kidnap``)."""
+    from evaluation.kidnap import kidnap_section, place_errors  # it reads records: imported here, not at the top
+
+    return {**place_errors(record), **kidnap_section(record)}
 
 
 # -- pictures ------------------------------------------------------------------------------------
@@ -410,7 +418,8 @@ def _trajectory_rows(record: RunRecord) -> Iterator[list[Any]]:
         wx, wy = believed_to_world(record.start_pose, b.believed_x_m, b.believed_y_m)
         yield [b.step, b.tick, f"{b.sim_time_s:.2f}", f"{b.true_x_m:.4f}", f"{b.true_y_m:.4f}", f"{b.true_yaw_rad:.4f}",
                f"{b.believed_x_m:.4f}", f"{b.believed_y_m:.4f}", f"{b.believed_yaw_rad:.4f}", f"{wx:.4f}", f"{wy:.4f}",
-               b.place_id, int(b.localised), f"{b.confidence:.3f}"]
+               b.place_id, int(b.localised), f"{b.confidence:.3f}",
+               f"{math.hypot(wx - b.true_x_m, wy - b.true_y_m):.4f}"]
 
 
 def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, Any]:
@@ -424,7 +433,8 @@ def write_report(out_dir: Path, record: RunRecord, world: World) -> dict[str, An
     write_json_atomic(out_dir / "metrics.json", metrics)
     write_csv(out_dir / "trajectory.csv",
               ["step", "tick", "sim_time_s", "true_x_m", "true_y_m", "true_yaw_rad", "believed_x_m", "believed_y_m",
-               "believed_yaw_rad", "believed_world_x_m", "believed_world_y_m", "place_id", "localised", "confidence"],
+               "believed_yaw_rad", "believed_world_x_m", "believed_world_y_m", "place_id", "localised", "confidence",
+               "error_m"],
               _trajectory_rows(record))
     write_csv(out_dir / "coverage.csv", ["tick", "sim_time_s", "distance_m", "coverage_fraction", "covered_m2"],
               ([t.tick, f"{t.sim_time_s:.2f}", f"{t.distance_m:.3f}", f"{t.coverage_fraction:.5f}",

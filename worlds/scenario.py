@@ -153,14 +153,16 @@ class Faults(_Model):
 class Teleport(_Model):
     """The robot is carried away (a kidnapping): when, and where to.
 
-    When: at ``at_s`` simulated seconds, or once the lidar coverage first reaches ``at_coverage``
-    (a fraction of the free area). Where: to ``pose`` (world frame), or, with ``to_start``, back to
+    When: at ``at_s`` simulated seconds, once the lidar coverage first reaches ``at_coverage`` (a
+    fraction of the free area; in a hall the lidar sees half of from the start, a poor clock), or
+    once the robot has driven ``at_distance_m``. Where: to ``pose`` (world frame), or, with ``to_start``, back to
     where the run started moved by ``offset`` (``[dx_m, dy_m, dyaw_rad]`` in the start's frame), a
     spot the robot has mapped in any world. Odometry follows only if ``move_odometry``.
     """
 
     at_s: float | None = Field(default=None, ge=0)
     at_coverage: float | None = Field(default=None, gt=0, lt=1)
+    at_distance_m: float | None = Field(default=None, gt=0)
     pose: PoseTuple | None = None
     to_start: bool = False
     offset: PoseTuple = (0.0, 0.0, 0.0)
@@ -168,8 +170,8 @@ class Teleport(_Model):
 
     @model_validator(mode="after")
     def _check(self) -> Teleport:
-        if (self.at_s is None) == (self.at_coverage is None):
-            raise ValueError("a teleport needs exactly one of at_s or at_coverage")
+        if sum(t is not None for t in (self.at_s, self.at_coverage, self.at_distance_m)) != 1:
+            raise ValueError("a teleport needs exactly one of at_s, at_coverage or at_distance_m")
         if (self.pose is None) == (not self.to_start):
             raise ValueError("a teleport needs exactly one of pose or to_start = true")
         return self
@@ -185,7 +187,7 @@ class Teleport(_Model):
 
 
 class KidnapExpectation(_Model):
-    """What a kidnapped scenario asserts, judged from the truth after every teleport (``evaluation.report``).
+    """What a kidnapped scenario asserts, judged from the truth after every teleport (``evaluation.kidnap``).
 
     The belief stops claiming to be localised within ``detected_within_steps`` observations,
     is localised within ``relocalised_error_m`` of the truth within ``relocalised_within_steps``,
@@ -252,10 +254,11 @@ class Scenario(_Model):
         timed = [t for t in self.teleports if t.at_s is not None and t0_s < t.at_s <= t1_s]
         return sorted(timed, key=lambda t: t.at_s or 0.0)
 
-    def coverage_teleports(self, coverage: float, fired: frozenset[int]) -> list[int]:
-        """Indices of the coverage-triggered teleports due at ``coverage`` that have not ``fired`` yet."""
-        return [k for k, t in enumerate(self.teleports)
-                if t.at_coverage is not None and k not in fired and coverage >= t.at_coverage]
+    def progress_teleports(self, coverage: float, distance_m: float, fired: frozenset[int]) -> list[int]:
+        """Indices of the coverage- or distance-triggered teleports due that have not ``fired`` yet."""
+        return [k for k, t in enumerate(self.teleports) if k not in fired and (
+            (t.at_coverage is not None and coverage >= t.at_coverage)
+            or (t.at_distance_m is not None and distance_m >= t.at_distance_m))]
 
 
 def parse_scenario(text: str, *, source: str = "<scenario>") -> Scenario:

@@ -107,6 +107,20 @@ class BeliefConfig(_Model):
         frontier_link_m: Longest grid path from a visited place a frontier is chained along, metres.
         frontier_max: Frontier clusters considered per step (largest first).
         frontier_depth_m: A frontier place's novelty is at least its cluster's length times this, m².
+        kidnap_check_enabled: A localised belief whose lidar sweep contradicts the grid is lost
+            (``relocalise.scan_fit``), and a lost one looks for where the sweep fits
+            (``relocalise.global_match``).
+        kidnap_fit_threshold: Share of the sweep's seen end points that must fit near the believed pose.
+        kidnap_min_points: Seen end points needed for a verdict (fewer: new ground, no verdict).
+        relocalise_fit: Share of the seen end points a re-localisation proposal must fit.
+        relocalise_margin: How much better (fit times seen share) it must be than any pose farther
+            than ``relocalise_distinct_m``.
+        relocalise_distinct_m: Proposals farther apart are different hypotheses.
+        relocalise_headings: Headings of the coarse global search.
+        relocalise_beams: Beams of the coarse global search.
+        relocalise_refine: Coarse candidates refined.
+        relocalise_shift_m: Translation window of the refinement, metres.
+        relocalise_lattice_m: Spacing of the candidate positions over the seen free cells, metres.
     """
 
     body: RobotBody = Field(default_factory=RobotBody)
@@ -160,6 +174,17 @@ class BeliefConfig(_Model):
     frontier_link_m: float = Field(default=10.0, gt=0.0)
     frontier_max: int = Field(default=24, ge=0)
     frontier_depth_m: float = Field(default=1.0, ge=0.0)
+    kidnap_check_enabled: bool = True
+    kidnap_fit_threshold: float = Field(default=0.85, ge=0.0, le=1.0)
+    kidnap_min_points: int = Field(default=40, ge=1)
+    relocalise_fit: float = Field(default=0.9, ge=0.0, le=1.0)
+    relocalise_margin: float = Field(default=0.1, ge=0.0, le=1.0)
+    relocalise_distinct_m: float = Field(default=1.0, gt=0.0)
+    relocalise_headings: int = Field(default=48, ge=4, le=720)
+    relocalise_beams: int = Field(default=60, ge=8, le=1440)
+    relocalise_refine: int = Field(default=12, ge=1, le=200)
+    relocalise_shift_m: float = Field(default=0.3, ge=0.0, le=2.0)
+    relocalise_lattice_m: float = Field(default=0.5, gt=0.0, le=5.0)
 
     @field_validator("learning", mode="before")
     @classmethod

@@ -41,6 +41,7 @@ from services.belief.graph import FloatArray, IntArray, MapEditor, PlaceMap, rea
 from services.belief.inference import infer, view_conflict
 from services.belief.learning import learn_transitions, top_hypotheses
 from services.belief.novelty import estimate_novelty
+from services.belief.relocalise import Fit, GridFit, global_match, is_kidnapped, scan_fit
 from services.belief.visibility import VisibilityGrid, integrate_observation, scan_correction
 
 
@@ -223,11 +224,19 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
     threshold = config.lost_threshold if belief.localised else config.relocalised_threshold
     localised = confidence >= threshold and not view_conflict(editor, int(ids[0]), obs.view_id, obs.view_count,
                                                               config)
+    lidar: Fit | None = None
+    if config.kidnap_check_enabled and obs.scan is not None and belief.grid is not None:
+        localised, lidar = lidar_verdict(GridFit(belief.grid), belief, obs, editor, int(ids[0]), localised,
+                                         (px, py, pyaw), config)
     if created >= 0 and not localised:
         return None
+    if lidar is not None:  # the lidar says where the robot is: its nearest place is where the belief puts it
+        ids, probs = _places_at(editor, lidar.x_m, lidar.y_m, ids, probs)
     place = int(ids[0])
     bx, by = px, py
-    if localised:
+    if lidar is not None:
+        bx, by, pyaw = lidar.x_m, lidar.y_m, lidar.yaw_rad
+    elif localised:
         gap_x, gap_y = editor.xy[place, 0] - px, editor.xy[place, 1] - py
         if not belief.localised or math.hypot(gap_x, gap_y) > config.influence_radius_m:
             bx, by = float(editor.xy[place, 0]), float(editor.xy[place, 1])
@@ -265,6 +274,46 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
     if disagreed:
         report = replace(report, move_disagreed=True)
     return new, report
+
+
+def lidar_verdict(gf: GridFit, belief: Belief, obs: Observation, editor: MapEditor, place: int, localised: bool,
+                  predicted: tuple[float, float, float], config: BeliefConfig) -> tuple[bool, Fit | None]:
+    """What the lidar says about the localisation (``relocalise``): ``(localised, pose the lidar sets or None)``.
+
+    - Localised by the views and the motion: the sweep must fit the grid where the belief would put
+      the robot (the inferred place's pose when regaining localisation, else the dead-reckoned one),
+      else the robot was carried away (a kidnapping) and the belief is lost.
+    - Lost before this step: if the sweep fits at the dead-reckoned pose (the last step's proposal
+      moved by odometry), the lidar confirms it: localised there.
+    - Lost now and the sweep contradicts the grid: the pose where it fits unambiguously
+      (``global_match``) is proposed; the belief moves there but stays lost until the next step
+      confirms it. (Lost on new ground, where the sweep says nothing, nothing is proposed.)
+    """
+    px, py, pyaw = predicted
+    scan = obs.scan
+    assert scan is not None
+    contradicted = False
+    if localised:
+        x, y = (float(editor.xy[place, 0]), float(editor.xy[place, 1])) if not belief.localised else (px, py)
+        if not is_kidnapped(scan_fit(gf, scan, x, y, pyaw, config), config):
+            return True, None
+        contradicted = True
+    if not belief.localised:
+        here = scan_fit(gf, scan, px, py, pyaw, config)
+        if here.points >= config.kidnap_min_points and here.fit >= config.relocalise_fit and here.seen >= 0.7 \
+                and editor.near(here.x_m, here.y_m, config.sector_reach_m):
+            return True, here
+        contradicted = contradicted or is_kidnapped(here, config)
+    return False, global_match(gf, scan, config) if contradicted else None
+
+
+def _places_at(editor: MapEditor, x_m: float, y_m: float, ids: IntArray,
+               probs: FloatArray) -> tuple[IntArray, FloatArray]:
+    """The posterior of a pose the lidar set: its nearest place, certain (the old one if no place is near)."""
+    near = editor.near(x_m, y_m, 3.0)
+    if not near:
+        return ids, probs
+    return readonly(np.array([near[0]], dtype=np.int64)), readonly(np.array([1.0]))
 
 
 def _odom_key(obs: Observation) -> tuple[float, float, float, int]:

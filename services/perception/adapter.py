@@ -11,7 +11,9 @@ decides *when* (``ARCHITECTURE.md``, the loop):
   not come within ``scan_wait_s`` the observation goes out with the latest scan there is (all
   sectors 0.0, i.e. blocked, if there is none), logged as a WARNING.
 - The view is the panorama plus the scan's range profile (``profiles``), both aligned with the
-  odometry yaw of the observation: a stored view matches only if both agree. A scan older than
+  believed heading of the observation (its odometry yaw plus the believed-minus-odometry heading
+  of the last ``BeliefState``: the same as odometry until the belief corrects its heading, e.g.
+  after re-localising from a kidnapping): a stored view matches only if both agree. A scan older than
   the move's final tick (the timed-out case) gives no profile, so the view is decided, and stored,
   on appearance alone.
 - Cameras that give nothing (no reply, ``blackout``, a failed panorama) give ``view_id`` -1,
@@ -124,6 +126,7 @@ class PerceptionHandler:
         self.rig: list[PinholeCamera] = []
         self.looks = LookLog(config.looks, config.views, height_px=config.panorama.height_px,
                              width_px=config.panorama.width_px)
+        self._odom_yaw: dict[int, float] = {}  # odometry heading of the recent observations, by step
         if config.state_dir is not None:
             self._restore(config.state_dir)
 
@@ -214,7 +217,11 @@ class PerceptionHandler:
             return None
 
     def _annotate(self, belief: BeliefState) -> None:
-        """The belief's place (if localised) and believed position of the look of ``belief.step``."""
+        """The place (if localised) and believed position of the look of ``belief.step``, and the heading offset."""
+        odom_yaw = self._odom_yaw.get(belief.step)
+        if odom_yaw is not None:
+            offset = math.remainder(belief.believed.yaw_rad - odom_yaw, 2 * math.pi)
+            self.progress = dataclasses.replace(self.progress, yaw_offset_rad=offset)
         place = belief.current_place_id if belief.localised else -1
         if self.looks.annotate(belief.step, place, (belief.believed.x_m, belief.believed.y_m)) and \
                 self.config.state_dir is not None:
@@ -266,7 +273,8 @@ class PerceptionHandler:
 
     def _observe(self, item: _Pending) -> Observation:
         pose = self._pose(item)
-        view = self._view(item.frames, pose.yaw_rad, self._profile(item, pose.yaw_rad), step=self.progress.step + 1)
+        align = pose.yaw_rad + self.progress.yaw_offset_rad
+        view = self._view(item.frames, align, self._profile(item, align), step=self.progress.step + 1)
         n = self.config.body.sector_count
         if self.scan is not None:
             sectors = scan_sector_distances(self.scan, odom_yaw_rad=pose.yaw_rad, config=self.config.sectors)
@@ -278,7 +286,11 @@ class PerceptionHandler:
             stamp = item.frames.stamp_ns if item.frames is not None else 0
         step = self.progress.step + 1
         last_goal = item.move.goal_id if item.move is not None else self.progress.last_goal_id
-        self.progress = Progress(step=step, mission_id=self.progress.mission_id, last_goal_id=last_goal)
+        self.progress = Progress(step=step, mission_id=self.progress.mission_id, last_goal_id=last_goal,
+                                 yaw_offset_rad=self.progress.yaw_offset_rad)
+        self._odom_yaw[step] = pose.yaw_rad
+        for old in [k for k in self._odom_yaw if k < step - 16]:
+            del self._odom_yaw[old]
         if self.config.state_dir is not None:
             try:
                 save_progress(self.progress, self.config.state_dir)

@@ -46,11 +46,14 @@ class Progress:
 
     ``last_goal_id`` is the goal of the last ``MoveResult`` observed (-1 for none): a result that is
     delivered again (motion re-publishes its last one while idle) is not observed twice.
+    ``yaw_offset_rad`` is the believed heading minus the odometry heading at the last belief step
+    (panoramas are aligned with the believed heading).
     """
 
     step: int = -1
     mission_id: int = -1
     last_goal_id: int = -1
+    yaw_offset_rad: float = 0.0
 
 
 def save_views(memory: ViewMemory, state_dir: str | Path) -> Path:
@@ -106,7 +109,7 @@ def save_progress(progress: Progress, state_dir: str | Path) -> Path:
     """Write ``progress`` to ``state_dir/progress.json`` atomically; returns the path."""
     path = Path(state_dir) / PROGRESS_FILE
     text = json.dumps({"step": progress.step, "mission_id": progress.mission_id,
-                       "last_goal_id": progress.last_goal_id}).encode()
+                       "last_goal_id": progress.last_goal_id, "yaw_offset_rad": progress.yaw_offset_rad}).encode()
     write_atomic(path, text)
     return path
 
@@ -123,7 +126,8 @@ def load_progress(state_dir: str | Path) -> Progress:
     try:
         data = json.loads(path.read_text())
         return Progress(step=int(data["step"]), mission_id=int(data["mission_id"]),
-                        last_goal_id=int(data.get("last_goal_id", -1)))
+                        last_goal_id=int(data.get("last_goal_id", -1)),
+                        yaw_offset_rad=float(data.get("yaw_offset_rad", 0.0)))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise StorageError(f"{path}: cannot read the saved progress: {exc}") from exc
 

@@ -101,7 +101,7 @@ class Simulator:
         self.distance_m = 0.0
         self.contacts = 0
         self._obstacle_poses: dict[str, tuple[float, float, float]] = {}
-        self.teleports_fired: frozenset[int] = frozenset()  # coverage-triggered teleports done
+        self.teleports_fired: frozenset[int] = frozenset()  # coverage- or distance-triggered teleports done
         self._apply_scenario(-1.0, 0.0)
         self._invalidate()
         self._update_coverage()
@@ -241,8 +241,9 @@ class Simulator:
         for jump in scenario.teleports_in(t0_s, t1_s):
             self.teleport(*jump.target(self.start_pose), move_odometry=jump.move_odometry)
             self._scenario_changed = True
-        if self.coverage is not None and t1_s > 0:
-            for k in scenario.coverage_teleports(self.coverage.fraction, self.teleports_fired):
+        if t1_s > 0:
+            coverage = self.coverage.fraction if self.coverage is not None else 0.0
+            for k in scenario.progress_teleports(coverage, self.distance_m, self.teleports_fired):
                 jump = scenario.teleports[k]
                 self.teleports_fired = self.teleports_fired | {k}
                 self.teleport(*jump.target(self.start_pose), move_odometry=jump.move_odometry)

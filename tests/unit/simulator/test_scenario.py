@@ -22,7 +22,7 @@ def test_the_shipped_scenarios_are_there() -> None:
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_shipped_scenarios_load_and_run(path: Path) -> None:
     sim = Simulator.from_config(SimulatorConfig(scenario=str(path)))
-    assert sim.world.name == load_scenario(path).world
+    assert sim.world.name == (load_scenario(path).world or SimulatorConfig().world)  # no world: any map
     for _ in range(3):
         sim.step(0.1, 0.1)
     assert sim.truth_message().tick == 3
@@ -39,7 +39,7 @@ def test_drift_scenario_sets_five_percent() -> None:
     ("colour = 'red'\n", "colour"),
     ("[[faults.camera_blackout]]\nstart_s = 5\nend_s = 1\n", "must follow start_s"),
     ("[[teleports]]\nat_s = 1\n", "exactly one of pose or to_start"),
-    ("[[teleports]]\npose = [0, 0, 0]\n", "exactly one of at_s or at_coverage"),
+    ("[[teleports]]\npose = [0, 0, 0]\n", "exactly one of at_s, at_coverage or at_distance_m"),
     ("this is not toml", "not valid TOML"),
     ("[drift]\nscale_error = 0.9\n", "drift.scale_error"),
 ])

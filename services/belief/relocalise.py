@@ -1,0 +1,178 @@
+"""Where the lidar says the robot is: kidnap detection and global re-localisation against the visibility grid.
+
+Pure: no I/O, no clock, no logging. The lidar is the strongest evidence of a kidnapping: after a
+teleport the sweep stops matching the grid where the belief thinks the robot is. Two tests on the
+grid's occupied cells (``VisibilityGrid.occ > 0``), each scoring the sweep's end points by whether
+they fall on or next to (one cell) an occupied cell:
+
+- ``scan_fit``: at the believed pose, give or take the scan matcher's small window (drift), the
+  share of the end points that land in seen cells and fit. A localised belief whose sweep fits
+  less than ``kidnap_fit_threshold`` of ``kidnap_min_points`` or more such points is lost.
+- ``global_match``: every point of a ``relocalise_lattice_m`` lattice over the seen free cells at
+  every heading (a coarse pass over ``relocalise_headings`` headings and ``relocalise_beams``
+  beams), then the best few refined over ``relocalise_shift_m`` and a heading step with every
+  other beam. A pose is proposed when its fit reaches
+  ``relocalise_fit`` over at least 70 % of the sweep and no pose farther than ``relocalise_distinct_m``
+  comes within ``relocalise_margin`` of it (two look-alike aisles propose nothing: the robot moves
+  and looks again).
+
+A proposal is not yet a re-localisation: the belief moves its pose there but stays lost for that
+step, and the next observation confirms it (the sweep fits at the proposal moved by odometry) or
+not (``core``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from schemas.simulator import LaserScan
+from services.belief.config import BeliefConfig
+from services.belief.visibility import VisibilityGrid, scan_angles
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class Fit:
+    """How a sweep fits the grid at a pose.
+
+    Attributes:
+        x_m: Pose x (believed frame), metres.
+        y_m: Pose y, metres.
+        yaw_rad: Heading, radians.
+        fit: Share of the end points in seen cells that fall on or next to an occupied cell.
+        seen: Share of the end points that fall in seen cells.
+        points: End points in seen cells.
+    """
+
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    fit: float
+    seen: float
+    points: int
+
+
+def _endpoints(scan: LaserScan, stride: int) -> tuple[FloatArray, FloatArray]:
+    """Ranges and robot-frame angles of the beams with a return, every ``stride``-th beam."""
+    ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)[::stride]
+    angles = scan_angles(scan)[::stride]
+    ok = np.isfinite(ranges) & (ranges > max(scan.range_min_m, 0.05)) & (ranges < scan.range_max_m - 1e-6)
+    return ranges[ok], angles[ok]
+
+
+class GridFit:
+    """The grid's fit maps, computed once per grid: occupied-or-next-to-it and seen."""
+
+    def __init__(self, grid: VisibilityGrid):
+        self.grid = grid
+        occupied = grid.occ > 0
+        self.near = ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool))
+        self.seen = grid.seen
+        self.occupied_cells = int(np.count_nonzero(occupied))
+
+    def free_lattice(self, spacing_m: float) -> FloatArray:
+        """Centres of seen cells at least a cell from any occupied one, on a ``spacing_m`` lattice, shape (n, 2)."""
+        g = self.grid
+        free = self.seen & ~self.near
+        stride = max(1, int(round(spacing_m / g.cell_m)))
+        rows, cols = np.nonzero(free[::stride, ::stride])
+        return np.stack([g.origin_x_m + (cols * stride + 0.5) * g.cell_m,
+                         g.origin_y_m + (rows * stride + 0.5) * g.cell_m], axis=1)
+
+    def score(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Per pose (leading axes), the count of end points that fit and that fall in seen cells (last axis summed)."""
+        rows, cols, inside = self.grid.cells(x, y)
+        seen = self.seen[rows, cols] & inside
+        fit = self.near[rows, cols] & seen
+        return fit.sum(axis=-1).astype(np.float64), seen.sum(axis=-1).astype(np.float64)
+
+
+def _poses_fit(gf: GridFit, ranges: FloatArray, angles: FloatArray, xs: FloatArray, ys: FloatArray,
+               yaws: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Fit and seen counts of every (x, y, yaw) triple of equal-shape arrays, shape of ``xs``."""
+    a = yaws[..., None] + angles
+    ex = xs[..., None] + ranges * np.cos(a)
+    ey = ys[..., None] + ranges * np.sin(a)
+    return gf.score(ex, ey)
+
+
+def scan_fit(gf: GridFit, scan: LaserScan, x_m: float, y_m: float, yaw_rad: float, config: BeliefConfig) -> Fit:
+    """The best fit of ``scan`` near a pose (within the scan matcher's window ``scan_match_shift_m``, ``_turn_rad``)."""
+    ranges, angles = _endpoints(scan, config.scan_match_beam_stride)
+    if ranges.size == 0:
+        return Fit(x_m, y_m, yaw_rad, 0.0, 0.0, 0)
+    step = config.scan_match_shift_step_m
+    shifts = np.arange(-config.scan_match_shift_m, config.scan_match_shift_m + 1e-9, step)
+    turns = np.arange(-config.scan_match_turn_rad, config.scan_match_turn_rad + 1e-9,
+                      max(config.scan_match_turn_step_rad, 0.0125))
+    dx, dy, dt = np.meshgrid(shifts, shifts, turns, indexing="ij")
+    fit, seen = _poses_fit(gf, ranges, angles, x_m + dx.ravel(), y_m + dy.ravel(), yaw_rad + dt.ravel())
+    k = int(np.argmax(fit))
+    n = float(ranges.size)
+    return Fit(float(x_m + dx.ravel()[k]), float(y_m + dy.ravel()[k]), float(yaw_rad + dt.ravel()[k]),
+               float(fit[k] / seen[k]) if seen[k] > 0 else 0.0, float(seen[k] / n), int(seen[k]))
+
+
+def is_kidnapped(fit: Fit, config: BeliefConfig) -> bool:
+    """Whether a localised belief's sweep contradicts the grid (few of its seen end points fit)."""
+    return fit.points >= config.kidnap_min_points and fit.fit < config.kidnap_fit_threshold
+
+
+def global_match(gf: GridFit, scan: LaserScan, config: BeliefConfig,
+                 places_xy: FloatArray | None = None) -> Fit | None:
+    """Where in the mapped area the sweep fits unambiguously (see the module docstring), None if nowhere.
+
+    Args:
+        gf: The grid's fit maps.
+        scan: The sweep.
+        config: ``relocalise_*`` parameters.
+        places_xy: Candidate positions, shape (n, 2), believed frame (default: the free lattice).
+    """
+    if places_xy is None:
+        places_xy = gf.free_lattice(config.relocalise_lattice_m)
+    if len(places_xy) == 0 or gf.occupied_cells < 50:
+        return None
+    coarse_r, coarse_a = _endpoints(scan, 1)
+    if coarse_r.size < config.kidnap_min_points:
+        return None
+    pick = np.linspace(0, coarse_r.size - 1, min(config.relocalise_beams, coarse_r.size)).astype(np.int64)
+    r, a = coarse_r[pick], coarse_a[pick]
+    yaws = np.linspace(-math.pi, math.pi, config.relocalise_headings, endpoint=False)
+    px, py = places_xy[:, 0], places_xy[:, 1]
+    xs = np.broadcast_to(px[:, None], (px.size, yaws.size))
+    ys = np.broadcast_to(py[:, None], (px.size, yaws.size))
+    ts = np.broadcast_to(yaws[None, :], (px.size, yaws.size))
+    fit, _seen = _poses_fit(gf, r, a, xs, ys, ts)
+    order = np.argsort(-fit.ravel())[: config.relocalise_refine]
+    refined: list[Fit] = []
+    step = 0.1
+    shifts = np.arange(-config.relocalise_shift_m, config.relocalise_shift_m + 1e-9, step)
+    half = 2.0 * math.pi / config.relocalise_headings
+    turns = np.linspace(-half, half, 9)
+    dx, dy, dt = (g.ravel() for g in np.meshgrid(shifts, shifts, turns, indexing="ij"))
+    fine_r, fine_a = coarse_r[::2], coarse_a[::2]
+    n = float(fine_r.size)
+    for flat in order.tolist():
+        i, j = divmod(flat, yaws.size)
+        f, s = _poses_fit(gf, fine_r, fine_a, px[i] + dx, py[i] + dy, yaws[j] + dt)
+        k = int(np.argmax(f))
+        refined.append(Fit(float(px[i] + dx[k]), float(py[i] + dy[k]), float(math.remainder(yaws[j] + dt[k],
+                                                                                             2 * math.pi)),
+                           float(f[k] / s[k]) if s[k] > 0 else 0.0, float(s[k] / n), int(s[k])))
+    ranked = sorted(refined, key=lambda c: -(c.fit * c.seen))
+    if not ranked:
+        return None
+    best = ranked[0]
+    if best.fit < config.relocalise_fit or best.seen < 0.7:
+        return None
+    rival = max((c.fit * c.seen for c in ranked[1:]
+                 if math.hypot(c.x_m - best.x_m, c.y_m - best.y_m) > config.relocalise_distinct_m), default=0.0)
+    if rival > best.fit * best.seen - config.relocalise_margin:
+        return None
+    return best
