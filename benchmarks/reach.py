@@ -39,7 +39,7 @@ from evaluation.explore import add_run_args, build_compose, run_exploration, wor
 from evaluation.goals import GoalSpec, ShortestPaths, array_image, rates, resume_from, run_goals
 from evaluation.paths import grid_distances
 from evaluation.pictures import PictureTruth, write_picture
-from evaluation.report import load_record
+from evaluation.report import load_record, write_decisions
 from schemas.errors import ConfigError
 from services.simulator.core import Simulator
 from services.simulator.pictures import goal_picture
@@ -150,7 +150,8 @@ def bench_world(world_name: str, args: argparse.Namespace, out: Path) -> dict[st
                          f"error {result.get('final_error_m')} m, path {result.get('path_m')} m, "
                          f"ratio {result.get('path_ratio')}, {result['steps']} steps\n")
 
-    results, _record = run_goals(compose, goal_dir, specs, explored=explored, world=world, on_result=show)
+    results, record = run_goals(compose, goal_dir, specs, explored=explored, world=world, on_result=show)
+    write_decisions(goal_dir / "decisions.csv", record)
     (out / f"results_{world_name}.json").write_text(json.dumps(results, indent=1) + "\n")
     for kind in args.kinds.split(","):
         mine = [r for r in results if r.get("kind") == kind]
@@ -171,8 +172,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="comma-separated shipped worlds (default: every shipped world but the SLAM copy)")
     parser.add_argument("--goals", type=int, default=20, help="goal poses per world (each: front, panorama, pose)")
     parser.add_argument("--kinds", default=",".join(KINDS), help="goal kinds: front, panorama, pose")
-    parser.add_argument("--max-goal-steps", type=int, default=150, help="decisions allowed per goal")
-    parser.add_argument("--max-goal-wall-s", type=float, default=240.0, help="wall time allowed per goal")
+    parser.add_argument("--max-goal-steps", type=int, default=100, help="decisions allowed per goal")
+    parser.add_argument("--max-goal-wall-s", type=float, default=180.0, help="wall time allowed per goal")
     parser.add_argument("--reuse", type=Path, metavar="DIR",
                         help="use the explorations in DIR/<world>/ (a cogmap explore folder each) instead of exploring")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_reach"), help="output folder")

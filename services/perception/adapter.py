@@ -27,9 +27,9 @@ decides *when* (``ARCHITECTURE.md``, the loop):
   any size, ``mono8`` or ``bgr8``: the format this service stores, resized to the canvas), or a
   single camera image (narrower; projected with the intrinsics of a rig camera of the same size
   if one was seen, else a pinhole of ``query_camera_hfov_rad``, and matched as a partial panorama
-  at every heading). The reply's ``candidates`` are the places whose looks match best, with a
-  calibrated probability, and ``here`` the picture against the latest look; ``view_id`` is the
-  view of the best candidate when its probability reaches ``goal_view_probability``.
+  at every heading). ``view_id`` is the stored view the picture shows (SSIM over the threshold),
+  the reply's ``candidates`` the places whose looks match best, with a calibrated probability,
+  and ``here`` the picture against the latest look.
 
 The view memory (panoramas and range profiles), the look log and the step counter are saved to
 ``state_dir`` (``storage``) so a restarted perception continues where it stopped; views restored from a file
@@ -316,9 +316,13 @@ class PerceptionHandler:
             return ViewMatch(view_id=-1, match_score=0.0, view_count=len(self.memory), look_count=len(self.looks))
         matches = self.looks.match(picture, kind=kind)
         here = self.looks.compare(picture, len(self.looks) - 1, kind=kind, rivals=matches) if len(self.looks) else None
-        best = matches[0] if matches else None
-        view_id = best.view_id if best is not None and best.probability >= self.config.goal_view_probability else -1
-        return ViewMatch(view_id=view_id, match_score=_clip_score(best.score if best else 0.0),
+        try:
+            view = (self.memory.match(picture.grey, full_rotation=True) if picture.is_panorama
+                    else self.memory.match_strip(picture.grey))
+        except PerceptionError as exc:
+            log.warning("perception: view query not matched against the views: %s", exc)
+            view = ViewMatchResult(view_id=-1, score=0.0)
+        return ViewMatch(view_id=view.view_id, match_score=_clip_score(view.score),
                          view_count=len(self.memory), candidates=[_candidate(m) for m in matches],
                          here=_candidate(here) if here is not None else None, look_count=len(self.looks),
                          picture=kind)

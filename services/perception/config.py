@@ -72,21 +72,27 @@ class ViewMemoryConfig(_Model):
 class LookConfig(_Model):
     """The look log and goal pictures matched against it (``looks``).
 
-    ``top_k``: looks the grey prefilter passes on to the colour SSIM. ``candidates``: places a
-    ``ViewMatch`` reports at most. ``chroma_gain``: weight of a* and b* against L* in the colour
-    SSIM. ``distinct_m``: looks farther apart are different places (the gap of a score is taken
-    against them). ``front_calibration`` / ``panorama_calibration``: logistic ``(a, b, c)`` mapping a
-    colour score and its gap to the probability that the look was taken within 1 m of the picture,
-    measured by ``cogmap bench recognition`` (``--fit``). ``max_looks``: looks kept (the oldest are not
-    forgotten but no more are logged beyond it, a bound on memory: 49 KB a look).
+    ``top_k``: best looks the gap is taken over. ``candidates``: places a ``ViewMatch`` reports at
+    most. ``signature_rows`` x ``signature_cols``: cells of the coarse colour signature of a look;
+    ``chroma_gain``: weight of a* and b* against L* in it; ``signature_scale``: RMS distance at
+    which a score falls to 1/e. ``distinct_m``: looks farther apart are different places (the gap
+    of a score is taken against them). ``front_calibration`` / ``panorama_calibration``: logistic
+    ``(a, b, c)`` mapping a score and its gap to the probability that the look was taken within 1 m
+    of the picture, measured by ``cogmap bench recognition --fit`` on the looks of explorations
+    (warehouse_large twice, warehouse_small, bookstore: 400 pictures per kind, half of them far
+    from any look). ``max_looks``: no more looks are logged beyond it (a bound on memory: 49 KB a
+    look).
     """
 
     top_k: int = Field(default=24, ge=1, le=200)
     candidates: int = Field(default=12, ge=1, le=32)
+    signature_rows: int = Field(default=4, ge=1, le=64)
+    signature_cols: int = Field(default=64, ge=8, le=512)
     chroma_gain: float = Field(default=3.0, ge=0, le=10)
+    signature_scale: float = Field(default=40.0, gt=0)
     distinct_m: float = Field(default=2.0, gt=0, le=20)
-    front_calibration: tuple[float, float, float] = (-0.63, -0.56, 17.31)
-    panorama_calibration: tuple[float, float, float] = (-1.08, 0.47, 19.36)
+    front_calibration: tuple[float, float, float] = (-1.86, 0.99, 11.39)
+    panorama_calibration: tuple[float, float, float] = (-1.66, 0.64, 15.8)
     max_looks: int = Field(default=20_000, ge=0)
 
 
@@ -110,8 +116,6 @@ class PerceptionConfig(_Model):
     queryable. ``scan_wait_s``: how long an observation may wait for the lidar scan of the move's
     final tick before it goes out with the latest scan there is. ``query_camera_hfov_rad``: field
     of view assumed for a single-camera ``ViewQuery`` image whose size matches no rig camera.
-    ``goal_view_probability``: a ``ViewMatch`` names the view of its best candidate (``view_id``)
-    when the candidate is at least this likely.
     """
 
     body: RobotBody = Field(default_factory=RobotBody)
@@ -123,7 +127,6 @@ class PerceptionConfig(_Model):
     camera_timeout_s: float = Field(default=2.0, gt=0, le=60)
     scan_wait_s: float = Field(default=2.0, gt=0, le=60)
     query_camera_hfov_rad: float = Field(default=2.0, gt=0.05, lt=3.1)
-    goal_view_probability: float = Field(default=0.5, ge=0, le=1)
 
     @model_validator(mode="before")
     @classmethod

@@ -10,18 +10,20 @@ the place the belief put it at (``annotate``, from the ``BeliefState`` of that s
 belief says, or when it was not localised).
 
 Matching a goal picture (``match``): a front camera image is projected onto the canvas
-(``panorama.project_single_lab``) and searched at every heading, a panorama at every rotation.
-The grey panoramas rank the looks (the view memory's coarse prefilter and SSIM, ``ViewMemory``
-over the looks), then the colour SSIM re-scores the best ``top_k`` at the grey shift: the mean of
-the SSIM of L* and of a* and b* scaled by ``chroma_gain`` (hue tells racks of equal brightness
-apart; measured on warehouse_large, the best look is within 1 m of a front picture in 78 % of the
-cases against 65 % in grey, 90 % against 78 % for a panorama). A score alone says little
-(a front picture of a rack face matches every rack face): what tells is how much better a look
-matches than the best look farther than ``distinct_m`` from it (the *gap*). The score and the gap
-are mapped to the probability that the look was taken within 1 m of the picture by a logistic
+(``panorama.project_single_lab``) and searched at every heading, a panorama at every rotation,
+against a *coarse colour signature* of every look: its L*a*b* panorama averaged down to
+``signature_rows`` x ``signature_cols`` cells (a* and b* scaled by ``chroma_gain``: hue tells racks
+of equal brightness apart) and smoothed over three cells around the circle. Fine structure is what
+a picture taken a few centimetres away no longer shares: between the racks of warehouse_large the
+SSIM of two panoramas 0.1 m apart is 0.58, as low as 1.6 m apart (0.51), while the signature's
+distance grows with the distance (RMS 2.4 for the same spot at another heading, 12 at 0.1 m, 43 at
+1.6 m, 88-130 in the neighbouring look-alike aisles). The score of a look is
+``exp(-distance / signature_scale)`` at the best heading. A score alone says little (a front
+picture of a rack face matches every rack face): what tells is how much better a look matches than
+the best look farther than ``distinct_m`` from it (the *gap*). The score and the gap are mapped to
+the probability that the look was taken within 1 m of the picture by a logistic
 ``1 / (1 + exp(-(a + b * score + c * gap)))`` measured by ``cogmap bench recognition``
-(``LookConfig.*_calibration``; on warehouse_large the area under the ROC curve is 0.65 with the
-score alone and 0.90 with the gap). One candidate per place (its best look).
+(``LookConfig.*_calibration``). One candidate per place (its best look).
 """
 
 from __future__ import annotations
@@ -29,15 +31,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 
 from services.perception.config import LookConfig, ViewMemoryConfig
 from services.perception.errors import ImageShapeError
-from services.perception.ssim import CROP_PX, ssim_from_stats, ssim_stats
-from services.perception.views import ViewMatchResult, ViewMemory
+from services.perception.views import ViewMemory
 
 U8Array = npt.NDArray[np.uint8]
+F32Array = npt.NDArray[np.float32]
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,8 +52,7 @@ class LookMatch:
         step: Its observation step.
         place_id: The belief's place at that step, -1 if unknown.
         view_id: Its view id, -1 if none.
-        score: Colour SSIM at the best heading, [-1, 1].
-        grey_score: Grey SSIM at that heading.
+        score: ``exp(-signature distance / signature_scale)`` at the best heading, (0, 1].
         gap: ``score`` minus the best score of a look farther than ``distinct_m`` (``gaps``).
         probability: Calibrated probability that the look was taken within 1 m of the picture.
     """
@@ -60,7 +62,6 @@ class LookMatch:
     place_id: int
     view_id: int
     score: float
-    grey_score: float
     gap: float
     probability: float
 
@@ -80,17 +81,49 @@ class GoalPicture:
     is_panorama: bool
 
 
-def _lab_stats(lab: U8Array, chroma_gain: float, wrap: bool) -> list:
-    planes = lab.astype(np.float32)
-    planes[:, :, 1:] = (planes[:, :, 1:] - 128.0) * chroma_gain + 128.0
-    return [ssim_stats(planes[:, :, c], wrap=wrap) for c in range(3)]
+def signature(lab: U8Array, *, rows: int, cols: int, chroma_gain: float, width_px: int) -> F32Array:
+    """The coarse colour signature of an L*a*b* panorama or strip, shape (rows, c, 3) float32.
+
+    ``c`` is ``cols`` for a whole panorama (``width_px`` wide), else the strip's share of it (at
+    least 1). Each cell is
+    the mean of its pixels (chroma scaled by ``chroma_gain``), then averaged with its two
+    neighbours along the columns (around the circle for a panorama, clamped at a strip's ends).
+    """
+    f = lab.astype(np.float32)
+    f[:, :, 1:] = (f[:, :, 1:] - 128.0) * chroma_gain + 128.0
+    circular = lab.shape[1] == width_px
+    width = cols if circular else max(1, round(lab.shape[1] * cols / width_px))
+    small = np.asarray(cv2.resize(f, (width, rows), interpolation=cv2.INTER_AREA), dtype=np.float32).reshape(
+        rows, width, 3)
+    if width < 3:
+        return small
+    if circular:
+        left, right = np.roll(small, 1, axis=1), np.roll(small, -1, axis=1)
+    else:
+        left = np.concatenate([small[:, :1], small[:, :-1]], axis=1)
+        right = np.concatenate([small[:, 1:], small[:, -1:]], axis=1)
+    return np.asarray((left + small + right) / 3.0, dtype=np.float32)
 
 
-def colour_ssim(a: U8Array, b: U8Array, *, chroma_gain: float, wrap: bool) -> float:
-    """Mean SSIM of the L*, a* and b* planes of two equal-size L*a*b* images, chroma scaled by ``chroma_gain``."""
-    sa, sb = _lab_stats(a, chroma_gain, wrap), _lab_stats(b, chroma_gain, wrap)
-    crop = CROP_PX
-    return float(np.mean([ssim_from_stats(x, y, crop=crop) for x, y in zip(sa, sb, strict=True)]))
+def signature_distances(query: F32Array, stored: F32Array) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """RMS distance of a query signature to each stored one at its best circular column shift.
+
+    Args:
+        query: (rows, k, 3): a panorama's (``k`` = the stored width) or a strip's.
+        stored: (n, rows, c, 3) panorama signatures.
+
+    Returns:
+        ``(distance, shift)``, shape (n,) each: ``stored[:, :, shift:shift + k]`` (circular) is where
+        the query fits best.
+    """
+    n, rows, c, _ = stored.shape
+    k = query.shape[1]
+    ext = np.concatenate([stored, stored[:, :, : k - 1]], axis=2) if k > 1 else stored
+    windows = np.lib.stride_tricks.sliding_window_view(ext, k, axis=2)[:, :, :c]  # (n, rows, c, 3, k)
+    diff = windows - np.moveaxis(query, 1, -1)[None, :, None, :, :]
+    msd = np.mean(diff * diff, axis=(1, 3, 4))  # (n, c)
+    shift = np.argmin(msd, axis=1)
+    return np.sqrt(msd[np.arange(n), shift]).astype(np.float64), shift.astype(np.int64)
 
 
 def calibrated(score: float, gap: float, coefficients: tuple[float, float, float]) -> float:
@@ -141,6 +174,7 @@ class LookLog:
         self._grey = ViewMemory(views.model_copy(update={"top_k": config.top_k}), height_px=height_px,
                                 width_px=width_px)
         self._lab = np.zeros((16, height_px, width_px, 3), np.uint8)
+        self._sig = np.zeros((16, config.signature_rows, config.signature_cols, 3), np.float32)
         self.steps: list[int] = []
         self.view_ids: list[int] = []
         self.place_ids: list[int] = []
@@ -161,7 +195,9 @@ class LookLog:
         index = self._grey.add(grey)
         if index == self._lab.shape[0]:
             self._lab = np.concatenate([self._lab, np.zeros_like(self._lab)])
+            self._sig = np.concatenate([self._sig, np.zeros_like(self._sig)])
         self._lab[index] = lab
+        self._sig[index] = self.signature(lab)
         self.steps.append(int(step))
         self.view_ids.append(int(view_id))
         self.place_ids.append(int(place_id))
@@ -191,20 +227,19 @@ class LookLog:
         out.flags.writeable = False
         return out
 
-    def _rescore(self, picture: GoalPicture, ranked: list[ViewMatchResult],
-                 lab_of: list[U8Array]) -> list[tuple[int, float, float]]:
+    def signature(self, lab: U8Array) -> F32Array:
+        """The coarse colour signature of a panorama or strip of this canvas (``signature``)."""
         cfg = self.config
-        out = []
-        cols = np.arange(picture.grey.shape[1])
-        for r, lab in zip(ranked, lab_of, strict=True):
-            if picture.is_panorama:
-                stored = np.roll(lab, -r.shift_px, axis=1)
-                score = colour_ssim(picture.lab, stored, chroma_gain=cfg.chroma_gain, wrap=True)
-            else:
-                window = lab[:, (r.shift_px + cols) % self.width_px]
-                score = colour_ssim(picture.lab, window, chroma_gain=cfg.chroma_gain, wrap=False)
-            out.append((r.view_id, score, r.score))
-        return out
+        return signature(lab, rows=cfg.signature_rows, cols=cfg.signature_cols, chroma_gain=cfg.chroma_gain,
+                         width_px=self.width_px)
+
+    def scores(self, picture: GoalPicture, indices: npt.NDArray[np.int64] | None = None) -> npt.NDArray[np.float64]:
+        """``exp(-distance / signature_scale)`` of the picture against looks (all by default), shape (k,)."""
+        stored = self._sig[: len(self)] if indices is None else self._sig[indices]
+        if len(stored) == 0:
+            return np.zeros(0)
+        distance, _shift = signature_distances(self.signature(picture.lab), stored)
+        return np.exp(-distance / self.config.signature_scale)
 
     def coefficients(self, kind: str) -> tuple[float, float, float]:
         """The calibration of a picture kind (``front`` or ``panorama``)."""
@@ -218,31 +253,28 @@ class LookLog:
             kind: ``"front"`` or ``"panorama"``: which calibration applies.
 
         Returns:
-            At most ``config.candidates`` matches, best colour score first, with their probability
-            (``calibrated``, the gap taken over every look the prefilter passed).
+            At most ``config.candidates`` matches, best score first, with their probability
+            (``calibrated``, the gap taken over the ``top_k`` best looks).
         """
         if len(self) == 0:
             return []
-        ranked = (self._grey.candidates(picture.grey) if picture.is_panorama
-                  else self._grey.strip_candidates(picture.grey))
-        scored = self._rescore(picture, ranked, [self._lab[r.view_id] for r in ranked])
-        scored.sort(key=lambda t: -t[1])
-        kept: list[tuple[int, float, float]] = []
+        score = self.scores(picture)
+        order = np.argsort(-score, kind="stable")[: self.config.top_k]
+        top = [(int(i), float(score[i])) for i in order]
+        all_gaps = gaps([t for _, t in top], [self.xy[i] for i, _ in top], distinct_m=self.config.distinct_m)
+        coefficients = self.coefficients(kind)
+        out: list[LookMatch] = []
         seen: set[int] = set()
-        for index, score, grey_score in scored:
+        for (index, value), gap in zip(top, all_gaps.tolist(), strict=True):
             place = self.place_ids[index]
             if place >= 0 and place in seen:
                 continue
             seen.add(place)
-            kept.append((index, score, grey_score))
-        all_xy = [self.xy[i] for i, _, _ in scored]
-        all_gaps = gaps([t[1] for t in scored], all_xy, distinct_m=self.config.distinct_m)
-        gap_of = {i: float(g) for (i, _, _), g in zip(scored, all_gaps, strict=True)}
-        coefficients = self.coefficients(kind)
-        return [LookMatch(index=i, step=self.steps[i], place_id=self.place_ids[i], view_id=self.view_ids[i],
-                          score=float(score), grey_score=float(grey), gap=gap_of[i],
-                          probability=calibrated(score, gap_of[i], coefficients))
-                for i, score, grey in kept[: self.config.candidates]]
+            out.append(LookMatch(index=index, step=self.steps[index], place_id=place, view_id=self.view_ids[index],
+                                 score=value, gap=float(gap), probability=calibrated(value, float(gap), coefficients)))
+            if len(out) >= self.config.candidates:
+                break
+        return out
 
     def compare(self, picture: GoalPicture, index: int, *, kind: str,
                 rivals: list[LookMatch] | None = None) -> LookMatch:
@@ -257,16 +289,13 @@ class LookLog:
         """
         if not 0 <= index < len(self):
             raise IndexError(f"look {index} does not exist ({len(self)} looks)")
-        single = ViewMemory(self._grey.config, height_px=self.height_px, width_px=self.width_px,
-                            panoramas=self.grey(index)[None])
-        ranked = single.candidates(picture.grey) if picture.is_panorama else single.strip_candidates(picture.grey)
-        [(_i, score, grey_score)] = self._rescore(picture, ranked[:1], [self._lab[index]])
+        value = float(self.scores(picture, np.array([index]))[0])
         others = [m for m in rivals or [] if m.index != index]
-        gap = float(gaps([score, *[m.score for m in others]], [self.xy[index], *[self.xy[m.index] for m in others]],
+        gap = float(gaps([value, *[m.score for m in others]], [self.xy[index], *[self.xy[m.index] for m in others]],
                          distinct_m=self.config.distinct_m)[0]) if others else 0.05
         return LookMatch(index=index, step=self.steps[index], place_id=self.place_ids[index],
-                         view_id=self.view_ids[index], score=float(score), grey_score=float(grey_score), gap=gap,
-                         probability=calibrated(score, gap, self.coefficients(kind)))
+                         view_id=self.view_ids[index], score=value, gap=gap,
+                         probability=calibrated(value, gap, self.coefficients(kind)))
 
     def arrays(self) -> tuple[U8Array, U8Array]:
         """All grey (n, H, W) and colour (n, H, W, 3) panoramas (for storage)."""

@@ -135,14 +135,16 @@ class PictureConfig(_Section):
         approach_odds_share: Hypotheses with at least this share of the best one's odds are driven to.
         search_nats: Information gain added, times the posterior, to unvisited places near a
             hypothesis while exploring for the goal.
+        search_min_posterior: Hypotheses less likely than this draw no search.
     """
 
-    accept_probability: float = Field(default=0.8, gt=0, le=1)
+    accept_probability: float = Field(default=0.9, gt=0, le=1)
     reject_probability: float = Field(default=0.2, ge=0, le=1)
     distinct_m: float = Field(default=2.0, gt=0)
     min_candidate_probability: float = Field(default=0.05, ge=0, le=1)
     approach_odds_share: float = Field(default=0.5, gt=0, le=1)
     search_nats: float = Field(default=1.0, ge=0)
+    search_min_posterior: float = Field(default=0.1, ge=0, le=1)
 
 
 class FrontierConfig(_Section):

@@ -179,8 +179,8 @@ def goal_scores(graph: PlaceGraph, goal: PictureGoal, config: PictureConfig) -> 
 def search_bonus(graph: PlaceGraph, goal: PictureGoal, config: PictureConfig) -> FloatArray:
     """Extra information gain (nats) of unvisited places near weak candidates, shape ``(graph.size,)``.
 
-    ``search_nats`` times the posterior of the nearest hypothesis within ``distinct_m``: seeing
-    from there may show the goal.
+    ``search_nats`` times the posterior of the nearest hypothesis within ``distinct_m`` (of the
+    hypotheses at least ``search_min_posterior`` likely): seeing from there may show the goal.
     """
     bonus = np.zeros(graph.size)
     groups = hypotheses(graph, goal, config)
@@ -189,6 +189,8 @@ def search_bonus(graph: PlaceGraph, goal: PictureGoal, config: PictureConfig) ->
     total = 1.0 + sum(o for o, _ in groups)
     unvisited = ~graph.visited[: graph.size]
     for o, members in groups:
+        if o / total < config.search_min_posterior:
+            continue
         for index in members:
             d = np.hypot(graph.x_m[: graph.size] - graph.x_m[index], graph.y_m[: graph.size] - graph.y_m[index])
             near = unvisited & (d <= config.distinct_m)

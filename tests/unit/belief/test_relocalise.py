@@ -113,7 +113,7 @@ def test_a_kidnapped_belief_is_lost_at_once_and_finds_itself_from_the_lidar():
     odom = list(route[-1]) + [0.0]
     truth = [2.2, 1.5, 1.9]  # carried back near the start and turned: odometry knows nothing
     history = []
-    for k in range(6):
+    for _ in range(6):
         belief, _ = core.step(belief, _observation(step, tuple(odom), tuple(truth)), CFG)
         step += 1
         error = math.hypot(belief.believed_x_m - truth[0], belief.believed_y_m - truth[1])
