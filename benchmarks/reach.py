@@ -36,7 +36,7 @@ import numpy as np
 
 from evaluation.charts import goals_figure, write_figure
 from evaluation.explore import add_run_args, build_compose, run_exploration, world_of
-from evaluation.goals import GoalSpec, ShortestPaths, array_image, rates, resume_from, run_goals
+from evaluation.goals import GoalKind, GoalSpec, ShortestPaths, array_image, rates, resume_from, run_goals
 from evaluation.paths import grid_distances
 from evaluation.pictures import PictureTruth, write_picture
 from evaluation.report import load_record, write_decisions
@@ -101,8 +101,9 @@ def goal_specs(world_spec: str, world: World, poses: list[tuple[float, float, fl
             image = goal_picture(sim, view=kind)
             path = pictures_dir / f"goal{k:02d}_{kind}.png"
             write_picture(path, image, PictureTruth(world.name, round(x, 4), round(y, 4), round(yaw, 4), kind))
-            specs.append(GoalSpec(kind, true_xy=(x, y), image=array_image(image), source=str(path), extra=extra,
-                                  **limits))
+            picture_kind: GoalKind = "front" if kind == "front" else "panorama"
+            specs.append(GoalSpec(picture_kind, true_xy=(x, y), image=array_image(image), source=str(path),
+                                  extra=extra, **limits))
     return specs
 
 

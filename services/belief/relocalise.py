@@ -35,6 +35,7 @@ from services.belief.config import BeliefConfig
 from services.belief.visibility import VisibilityGrid, scan_angles
 
 FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,8 +73,9 @@ class GridFit:
     def __init__(self, grid: VisibilityGrid):
         self.grid = grid
         occupied = grid.occ > 0
-        self.near = ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool))
-        self.seen = grid.seen
+        self.near: BoolArray = np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)),
+                                          dtype=bool)
+        self.seen: BoolArray = np.asarray(grid.seen, dtype=bool)
         self.occupied_cells = int(np.count_nonzero(occupied))
 
     def free_lattice(self, spacing_m: float) -> FloatArray:
@@ -83,7 +85,7 @@ class GridFit:
         stride = max(1, int(round(spacing_m / g.cell_m)))
         rows, cols = np.nonzero(free[::stride, ::stride])
         return np.stack([g.origin_x_m + (cols * stride + 0.5) * g.cell_m,
-                         g.origin_y_m + (rows * stride + 0.5) * g.cell_m], axis=1)
+                         g.origin_y_m + (rows * stride + 0.5) * g.cell_m], axis=1).astype(np.float64)
 
     def score(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Per pose (leading axes), the count of end points that fit and that fall in seen cells (last axis summed)."""

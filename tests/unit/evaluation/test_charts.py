@@ -62,7 +62,7 @@ def test_goals_figure_shows_goals_ends_and_path_lengths(tmp_path):
     world = world_from_grid(np.zeros((40, 60), bool), resolution_m=0.1, origin=(-1.0, -2.0))
     goals = [
         {"goal": {"pose": [1.0, 0.5]}, "start_true": [0.0, 0.0], "final_true": [1.1, 0.4], "success": True,
-         "path_m": 3.0, "shortest_m": 2.5},
+         "path_m": 3.0, "shortest_m": 2.5, "path_true": [[0.0, 0.0], [0.6, 0.1], [1.1, 0.4]]},
         {"goal": {"pose": [4.0, 1.5]}, "start_true": [0.0, 0.0], "final_true": [2.0, 1.0], "success": False,
          "path_m": 9.0, "shortest_m": 5.0},
         {"success": False, "error": "no exploration"},
@@ -78,5 +78,7 @@ def test_goals_figure_shows_goals_ends_and_path_lengths(tmp_path):
               if line.get_marker() in ("o", "x")}
     assert points == {(2.5, 3.0), (5.0, 9.0)}
     assert ax_len.get_xlabel().startswith("shortest") and ax_len.get_ylabel() == "path driven (m)"
+    paths = [line for line in ax_map.get_lines() if len(line.get_xdata()) == 3]
+    assert len(paths) == 1 and list(paths[0].get_xdata()) == [0.0, 0.6, 1.1], "the path driven is drawn"
     write_figure(tmp_path / "g.png", figure)
     assert cv2.imread(str(tmp_path / "g.png")) is not None
