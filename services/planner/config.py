@@ -138,7 +138,7 @@ class PictureConfig(_Section):
         search_min_posterior: Hypotheses less likely than this draw no search.
     """
 
-    accept_probability: float = Field(default=0.9, gt=0, le=1)
+    accept_probability: float = Field(default=0.8, gt=0, le=1)
     reject_probability: float = Field(default=0.2, ge=0, le=1)
     distinct_m: float = Field(default=2.0, gt=0)
     min_candidate_probability: float = Field(default=0.05, ge=0, le=1)

@@ -63,3 +63,24 @@ def test_reach_a_visited_place_by_view_id(explored):
                 "--max-wall-s", "60", "--max-distance", "30", "--out", str(root / "by_view"), state_dir=root / "s2")
     assert proc.returncode == 0, proc.stderr[-2000:]
     _check(json.loads(proc.stdout))
+
+
+@pytest.mark.timeout(900)
+def test_a_goal_picture_not_seen_yet_is_found_by_exploring(tmp_path):
+    """Two steps of exploration have not seen the far corner of warehouse_mini; its picture is found by exploring."""
+    explored = tmp_path / "explored"
+    proc = _cli("explore", "--world", "warehouse_mini", "--max-steps", "2", "--max-wall-s", "120", "--out",
+                str(explored), state_dir=tmp_path / "s")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    picture = tmp_path / "goal.png"
+    made = subprocess.run([sys.executable, "-m", "cli.main", "sim", "camera", "--world", "warehouse_mini",
+                           "--pose=-0.2,7.9,2.08", "--view", "panorama", "--out", str(picture)], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    proc = _cli("reach", "--from", str(explored), "--goal-image", str(picture), "--max-wall-s", "600",
+                "--max-distance", "60", "--out", str(tmp_path / "found"), state_dir=tmp_path / "s1", timeout=800)
+    result = json.loads(proc.stdout)
+    assert result["goal_true"] == [-0.2, 7.9], "the truth came from the picture's metadata"
+    assert not result["false_reach"], result
+    assert result["success"] and result["planner_says_reached"], {k: v for k, v in result.items() if k != "path_true"}
+    assert result["steps"] > 3, "it had to explore first"

@@ -208,6 +208,52 @@ def test_view_query_accepts_panoramas_and_camera_images(setup, rig):
     assert handler.serve(ViewQuery(image=array_to_image(np.zeros((2, 2), np.uint8)))).view_id == -1
 
 
+def _belief(step: int, place: int, *, yaw: float = 0.0, localised: bool = True):
+    from schemas.belief import BeliefState
+
+    return BeliefState(seq=step, step=step, map_seq=step, current_place_id=place, confidence=1.0, entropy_nats=0.0,
+                       believed=Pose2D(x_m=float(place), y_m=0.0, yaw_rad=yaw), localised=localised,
+                       place_count=3, view_count=2)
+
+
+def test_every_look_is_logged_with_its_place_and_a_picture_finds_it(setup, rig):
+    bus, world, clock, handler, config = setup
+    handler.handle(_odom(0))
+    handler.handle(make_scan(np.full(360, 3.0), tick=0))
+    handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
+    handler.handle(_belief(0, 10))
+    world.place = 2
+    handler.handle(_result(tick=0))
+    handler.handle(_belief(1, 11, localised=False))  # not localised: the look keeps no place
+    assert handler.looks.place_ids == [10, -1] and handler.looks.xy[0] == (10.0, 0.0)
+    camera_image = np.repeat(rig.render(textured_scene(2), 2.5)[1][:, :, None], 3, axis=2)
+    reply = handler.serve(ViewQuery(image=array_to_image(camera_image)))
+    assert reply.picture == "front" and reply.look_count == 2
+    assert reply.candidates[0].step == 1 and reply.here is not None and reply.here.step == 1
+    assert reply.here.score == pytest.approx(reply.candidates[0].score)
+    # the rig's images side by side (left camera first) are split back into the cameras
+    strip = np.hstack([np.repeat(im[:, :, None], 3, axis=2) for im in
+                       (rig.render(textured_scene(1), 0.3)[i] for i in (1, 0, 2))])
+    panorama = handler.serve(ViewQuery(image=array_to_image(strip)))
+    assert panorama.picture == "panorama" and panorama.candidates[0].step == 0
+    restarted = PerceptionHandler(config, bus, clock=clock)
+    assert len(restarted.looks) == 2 and restarted.looks.place_ids == [10, -1]
+
+
+def test_panoramas_follow_the_believed_heading(setup):
+    bus, world, clock, handler, _ = setup
+    handler.handle(_odom(0))
+    handler.handle(make_scan(np.full(360, 3.0), tick=0))
+    handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
+    handler.handle(_belief(0, 0, yaw=1.2))  # the belief turned its frame (a kidnapping found)
+    assert handler.progress.yaw_offset_rad == pytest.approx(1.2)
+    world.yaw = 0.0
+    handler.handle(_odom(10))
+    handler.handle(_result(tick=10))
+    (obs,) = handler.handle(make_scan(np.full(360, 3.0), tick=10))
+    assert obs.view_id == 1 and obs.is_new_view, "the same scene, 1.2 rad off in the believed frame"
+
+
 def test_runs_in_the_service_loop(rig):
     bus = FakeBus()
     world = World(rig)

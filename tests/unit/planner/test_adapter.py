@@ -91,7 +91,7 @@ def _match(candidates, here=None, looks=10):
                                                                    gap=0.1, probability=here[1]))
 
 
-def test_a_goal_picture_is_driven_to_verified_by_a_fresh_look_and_only_then_reached():
+def test_a_goal_picture_not_seen_yet_is_found_by_exploring_then_verified_by_a_fresh_look():
     h, bus = _handler()
     cells = {(i, 0): (i < 7, i) for i in range(8)}  # place 7 unvisited: something left to explore
     u = lattice_map(cells, diagonal=False)
