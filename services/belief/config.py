@@ -110,7 +110,8 @@ class BeliefConfig(_Model):
         kidnap_check_enabled: A localised belief whose lidar sweep contradicts the grid is lost
             (``relocalise.scan_fit``), and a lost one looks for where the sweep fits
             (``relocalise.global_match``).
-        kidnap_fit_threshold: Share of the sweep's seen end points that must fit near the believed pose.
+        kidnap_fit_threshold: Share of the sweep's seen end points that must land on occupied cells
+            near the believed pose (the strict fit of ``relocalise.scan_fit``).
         kidnap_min_points: Seen end points needed for a verdict (fewer: new ground, no verdict).
         relocalise_fit: Share of the seen end points a re-localisation proposal must fit.
         relocalise_margin: How much better (fit times seen share) it must be than any pose farther
@@ -175,8 +176,8 @@ class BeliefConfig(_Model):
     frontier_max: int = Field(default=24, ge=0)
     frontier_depth_m: float = Field(default=1.0, ge=0.0)
     kidnap_check_enabled: bool = True
-    kidnap_fit_threshold: float = Field(default=0.85, ge=0.0, le=1.0)
-    kidnap_min_points: int = Field(default=40, ge=1)
+    kidnap_fit_threshold: float = Field(default=0.65, ge=0.0, le=1.0)
+    kidnap_min_points: int = Field(default=30, ge=1)
     relocalise_fit: float = Field(default=0.9, ge=0.0, le=1.0)
     relocalise_margin: float = Field(default=0.1, ge=0.0, le=1.0)
     relocalise_distinct_m: float = Field(default=1.0, gt=0.0)

@@ -295,7 +295,7 @@ def lidar_verdict(gf: GridFit, belief: Belief, obs: Observation, editor: MapEdit
     contradicted = False
     if localised:
         x, y = (float(editor.xy[place, 0]), float(editor.xy[place, 1])) if not belief.localised else (px, py)
-        if not is_kidnapped(scan_fit(gf, scan, x, y, pyaw, config), config):
+        if not is_kidnapped(scan_fit(gf, scan, x, y, pyaw, config, strict=True), config):
             return True, None
         contradicted = True
     if not belief.localised:
@@ -303,7 +303,7 @@ def lidar_verdict(gf: GridFit, belief: Belief, obs: Observation, editor: MapEdit
         if here.points >= config.kidnap_min_points and here.fit >= config.relocalise_fit and here.seen >= 0.7 \
                 and editor.near(here.x_m, here.y_m, config.sector_reach_m):
             return True, here
-        contradicted = contradicted or is_kidnapped(here, config)
+        contradicted = contradicted or is_kidnapped(scan_fit(gf, scan, px, py, pyaw, config, strict=True), config)
     return False, global_match(gf, scan, config) if contradicted else None
 
 

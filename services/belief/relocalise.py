@@ -6,8 +6,13 @@ grid's occupied cells (``VisibilityGrid.occ > 0``), each scoring the sweep's end
 they fall on or next to (one cell) an occupied cell:
 
 - ``scan_fit``: at the believed pose, give or take the scan matcher's small window (drift), the
-  share of the end points that land in seen cells and fit. A localised belief whose sweep fits
-  less than ``kidnap_fit_threshold`` of ``kidnap_min_points`` or more such points is lost.
+  share of the end points that land in seen cells and fit. For the kidnap test the fit is strict
+  (the end point on an occupied cell itself: furniture legs make "next to one" true almost
+  anywhere in an office): a localised belief whose sweep fits less than ``kidnap_fit_threshold``
+  of ``kidnap_min_points`` or more such points is lost. Measured on mapped warehouse_large and a
+  generated office, with up to 0.1 m and 0.03 rad of drift: true poses fit at least 0.78 (1st
+  percentile), poses 2-6 m off at any heading below 0.65 in 95 % of the cases (the dilated fit at
+  0.85: 88 % in the office).
 - ``global_match``: every point of a ``relocalise_lattice_m`` lattice over the seen free cells at
   every heading (a coarse pass over ``relocalise_headings`` headings and ``relocalise_beams``
   beams), then the best few refined over ``relocalise_shift_m`` and a heading step with every
@@ -73,6 +78,7 @@ class GridFit:
     def __init__(self, grid: VisibilityGrid):
         self.grid = grid
         occupied = grid.occ > 0
+        self.occupied: BoolArray = np.asarray(occupied, dtype=bool)
         self.near: BoolArray = np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)),
                                           dtype=bool)
         self.seen: BoolArray = np.asarray(grid.seen, dtype=bool)
@@ -87,24 +93,28 @@ class GridFit:
         return np.stack([g.origin_x_m + (cols * stride + 0.5) * g.cell_m,
                          g.origin_y_m + (rows * stride + 0.5) * g.cell_m], axis=1).astype(np.float64)
 
-    def score(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Per pose (leading axes), the count of end points that fit and that fall in seen cells (last axis summed)."""
+    def score(self, x: FloatArray, y: FloatArray, *, strict: bool = False) -> tuple[FloatArray, FloatArray]:
+        """Per pose (leading axes), the count of end points that fit and that fall in seen cells (last axis summed).
+
+        An end point fits on or next to an occupied cell, or, ``strict``, on one.
+        """
         rows, cols, inside = self.grid.cells(x, y)
         seen = self.seen[rows, cols] & inside
-        fit = self.near[rows, cols] & seen
+        fit = (self.occupied if strict else self.near)[rows, cols] & seen
         return fit.sum(axis=-1).astype(np.float64), seen.sum(axis=-1).astype(np.float64)
 
 
 def _poses_fit(gf: GridFit, ranges: FloatArray, angles: FloatArray, xs: FloatArray, ys: FloatArray,
-               yaws: FloatArray) -> tuple[FloatArray, FloatArray]:
+               yaws: FloatArray, *, strict: bool = False) -> tuple[FloatArray, FloatArray]:
     """Fit and seen counts of every (x, y, yaw) triple of equal-shape arrays, shape of ``xs``."""
     a = yaws[..., None] + angles
     ex = xs[..., None] + ranges * np.cos(a)
     ey = ys[..., None] + ranges * np.sin(a)
-    return gf.score(ex, ey)
+    return gf.score(ex, ey, strict=strict)
 
 
-def scan_fit(gf: GridFit, scan: LaserScan, x_m: float, y_m: float, yaw_rad: float, config: BeliefConfig) -> Fit:
+def scan_fit(gf: GridFit, scan: LaserScan, x_m: float, y_m: float, yaw_rad: float, config: BeliefConfig, *,
+             strict: bool = False) -> Fit:
     """The best fit of ``scan`` near a pose (within the scan matcher's window ``scan_match_shift_m``, ``_turn_rad``)."""
     ranges, angles = _endpoints(scan, config.scan_match_beam_stride)
     if ranges.size == 0:
@@ -114,7 +124,8 @@ def scan_fit(gf: GridFit, scan: LaserScan, x_m: float, y_m: float, yaw_rad: floa
     turns = np.arange(-config.scan_match_turn_rad, config.scan_match_turn_rad + 1e-9,
                       max(config.scan_match_turn_step_rad, 0.0125))
     dx, dy, dt = np.meshgrid(shifts, shifts, turns, indexing="ij")
-    fit, seen = _poses_fit(gf, ranges, angles, x_m + dx.ravel(), y_m + dy.ravel(), yaw_rad + dt.ravel())
+    fit, seen = _poses_fit(gf, ranges, angles, x_m + dx.ravel(), y_m + dy.ravel(), yaw_rad + dt.ravel(),
+                           strict=strict)
     k = int(np.argmax(fit))
     n = float(ranges.size)
     return Fit(float(x_m + dx.ravel()[k]), float(y_m + dy.ravel()[k]), float(yaw_rad + dt.ravel()[k]),
@@ -122,7 +133,7 @@ def scan_fit(gf: GridFit, scan: LaserScan, x_m: float, y_m: float, yaw_rad: floa
 
 
 def is_kidnapped(fit: Fit, config: BeliefConfig) -> bool:
-    """Whether a localised belief's sweep contradicts the grid (few of its seen end points fit)."""
+    """Whether a localised belief's sweep contradicts the grid: too few of its seen end points fit (a strict fit)."""
     return fit.points >= config.kidnap_min_points and fit.fit < config.kidnap_fit_threshold
 
 

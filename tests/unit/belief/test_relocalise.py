@@ -53,12 +53,13 @@ def mapped():
 
 def test_the_sweep_fits_where_the_robot_is_and_not_where_it_was_carried_from(mapped):
     here = scan_fit(mapped, scan_at(8.0, 4.0, 1.0), 8.0, 4.0, 1.0, CFG)
-    assert here.fit > 0.95 and here.points >= CFG.kidnap_min_points and not is_kidnapped(here, CFG)
+    assert here.fit > 0.95 and here.points >= CFG.kidnap_min_points
+    assert not is_kidnapped(scan_fit(mapped, scan_at(8.0, 4.0, 1.0), 8.0, 4.0, 1.0, CFG, strict=True), CFG)
     # the robot is at (2, 1.5) facing 2.6 rad, the belief still thinks (8, 4) facing 1.0: a kidnapping
-    carried = scan_fit(mapped, scan_at(2.0, 1.5, 2.6), 8.0, 4.0, 1.0, CFG)
+    carried = scan_fit(mapped, scan_at(2.0, 1.5, 2.6), 8.0, 4.0, 1.0, CFG, strict=True)
     assert is_kidnapped(carried, CFG)
     # a small drift is no kidnapping
-    drift = scan_fit(mapped, scan_at(8.0, 4.0, 1.0), 8.12, 3.9, 1.03, CFG)
+    drift = scan_fit(mapped, scan_at(8.0, 4.0, 1.0), 8.12, 3.9, 1.03, CFG, strict=True)
     assert not is_kidnapped(drift, CFG)
 
 
