@@ -6,8 +6,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-NAMES = ("transport", "sim", "perception", "motion", "belief", "planner", "explore", "chaos", "runtime",
-         "determinism")
+NAMES = ("transport", "sim", "perception", "recognition", "motion", "belief", "planner", "explore", "reach",
+         "chaos", "runtime", "determinism")
 
 
 def main(argv: Sequence[str]) -> int:

@@ -5,12 +5,15 @@ Usage: ``cogmap sim snapshot --world warehouse_mini --pose=0.13,6.02,0.5 --out s
 (lighter where only the tall band, e.g. shelf boards, is solid), scenario obstacles outlined, the
 robot disc with its heading, the lidar beams (dropped beams left out) and hits, and below it the
 rig's images side by side, left camera first so that the strip reads as a panorama. OpenCV only.
+
+``cogmap sim camera`` saves a goal picture (front camera or panorama) with the pose it was rendered
+from, the world and the camera in the PNG's metadata (``evaluation.pictures``), so that ``cogmap
+reach`` judges an image goal from the truth.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,9 +21,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from evaluation.pictures import PictureTruth, write_picture
 from schemas.errors import CogmapError
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
+from services.simulator.pictures import goal_picture, rig_strip
 from worlds.maps import WORLD_NAMES
 
 _FREE_BGR = (245, 245, 245)
@@ -85,11 +90,7 @@ def draw_map(sim: Simulator, scale: int) -> np.ndarray:
 
 def panorama(sim: Simulator, width: int) -> np.ndarray:
     """The rig's images side by side, ordered by decreasing camera yaw, scaled to ``width``, BGR uint8."""
-    images = sim.camera_images()
-    order = sorted(range(len(images)), key=lambda i: -((sim.config.camera.cameras[i].yaw_rad + np.pi) % (2 * np.pi)))
-    strip = np.hstack([images[i] for i in order])
-    height = max(1, int(round(strip.shape[0] * width / strip.shape[1])))
-    return cv2.resize(strip, (width, height), interpolation=cv2.INTER_NEAREST)
+    return rig_strip(sim, width)
 
 
 def snapshot(sim: Simulator, *, scale: int | None = None) -> np.ndarray:
@@ -103,25 +104,6 @@ def snapshot(sim: Simulator, *, scale: int | None = None) -> np.ndarray:
     cv2.putText(top, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     gap = np.full((6, top.shape[1], 3), 255, np.uint8)
     return np.vstack([top, gap, bottom])
-
-
-def front_camera(sim: Simulator) -> np.ndarray:
-    """The image of the rig camera looking most nearly ahead (mount yaw closest to 0), BGR uint8."""
-    images = sim.camera_images()
-    k = min(range(len(images)), key=lambda i: abs(math.remainder(sim.config.camera.cameras[i].yaw_rad, 2 * math.pi)))
-    return images[k]
-
-
-def goal_picture(sim: Simulator, *, view: str = "front") -> np.ndarray:
-    """A goal picture at the robot's pose (BGR uint8).
-
-    The front camera image, or the 360-degree ``panorama``: the rig side by side at its native
-    height, the ``ViewQuery`` panorama format.
-    """
-    if view == "front":
-        return front_camera(sim)
-    images = sim.camera_images()
-    return panorama(sim, sum(im.shape[1] for im in images))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -139,13 +121,14 @@ def _parser() -> argparse.ArgumentParser:
     snap.add_argument("--scale", type=int, default=None, help="pixels per map cell (default: about 900 px)")
     cam = sub.add_parser("camera", help="save what the cameras see at a pose as a PNG (a goal picture)",
                          description="Save the front camera image (or the 360-degree panorama) at a pose as a "
-                                     "PNG, e.g. for 'cogmap reach --goal-image'. Write --pose=X,Y,YAW when X is "
-                                     "negative.")
+                                     "PNG, e.g. for 'cogmap reach --goal-image'. The PNG's metadata (a tEXt chunk "
+                                     "'cogmap:truth') holds the pose, world and camera, so that 'cogmap reach' "
+                                     "judges success from the truth. Write --pose=X,Y,YAW when X is negative.")
     cam.add_argument("--world", default="warehouse_small",
                      help=f"world name ({', '.join(WORLD_NAMES)}) or map yaml path")
     cam.add_argument("--pose", type=parse_pose, required=True, help="robot pose X,Y[,YAW] in metres, radians")
     cam.add_argument("--view", choices=("front", "panorama"), default="front", help="which picture (default front)")
-    cam.add_argument("--out", type=Path, required=True, help="output PNG file")
+    cam.add_argument("--out", type=Path, required=True, help="output PNG file (always PNG: the truth is a PNG chunk)")
     cam.add_argument("--scenario", default=None, help="scenario TOML (obstacles, faults) to apply")
     cam.add_argument("--seed", type=int, default=0, help="random seed (camera noise)")
     return parser
@@ -161,11 +144,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CogmapError as exc:
         sys.stderr.write(f"cogmap sim {args.tool}: {exc}\n")
         return 2
-    image = snapshot(sim, scale=args.scale) if args.tool == "snapshot" else goal_picture(sim, view=args.view)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(args.out), image):
-        sys.stderr.write(f"cogmap sim {args.tool}: cannot write {args.out}\n")
-        return 1
+    if args.tool == "snapshot":
+        image = snapshot(sim, scale=args.scale)
+        if not cv2.imwrite(str(args.out), image):
+            sys.stderr.write(f"cogmap sim {args.tool}: cannot write {args.out}\n")
+            return 1
+    else:
+        image = goal_picture(sim, view=args.view)
+        x, y, yaw = sim.true_pose
+        truth = PictureTruth(world=sim.world.name, x_m=round(x, 4), y_m=round(y, 4), yaw_rad=round(yaw, 4),
+                             camera=args.view)
+        try:
+            write_picture(args.out, image, truth)
+        except (OSError, ValueError) as exc:
+            sys.stderr.write(f"cogmap sim {args.tool}: cannot write {args.out}: {exc}\n")
+            return 1
     sys.stdout.write(f"{args.out}: {image.shape[1]}x{image.shape[0]}\n")
     return 0
 

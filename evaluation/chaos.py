@@ -3,15 +3,16 @@
 During one ``cogmap explore`` run the victims (``simulator, perception, belief, motion, router,
 planner`` by default: a restarted planner reloads the belief's map snapshot, whose novelty is exact
 where the deltas it had were up to ``novelty_publish_delta_m2`` stale per step, and it may then find
-the exploration complete at once, so it goes last) are killed one after the other at decisions ``--first``, ``--first + --every``,
-..., spread over the run before it completes (a kill is never made after the planner said the
-exploration is complete: the run is not prolonged to make room for one). For each kill it reports
-the recovery time (kill to the victim's liveliness token back, and kill to the next decision) and
-what was lost, **by identity**: right before the kill the belief's whole map (``MapSnapshot``: every
-place id with its pose) and perception's view memory (``ViewDigests``: every view id with the SHA-256
-of its data) are read, and again once the victim is back. A place or view that is gone, or whose id
-now holds another pose or other data, is lost; so a wiped map that grows again, or a perception that
-restarts empty, cannot read "0 lost". The run must still end normally.
+the exploration complete at once, so it goes last) are killed one after the other at decisions
+``--first``, ``--first + --every``, ..., spread over the run before it completes (a kill is never
+made after the planner said the exploration is complete: the run is not prolonged to make room for
+one). For each kill it reports the recovery time (kill to the victim's liveliness token back, and
+kill to the next decision) and what was lost, **by identity**: right before the kill the belief's
+whole map (``MapSnapshot``: every place id with its pose) and perception's view memory
+(``ViewDigests``: every view id with the SHA-256 of its data) are read, and again once the victim is
+back. A place or view that is gone, or whose id now holds another pose or other data, is lost; so a
+wiped map that grows again, or a perception that restarts empty, cannot read "0 lost". The run must
+still end normally.
 """
 
 from __future__ import annotations

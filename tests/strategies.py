@@ -27,6 +27,7 @@ from pydantic.fields import FieldInfo
 
 from schemas.base import DTYPE_ITEMSIZE, ArrayData, Image
 from schemas.belief import OccupancyGrid
+from schemas.limits import MAX_RANGE_M
 from schemas.perception import Observation
 from schemas.simulator import LaserScan
 
@@ -85,6 +86,10 @@ def for_type(annotation: Any, info: FieldInfo) -> st.SearchStrategy[Any]:
     """A strategy of values of ``annotation`` within the constraints of field ``info``."""
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
+    if origin is typing.Annotated:  # a constrained alias (schemas.limits.Nats) inside a list or a union
+        inner = FieldInfo.merge_field_infos(info, *(a for a in args[1:] if isinstance(a, FieldInfo)))
+        inner.metadata = [*inner.metadata, *(a for a in args[1:] if not isinstance(a, FieldInfo))]
+        return for_type(args[0], inner)
     if origin in (typing.Union, types.UnionType):
         return st.one_of(*[st.none() if a is type(None) else for_type(a, info) for a in args])
     if origin is Literal:
@@ -108,6 +113,9 @@ def for_type(annotation: Any, info: FieldInfo) -> st.SearchStrategy[Any]:
         if annotation is float:
             return _floats(info)
         if annotation is str:
+            pattern = next((m.pattern for m in info.metadata if getattr(m, "pattern", None)), None)
+            if pattern is not None:
+                return st.from_regex(pattern, fullmatch=True)
             lo, hi = _lengths(info)
             return st.text(min_size=lo, max_size=MAX_TEXT if hi is None else min(hi, MAX_TEXT))
         if annotation is bytes:
@@ -183,9 +191,10 @@ def _scans() -> st.SearchStrategy[BaseModel]:
     @st.composite
     def ranges(draw: st.DrawFn) -> dict[str, Any]:
         beams = draw(st.integers(1, 64))
-        lo = draw(st.floats(0.0, 1e3))
-        hi = lo + draw(st.floats(1e-3, 1e3))
-        values = draw(st.lists(st.floats(width=32), min_size=beams, max_size=beams))  # NaN, inf: the bytes are opaque
+        lo = draw(st.floats(0.0, MAX_RANGE_M / 2))
+        hi = lo + draw(st.floats(1e-3, MAX_RANGE_M / 2))
+        beam = st.one_of(st.just(math.nan), st.floats(0.0, 1.0).map(lambda u: u * hi))  # NaN: an invalid beam
+        values = draw(st.lists(beam, min_size=beams, max_size=beams))
         return {"beam_count": beams, "range_min_m": lo, "range_max_m": hi,
                 "ranges_m": struct.pack(f"<{beams}f", *values)}
 
@@ -215,6 +224,6 @@ _BY_HAND: dict[type[BaseModel], Callable[[], st.SearchStrategy[Any]]] = {
 """Records whose model validator relates several fields."""
 
 _FIELDS: dict[tuple[type[BaseModel], str], Callable[[], st.SearchStrategy[Any]]] = {
-    (Observation, "sector_free_m"): lambda: st.lists(st.floats(0.0, 1e3), min_size=1, max_size=1 + MAX_LIST),
+    (Observation, "sector_free_m"): lambda: st.lists(st.floats(0.0, MAX_RANGE_M), min_size=1, max_size=1 + MAX_LIST),
 }
 """Fields whose items a model validator constrains (``sector_free_m`` must be non-negative)."""

@@ -69,6 +69,33 @@ class ViewMemoryConfig(_Model):
     range_shift_slack_px: int = Field(default=2, ge=0, le=64)
 
 
+class LookConfig(_Model):
+    """The look log and goal pictures matched against it (``looks``).
+
+    ``top_k``: best looks the gap is taken over. ``candidates``: places a ``ViewMatch`` reports at
+    most. ``signature_rows`` x ``signature_cols``: cells of the coarse colour signature of a look;
+    ``chroma_gain``: weight of a* and b* against L* in it; ``signature_scale``: RMS distance at
+    which a score falls to 1/e. ``distinct_m``: looks farther apart are different places (the gap
+    of a score is taken against them). ``front_calibration`` / ``panorama_calibration``: logistic
+    ``(a, b, c)`` mapping a score and its gap to the probability that the look was taken within 1 m
+    of the picture, measured by ``cogmap bench recognition --fit`` on the looks of explorations
+    (warehouse_large twice, warehouse_small, bookstore: 400 pictures per kind, half of them far
+    from any look). ``max_looks``: no more looks are logged beyond it (a bound on memory: 49 KB a
+    look).
+    """
+
+    top_k: int = Field(default=24, ge=1, le=200)
+    candidates: int = Field(default=12, ge=1, le=32)
+    signature_rows: int = Field(default=4, ge=1, le=64)
+    signature_cols: int = Field(default=64, ge=8, le=512)
+    chroma_gain: float = Field(default=3.0, ge=0, le=10)
+    signature_scale: float = Field(default=40.0, gt=0)
+    distinct_m: float = Field(default=2.0, gt=0, le=20)
+    front_calibration: tuple[float, float, float] = (-1.86, 0.99, 11.39)
+    panorama_calibration: tuple[float, float, float] = (-1.66, 0.64, 15.8)
+    max_looks: int = Field(default=20_000, ge=0)
+
+
 class SectorConfig(_Model):
     """Free distance per action sector from the lidar.
 
@@ -94,6 +121,7 @@ class PerceptionConfig(_Model):
     body: RobotBody = Field(default_factory=RobotBody)
     panorama: PanoramaConfig = PanoramaConfig()
     views: ViewMemoryConfig = ViewMemoryConfig()
+    looks: LookConfig = LookConfig()
     sectors: SectorConfig = SectorConfig()
     state_dir: str | None = None
     camera_timeout_s: float = Field(default=10.0, gt=0, le=60)

@@ -107,6 +107,7 @@ class Simulator:
         self.last_reached: Pose | None = None
         self._anchor: tuple[float, float, float] = (start[0], start[1], 0.0)  # x, y, sim time of progress
         self._obstacle_poses: dict[str, tuple[float, float, float]] = {}
+        self.teleports_fired: frozenset[int] = frozenset()  # coverage- or distance-triggered teleports done
         self._apply_scenario(-1.0, 0.0)
         self._invalidate()
         self._update_coverage()
@@ -271,8 +272,15 @@ class Simulator:
             self._obstacle_poses = wanted
             self._scenario_changed = True
         for jump in scenario.teleports_in(t0_s, t1_s):
-            self.teleport(*jump.pose, move_odometry=jump.move_odometry)
+            self.teleport(*jump.target(self.start_pose), move_odometry=jump.move_odometry)
             self._scenario_changed = True
+        if t1_s > 0:
+            coverage = self.coverage.fraction if self.coverage is not None else 0.0
+            for k in scenario.progress_teleports(coverage, self.distance_m, self.teleports_fired):
+                jump = scenario.teleports[k]
+                self.teleports_fired = self.teleports_fired | {k}
+                self.teleport(*jump.target(self.start_pose), move_odometry=jump.move_odometry)
+                self._scenario_changed = True
 
     def _update_coverage(self) -> None:
         if self.coverage is None:
@@ -321,7 +329,7 @@ class Simulator:
             "odom": [s.x_m, s.y_m, s.yaw_rad], "distance_m": self.distance_m, "contacts": self.contacts,
             "start_pose": list(self.start_pose), "interventions": self.interventions,
             "last_reached": list(self.last_reached) if self.last_reached is not None else None,
-            "anchor": list(self._anchor),
+            "anchor": list(self._anchor), "teleports_fired": sorted(self.teleports_fired),
         }
         if self.coverage is not None:
             out["coverage_seen"] = self.coverage.seen
@@ -356,6 +364,7 @@ class Simulator:
         anchor = state.get("anchor")
         self._anchor = ((float(anchor[0]), float(anchor[1]), float(anchor[2])) if isinstance(anchor, list)
                         else (x, y, self.sim_time_s))
+        self.teleports_fired = frozenset(int(k) for k in state.get("teleports_fired", []))  # type: ignore[union-attr]
         seen = state.get("coverage_seen")
         if self.coverage is not None and isinstance(seen, np.ndarray):
             self.coverage.load(seen)

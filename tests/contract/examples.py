@@ -27,7 +27,15 @@ from schemas.codec import encode
 from schemas.health import Health
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus, Twist
-from schemas.perception import Observation, ViewDigest, ViewDigestRequest, ViewDigests, ViewMatch, ViewQuery
+from schemas.perception import (
+    LookCandidate,
+    Observation,
+    ViewDigest,
+    ViewDigestRequest,
+    ViewDigests,
+    ViewMatch,
+    ViewQuery,
+)
 from schemas.planner import CandidateTerms, Decision, DecisionDiagnostics, DecisionStage, MoveTo, PlannerMode
 from schemas.simulator import (
     CameraExtrinsics,
@@ -86,7 +94,13 @@ EXAMPLES: dict[type[Message], Message] = {
                              view_count=3, sector_free_m=[1.0] * 12, odom=Pose2D(x_m=0.5, y_m=0.4, yaw_rad=0.7),
                              heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN, mission_id=1),
     ViewQuery: ViewQuery(image=_IMG),
-    ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3),
+    ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3,
+                         candidates=[LookCandidate(place_id=4, view_id=2, step=17, score=0.88, gap=0.12,
+                                                   probability=0.93),
+                                     LookCandidate(place_id=9, view_id=5, step=40, score=0.76, gap=-0.12,
+                                                   probability=0.05)],
+                         here=LookCandidate(place_id=4, view_id=2, step=52, score=0.86, gap=0.10, probability=0.9),
+                         look_count=53, picture="front"),
     ViewDigestRequest: ViewDigestRequest(),
     ViewDigests: ViewDigests(views=[ViewDigest(view_id=0, sha256="0" * 63 + "1"),
                                     ViewDigest(view_id=1, sha256="ab" * 32)]),

@@ -22,7 +22,7 @@ def test_the_shipped_scenarios_are_there() -> None:
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
 def test_shipped_scenarios_load_and_run(path: Path) -> None:
     sim = Simulator.from_config(SimulatorConfig(scenario=str(path)))
-    assert sim.world.name == load_scenario(path).world
+    assert sim.world.name == (load_scenario(path).world or SimulatorConfig().world)  # no world: any map
     for _ in range(3):
         sim.step(0.1, 0.1)
     assert sim.truth_message().tick == 3
@@ -38,7 +38,8 @@ def test_drift_scenario_sets_five_percent() -> None:
     ("[[obstacles]]\nid = 'a'\npose = [0, 0, 0]\nsize_m = [1, -1]\n", "size_m must be positive"),
     ("colour = 'red'\n", "colour"),
     ("[[faults.camera_blackout]]\nstart_s = 5\nend_s = 1\n", "must follow start_s"),
-    ("[[teleports]]\nat_s = 1\n", "teleports.0.pose"),
+    ("[[teleports]]\nat_s = 1\n", "exactly one of pose or to_start"),
+    ("[[teleports]]\npose = [0, 0, 0]\n", "exactly one of at_s, at_coverage or at_distance_m"),
     ("this is not toml", "not valid TOML"),
     ("[drift]\nscale_error = 0.9\n", "drift.scale_error"),
 ])
@@ -79,6 +80,22 @@ def test_kidnapping_teleports_without_odometry(room4x3) -> None:
         sim.step(0.0, 0.0)
     assert sim.true_pose == pytest.approx((3.0, 2.5, 1.0))
     assert sim.odom_pose == (0.0, 0.0, 0.0)
+
+
+def test_a_kidnapping_at_a_coverage_back_to_the_start_fires_once(room4x3) -> None:
+    scenario = Scenario.model_validate({"teleports": [{"at_coverage": 0.05, "to_start": True,
+                                                       "offset": [0.5, 0.0, 1.5]}]})
+    sim = Simulator(room4x3, quiet_config(), scenario=scenario, start=(1.0, 1.0, 0.0))
+    sim.teleport(3.0, 2.0, 0.0)
+    sim.step(0.0, 0.0)
+    assert sim.true_pose == pytest.approx((1.5, 1.0, 1.5)), "carried back next to the start, turned"
+    assert sim.teleports_fired == {0}
+    sim.teleport(3.0, 2.0, 0.0)
+    sim.step(0.0, 0.0)
+    assert sim.true_pose[:2] == pytest.approx((3.0, 2.0)), "only once"
+    restored = Simulator(room4x3, quiet_config(), scenario=scenario, start=(1.0, 1.0, 0.0))
+    restored.restore(sim.state())
+    assert restored.teleports_fired == {0}
 
 
 def test_dropout_interval(room4x3) -> None:
