@@ -2,7 +2,7 @@
 
 The topology is the composition's: a router process, a "ping" process (this one) and a "pong"
 process, both zenoh clients. Messages are real cogmap messages, encoded and decoded at both ends
-(``TruthState`` of about 200 B for small, ``CameraFrames`` of 64 KB for large).
+(``TruthState`` of about 320 B for small, ``CameraFrames`` of 64 KB for large).
 """
 
 from __future__ import annotations

@@ -5,9 +5,10 @@ No control logic here: ``services.motion.controller`` decides every command. The
 resends the last ``Twist`` after ``resend_period_s`` of wall-clock silence (harmless: the simulator
 ignores a Twist for another tick) and publishes each ``MoveResult``.
 
-Safety: when a goal ends, is superseded or the planner's liveliness token disappears, the next
-command is zero. In ``lockstep`` nothing is sent while no goal is active (simulated time stands
-still); in ``realtime`` a zero ``Twist`` goes out on every new tick while idle.
+Safety: when a goal ends, is superseded or the planner's liveliness token has been gone for
+``planner_lost_grace_s`` (wall clock: a fault timer; a token back sooner, as after motion's own
+stall, changes nothing), the next command is zero. In ``lockstep`` nothing is sent while no goal
+is active (simulated time stands still); in ``realtime`` a zero ``Twist`` goes out on every new tick while idle.
 
 Determinism: in ``lockstep`` a tick is answered only with its own scan. A tick whose scan has not
 come waits for it (the simulator re-publishes its tick while nobody drives), so how fast the machine
@@ -64,6 +65,7 @@ class MotionHandler:
         self.stop_pending = False
         self.finished_goal_id: int | None = None
         self._stale_logged = False
+        self.planner_lost_s: float | None = None  # when the planner's token went, while it is away
 
     # --- Handler ------------------------------------------------------------------------------
 
@@ -80,7 +82,15 @@ class MotionHandler:
         raise UnexpectedMessage(type(msg).__name__)
 
     def on_idle(self, now_s: float) -> Iterable[Message]:
-        """Resend the last Twist after silence; answer a tick whose scan never came (safely)."""
+        """Cancel a goal whose planner is gone; resend the last Twist after silence; answer a late tick."""
+        if self.planner_lost_s is not None and self.clock() - self.planner_lost_s >= self.config.planner_lost_grace_s:
+            self.planner_lost_s = None
+            self.pending = None
+            self.finished_goal_id = None
+            if self.state.goal is not None and self.odom is not None:
+                log.warning("motion: planner liveliness lost for %.1f s; cancelling goal %d",
+                            self.config.planner_lost_grace_s, self.state.goal.goal_id)
+                return self._cancel("planner liveliness lost")
         odom = self.odom
         if odom is None:
             return []
@@ -104,15 +114,16 @@ class MotionHandler:
         return []
 
     def on_alive(self, service: str, alive: bool) -> Iterable[Message]:
-        """Cancel the active goal (and stop) when the planner's liveliness token disappears."""
-        if service != self.config.planner_service or alive:
+        """Note when the planner's liveliness token goes (``on_idle`` cancels after the grace) or comes back."""
+        if service != self.config.planner_service:
             return []
-        self.pending = None
-        self.finished_goal_id = None
-        if self.state.goal is None or self.odom is None:
+        if alive:
+            if self.planner_lost_s is not None:
+                log.info("motion: planner liveliness back within the grace period; the goal goes on")
+            self.planner_lost_s = None
             return []
-        log.warning("motion: planner liveliness lost; cancelling goal %d", self.state.goal.goal_id)
-        return self._cancel("planner liveliness lost")
+        self.planner_lost_s = self.clock()
+        return self.on_idle(self.clock()) if self.config.planner_lost_grace_s == 0 else []
 
     # --- internals ----------------------------------------------------------------------------
 

@@ -90,6 +90,9 @@ class MotionConfig(_Model):
             simulator steps on the wall clock; send a Twist, zero when idle, on every new tick).
         resend_period_s: Wall-clock silence after which the last Twist is sent again, s.
         planner_service: Liveliness name whose loss cancels the active goal.
+        planner_lost_grace_s: Wall-clock time the planner's token may stay away before the goal is
+            cancelled, s. A token that comes back sooner (motion's own session dropped and came back
+            after a stall, a router restart) cancels nothing, so a stall does not change the run.
         body: The robot's size and action model (``schemas.robot``); copied into ``controller``.
         controller: The controller's gains and limits.
     """
@@ -98,6 +101,7 @@ class MotionConfig(_Model):
     clock: Literal["lockstep", "realtime"] = "lockstep"
     resend_period_s: float = Field(default=0.5, gt=0)
     planner_service: str = Field(default="planner", min_length=1)
+    planner_lost_grace_s: float = Field(default=2.0, ge=0)
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
 
     @model_validator(mode="before")

@@ -143,9 +143,13 @@ def test_bench_explore_quick_writes_the_comparison(tmp_path):
                           env={**__import__("os").environ, "COGMAP_STATE_DIR": str(tmp_path / "s")})
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads(proc.stdout)
-    mini = summary["warehouse_mini"]
+    mini = summary["worlds"]["warehouse_mini"]["planners"]
     assert set(mini) >= {"aif", "frontier"}
     assert mini["aif"]["runs"] == 1 and mini["frontier"]["runs"] == 1
+    assert {r["planner"] for r in summary["runs"]} == {"aif", "frontier"}
+    for planner in mini.values():  # a run that never got there is counted as failed, never dropped
+        for level in ("d90", "d95", "d99"):
+            assert (planner[level] is None) == (planner[f"{level}_failed"] * 2 >= planner["runs"])
     assert "| warehouse_mini | aif |" in (out / "table.md").read_text()
     assert (out / "coverage_warehouse_mini.png").exists()
     assert json.loads((out / "goals.json").read_text()).get("warehouse_mini") is not None

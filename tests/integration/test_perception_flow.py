@@ -66,18 +66,26 @@ def test_observations_flow_over_zenoh(bus_factory, tmp_path):
                         sim.step(0.0, 1.0)
                 odom = sim.odometry_message()
                 pose = Pose2D(x_m=odom.odom_x_m, y_m=odom.odom_y_m, yaw_rad=odom.odom_yaw_rad)
-                test_bus.publish(_result(sim.tick, pose))
+                moved_tick = sim.tick
+                test_bus.publish(_result(moved_tick, pose))
+                for msg in sim.tick_messages()[:2]:
+                    sim_bus.publish(msg)
+                with lock:
+                    sim.step(0.0, 0.0)  # at rest at the next tick: perception looks then
                 obs1 = None
                 for _ in range(50):
                     for msg in sim.tick_messages()[:2]:
                         sim_bus.publish(msg)
                     try:
                         obs1 = observations.get(timeout=0.2)
+                        if obs1.step == 0:  # the first one again (republished after 2 s): not an answer
+                            obs1 = None
+                            continue
                         break
                     except queue.Empty:
                         continue
                 assert obs1 is not None and obs1.step == 1 and obs1.move is not None
-                assert obs1.tick == sim.tick
+                assert obs1.tick == moved_tick, "the scan and odometry of the move's own last tick"
                 # Turned on the spot: the same place, seen with another heading.
                 assert obs1.view_id == 0 and not obs1.is_new_view and obs1.match_score > 0.7
 

@@ -152,13 +152,18 @@ def test_newer_goal_cancels_the_current_one():
 
 
 def test_planner_liveliness_lost_cancels_and_stops():
-    handler = MotionHandler(MotionConfig(), clock=FakeClock())
+    clock = FakeClock()
+    handler = MotionHandler(MotionConfig(), clock=clock)
     sim = open_sim()
     handler.handle(move(x=2.0))
     tw = twists(deliver(handler, sim))[0]
     assert list(handler.on_alive("planner", True)) == []
     assert list(handler.on_alive("belief", False)) == []
-    out = list(handler.on_alive("planner", False))
+    assert list(handler.on_alive("planner", False)) == [], "a grace period first"
+    clock.now += 1.9
+    assert results(list(handler.on_idle(clock.now))) == []
+    clock.now += 0.1
+    out = list(handler.on_idle(clock.now))
     assert [r.status for r in results(out)] == [MoveStatus.CANCELLED]
     assert "liveliness" in results(out)[0].failure_reason
     sim.step(tw.v_mps, tw.w_radps)
@@ -166,6 +171,21 @@ def test_planner_liveliness_lost_cancels_and_stops():
     assert len(stop) == 1 and stop[0].tick == sim.tick and stop[0].v_mps == 0.0 and stop[0].w_radps == 0.0
     sim.step(0.0, 0.0)
     assert deliver(handler, sim) == []
+
+
+def test_a_planner_token_back_within_the_grace_cancels_nothing():
+    """Motion's own session dropped during a stall: the planner's token goes and comes back at once."""
+    clock = FakeClock()
+    handler = MotionHandler(MotionConfig(), clock=clock)
+    sim = open_sim()
+    handler.handle(move(x=2.0))
+    deliver(handler, sim)
+    assert list(handler.on_alive("planner", False)) == []
+    clock.now += 0.5
+    assert list(handler.on_alive("planner", True)) == []
+    clock.now += 5.0
+    assert results(list(handler.on_idle(clock.now))) == []
+    assert handler.state.goal is not None and handler.state.goal.goal_id == 1
 
 
 def test_tick_going_back_cancels_the_goal():
