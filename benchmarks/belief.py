@@ -1,100 +1,144 @@
-"""Benchmark of one belief step (inference, learning, expansion) on synthetic maps of 100 to 10,000 places.
+"""``cogmap bench belief``: the belief service's step as it runs, at 100, 1,000 and 10,000 places.
 
-Prints one JSON object: ``update_ms_p50_at_<N>`` (median wall time of ``core.step``, milliseconds)
-for N = 100, 1,000 and 10,000 places. The maps are square lattices of visited places 0.65 m apart
-with learned rows to their neighbours and one view per place; every timed step is a move from the
-place in the middle to a neighbour (a full step: localised, learning and expansion), with 2 m of
-free space in every sector.
+An in-process exploration (``benchmarks.drive.ExploreDrive``: the simulator's lidar, the belief
+and planner handlers, motion and perception stood in for) drives until the map holds N places,
+then times the next ``--window`` observations: each is one ``BeliefHandler.handle`` of an
+``Observation`` with a real 360-beam scan (inference, learning, expansion, the visibility grid,
+the scan match, frontier links, novelty, the checkpoint and the outgoing messages), the very call
+the service makes. Default world: ``campus`` (a 2,000 m² warehouse, office and warehouse side by
+side, joined by doors: a full exploration makes more than 10,000 places); ``--world warehouse``
+(or office, house, a shipped name) for one building.
+
+Prints one JSON object: ``step_ms_p50_at_N`` / ``step_ms_p99_at_N`` (wall time of the handle),
+``step_cpu_ms_p50_at_N`` (its process CPU time: less sensitive to a loaded machine),
+``checkpoint_ms_p50_at_N`` / ``checkpoint_ms_p99_at_N`` (the checkpoint part of the step),
+``map_update_places_p99_at_N`` (places in one ``MapUpdate``: the bus delta), ``rss_mb_at_N``
+(resident memory of this process, which also holds the simulator and the planner), and
+``load_avg`` before and after. A size the exploration did not reach is left out (``places_reached``
+says how far it got).
+
+Targets (issue 14): step p50 <= 10 ms at 1,000 places, <= 25 ms at 10,000; p99 <= 50 ms at
+10,000; checkpoint p50 <= 5 ms at 10,000; RSS <= 300 MB at 10,000.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
-import statistics
+import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
-from schemas.base import Pose2D
-from schemas.geometry import sector_of
-from schemas.motion import MoveResult, MoveStatus
-from schemas.perception import Observation
-from schemas.robot import RobotBody
-from services.belief import core
-from services.belief.config import BeliefConfig
-from services.belief.graph import MapEditor, PlaceMap
-
-SPACING_M = RobotBody().step_m
+from benchmarks.drive import ExploreDrive, bench_world
+from services.belief.adapter import BeliefHandler
+from services.belief.config import BeliefServiceConfig
 
 
-def lattice_belief(places: int, config: BeliefConfig) -> tuple[core.Belief, int]:
-    """A belief on a square lattice of about ``places`` visited places; returns it and its middle place."""
-    side = max(2, round(math.sqrt(places)))
-    ed = MapEditor(PlaceMap.empty(max(config.influence_radius_m, 0.25)))
-    for i in range(side):
-        for j in range(side):
-            p = ed.add_place(i * SPACING_M, j * SPACING_M, visited=True)
-            ed.add_view(p, p, config.view_learning_rate)
-    kw = {"max_targets": config.max_targets, "count_cap": config.count_cap}
-    for i in range(side):
-        for j in range(side):
-            p = i * side + j
-            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1), (1, -1), (-1, 1)):
-                if 0 <= i + di < side and 0 <= j + dj < side:
-                    a = sector_of(math.atan2(dj, di) + 1e-3, config.body.sector_count)
-                    ed.update_row(p, a, (i + di) * side + j + dj, 7.0, **kw)
-    middle = (side // 2) * side + side // 2
-    x, y = ed.xy[middle]
-    belief = core.Belief(places=ed.freeze(), q_ids=np.array([middle]), q_probs=np.array([1.0]),
-                         believed_x_m=float(x), believed_y_m=float(y), localised=True, last_step=0,
-                         observations=1, view_count=side * side)
-    return belief, side
+def percentile(values: Sequence[float], q: float) -> float | None:
+    """The ``q``-th percentile (0-100) of ``values``, rounded to microseconds (None if empty)."""
+    return round(float(np.percentile(np.asarray(values), q)), 3) if len(values) else None
 
 
-def observation(step: int, dx: float, dy: float, view_id: int, view_count: int, action: int) -> Observation:
-    """A reached move by (dx, dy) that shows ``view_id``."""
-    move = MoveResult(goal_id=step, status=MoveStatus.REACHED, action=action, target_place_id=-1,
-                      start_odom=Pose2D(x_m=0, y_m=0), final_odom=Pose2D(x_m=dx, y_m=dy), believed_dx_m=dx,
-                      believed_dy_m=dy, believed_dyaw_rad=0.0, distance_m=math.hypot(dx, dy), duration_s=1.0,
-                      tick=step)
-    return Observation(step=step, view_id=view_id, match_score=0.9, is_new_view=False, view_count=view_count,
-                       sector_free_m=[2.0] * 12, odom=Pose2D(x_m=dx, y_m=dy), move=move, tick=step)
+def rss_mb() -> float:
+    """Resident memory of this process now, MB (``/proc/self/status``)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return round(int(line.split()[1]) / 1024.0, 1)
+    return 0.0
 
 
-def time_steps(places: int, repeats: int, config: BeliefConfig) -> float:
-    """Median milliseconds of one step on a lattice of ``places`` places."""
-    belief, side = lattice_belief(places, config)
-    middle = int(belief.q_ids[0])
-    moves = [(1, 0), (0, 1), (-1, 0), (0, -1)]
-    samples = []
-    for r in range(repeats):
-        di, dj = moves[r % 4]
-        target = middle + di * side + dj
-        dx, dy = di * SPACING_M, dj * SPACING_M
-        obs = observation(r + 1, dx, dy, target, side * side, sector_of(math.atan2(dy, dx) + 1e-3, 12))
-        t0 = time.perf_counter()
-        after, report = core.step(belief, obs, config)
-        samples.append((time.perf_counter() - t0) * 1000.0)
-        assert after.localised and report.learned, "the benchmark must time a full step"
-    return statistics.median(samples)
+class CheckpointTimer:
+    """Wraps the handler's checkpoint call (``BeliefHandler.checkpoint``) and records its wall time."""
+
+    def __init__(self, handler: BeliefHandler) -> None:
+        self.samples_ms: list[float] = []
+        inner: Callable[..., Any] = handler.checkpoint
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.samples_ms.append((time.perf_counter() - t0) * 1000.0)
+
+        handler.checkpoint = timed  # type: ignore[method-assign]
+
+
+def parse_sets(items: Sequence[str]) -> dict[str, Any]:
+    """``key=value`` pairs (values JSON, else strings) for ``BeliefServiceConfig``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, _, raw = item.partition("=")
+        try:
+            out[key] = json.loads(raw)
+        except ValueError:
+            out[key] = raw
+    return out
+
+
+def run(world: str, sizes: Sequence[int], *, window: int, seed: int, max_steps: int,
+        belief_overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Drive until each size, time ``window`` steps there; the JSON fields of ``main``."""
+    drive = ExploreDrive(bench_world(world), seed=seed,
+                         belief_config=BeliefServiceConfig(**(belief_overrides or {})))
+    timer = CheckpointTimer(drive.belief)
+    result: dict[str, Any] = {"world": drive.world.name, "window": window, "load_avg_before": os.getloadavg()[0]}
+    pending = sorted(sizes)
+    started = time.perf_counter()
+    while pending and len(drive.steps) < max_steps and not drive.done:
+        drive.step()
+        if drive.place_count < pending[0]:
+            continue
+        size = pending.pop(0)
+        first = len(drive.steps)
+        ck_first = len(timer.samples_ms)
+        cpu_window: list[float] = []
+        while len(drive.steps) < first + window and not drive.done:
+            drive.step()
+            cpu_window.append(drive.steps[-1].belief_cpu_ms)
+        steps = drive.steps[first:]
+        result.update({
+            f"step_ms_p50_at_{size}": percentile([s.belief_ms for s in steps], 50),
+            f"step_ms_p99_at_{size}": percentile([s.belief_ms for s in steps], 99),
+            f"step_cpu_ms_p50_at_{size}": percentile(cpu_window, 50),
+            f"checkpoint_ms_p50_at_{size}": percentile(timer.samples_ms[ck_first:], 50),
+            f"checkpoint_ms_p99_at_{size}": percentile(timer.samples_ms[ck_first:], 99),
+            f"map_update_places_p99_at_{size}": percentile([s.map_update_places for s in steps], 99),
+            f"rss_mb_at_{size}": rss_mb(),
+            f"places_window_{size}": [steps[0].places, steps[-1].places] if steps else None,
+        })
+    result.update({"places_reached": drive.place_count, "steps": len(drive.steps),
+                   "wall_s": round(time.perf_counter() - started, 1), "load_avg_after": os.getloadavg()[0]})
+    return result
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print one JSON object."""
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.belief", description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print only the JSON object (default prints it too)")
-    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    parser = argparse.ArgumentParser(prog="cogmap bench belief", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--json", action="store_true", help="print only the JSON object (the default output)")
+    parser.add_argument("--quick", action="store_true", help="100 and 1,000 places in a 2,000 m² warehouse, "
+                        "30 steps each")
+    parser.add_argument("--world", default="campus", help="campus (default), warehouse, office, house or a "
+                        "shipped world")
+    parser.add_argument("--sizes", default="100,1000,10000", help="comma-separated place counts")
+    parser.add_argument("--window", type=int, default=100, help="steps timed at each size")
+    parser.add_argument("--seed", type=int, default=0, help="simulator and planner seed")
+    parser.add_argument("--max-steps", type=int, default=20_000, help="give up after this many steps")
+    parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                        help="belief parameter, e.g. --set visibility_extent_m=300")
     args = parser.parse_args(argv)
-    config = BeliefConfig()
-    repeats = 15 if args.quick else 60
-    time_steps(100, 3, config)  # warm-up (imports, caches)
-    result = {f"update_ms_p50_at_{n}": round(time_steps(n, repeats, config), 3) for n in (100, 1000, 10000)}
-    result["repeats"] = repeats
-    print(json.dumps(result))
+    world, sizes, window = args.world, [int(s) for s in args.sizes.split(",")], args.window
+    if args.quick:
+        world, sizes, window = "warehouse", [100, 1000], 30
+    result = run(world, sizes, window=window, seed=args.seed, max_steps=args.max_steps,
+                 belief_overrides=parse_sets(args.sets))
+    sys.stdout.write(json.dumps(result) + "\n")
     return 0
 
 

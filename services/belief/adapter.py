@@ -81,12 +81,7 @@ class BeliefHandler:
         update = messages.map_update(self.belief, report, seq=self.map_seq, config=self.config)
         state = messages.belief_state(self.belief, seq=self.state_seq, map_seq=self.map_seq,
                                       top=self.config.top_places, stamp_ns=msg.stamp_ns)
-        if self._dir is not None:
-            try:
-                checkpoint.save(self._dir, self.belief, map_seq=self.map_seq, state_seq=self.state_seq)
-            except OSError:
-                log.exception("belief: checkpoint to %s failed at step %d; the step is not persisted",
-                              self._dir, msg.step)
+        self.checkpoint(report)
         log.debug("belief: step %d place %d conf %.2f places %d", msg.step, state.current_place_id,
                   state.confidence, state.place_count)
         out: list[Message] = [update, state]
@@ -96,6 +91,16 @@ class BeliefHandler:
             if grid is not None:
                 out.append(grid.model_copy(update={"stamp_ns": msg.stamp_ns}))
         return out
+
+    def checkpoint(self, report: core.StepReport) -> None:
+        """Persist the step just made (nothing without a checkpoint directory); a failure is logged."""
+        if self._dir is None:
+            return
+        try:
+            checkpoint.save(self._dir, self.belief, map_seq=self.map_seq, state_seq=self.state_seq)
+        except OSError:
+            log.exception("belief: checkpoint to %s failed at step %d; the step is not persisted",
+                          self._dir, self.belief.last_step)
 
     def serve(self, request: Message) -> Message:
         """Answer ``MapSnapshotRequest`` with the whole map, ``GridRequest`` with the occupancy grid.
