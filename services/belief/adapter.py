@@ -1,7 +1,8 @@
 """Bus adapter of the belief service: observations in, map deltas and belief states out.
 
-No domain logic: it calls ``core.step``, numbers the messages, checkpoints after every step and
-answers ``MapSnapshotRequest``. Logging lives here, not in the core.
+No domain logic: it calls ``core.step``, numbers the messages, makes every step durable
+(``checkpoint.BeliefStore``: a journal record per step, snapshots now and then) and answers
+``MapSnapshotRequest``. Logging lives here, not in the core.
 """
 
 from __future__ import annotations
@@ -38,20 +39,25 @@ class BeliefHandler:
         self.mission: Mission | None = None
         self._any_step = False
         self._dir = Path(config.checkpoint_dir) if config.checkpoint_dir else None
+        self.store = (checkpoint.BeliefStore(self._dir, compact_every=config.checkpoint_compact_every)
+                      if self._dir is not None else None)
         self._restore()
 
     def _restore(self) -> None:
-        if self._dir is None:
+        if self.store is None:
             return
         try:
-            restored = checkpoint.load(self._dir, self.config)
-        except BeliefError:
-            log.exception("belief: checkpoint in %s unusable; starting with an empty map", self._dir)
+            restored = self.store.load(self.config)
+        except (BeliefError, OSError) as exc:
+            log.error("belief: checkpoint in %s unusable (%s); starting with an empty map", self._dir, exc)
             return
-        if restored is not None:
-            self.belief, self.map_seq, self.state_seq = restored
-            log.info("belief: restored %d places at step %d (map seq %d) from %s",
-                     self.belief.places.place_count, self.belief.last_step, self.map_seq, self._dir)
+        if restored is None:
+            return
+        for note in restored.notes:
+            log.error("belief: checkpoint: %s", note)
+        self.belief, self.map_seq, self.state_seq = restored.belief, restored.map_seq, restored.state_seq
+        log.info("belief: restored %d places at step %d (map seq %d) from %s",
+                 self.belief.places.place_count, self.belief.last_step, self.map_seq, restored.source)
 
     def handle(self, msg: Message) -> Iterable[Message]:
         """Handle an ``Observation`` (one model step) or a ``Mission``.
@@ -70,7 +76,8 @@ class BeliefHandler:
             log.debug("belief: observation step %d already handled (last %d); ignored", msg.step,
                       self.belief.last_step)
             return []
-        self.belief, report = core.step(self.belief, msg, self.config)
+        before = self.belief
+        self.belief, report = core.step(before, msg, self.config)
         self._any_step = False
         if report.move_disagreed and msg.move is not None:
             log.warning("belief: step %d: move %d reported (%.2f m, %.2f m, %.2f rad), odometry disagrees; "
@@ -81,7 +88,7 @@ class BeliefHandler:
         update = messages.map_update(self.belief, report, seq=self.map_seq, config=self.config)
         state = messages.belief_state(self.belief, seq=self.state_seq, map_seq=self.map_seq,
                                       top=self.config.top_places, stamp_ns=msg.stamp_ns)
-        self.checkpoint(report)
+        self.checkpoint(before, report, sweep_range_m=msg.scan.range_max_m if msg.scan is not None else None)
         log.debug("belief: step %d place %d conf %.2f places %d", msg.step, state.current_place_id,
                   state.confidence, state.place_count)
         out: list[Message] = [update, state]
@@ -92,15 +99,19 @@ class BeliefHandler:
                 out.append(grid.model_copy(update={"stamp_ns": msg.stamp_ns}))
         return out
 
-    def checkpoint(self, report: core.StepReport) -> None:
-        """Persist the step just made (nothing without a checkpoint directory); a failure is logged."""
-        if self._dir is None:
+    def checkpoint(self, before: core.Belief, report: core.StepReport, *, sweep_range_m: float | None) -> None:
+        """Make the step just made durable (a journal record; nothing without a checkpoint folder).
+
+        A failure (a full disk) is logged as an error: the step is not persisted, the service goes on.
+        """
+        if self.store is None:
             return
         try:
-            checkpoint.save(self._dir, self.belief, map_seq=self.map_seq, state_seq=self.state_seq)
-        except OSError:
-            log.exception("belief: checkpoint to %s failed at step %d; the step is not persisted",
-                          self._dir, self.belief.last_step)
+            self.store.commit(before, self.belief, report, map_seq=self.map_seq, state_seq=self.state_seq,
+                              sweep_range_m=sweep_range_m)
+        except OSError as exc:
+            log.error("belief: checkpoint to %s failed at step %d (%s); the step is not persisted",
+                      self._dir, self.belief.last_step, exc)
 
     def serve(self, request: Message) -> Message:
         """Answer ``MapSnapshotRequest`` with the whole map, ``GridRequest`` with the occupancy grid.

@@ -185,12 +185,16 @@ class BeliefServiceConfig(BeliefConfig):
     """The belief model plus the adapter's own settings.
 
     Attributes:
-        checkpoint_dir: Directory of the per-step checkpoint; None disables checkpoints.
+        checkpoint_dir: Directory of the checkpoint (a journal record per step, snapshots now and
+            then: ``checkpoint.BeliefStore``); None disables checkpoints.
+        checkpoint_compact_every: Journal records after which a new snapshot of the whole model is
+            written (and a new journal begun).
         top_places: Posterior entries published in ``BeliefState.top_places``.
         grid_publish_every: Publish the ``OccupancyGrid`` every this many observations (0: never;
             it is always served on ``grid_request``).
     """
 
     checkpoint_dir: str | None = None
+    checkpoint_compact_every: int = Field(default=1000, ge=1)
     top_places: int = Field(default=8, ge=1, le=32)
     grid_publish_every: int = Field(default=5, ge=0)

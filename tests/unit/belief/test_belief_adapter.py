@@ -73,8 +73,8 @@ def test_killed_adapter_resumes_with_the_same_map(tmp_path):
     world = World()
     a = BeliefHandler(cfg)
     run_steps(a, world, 4)
-    assert (tmp_path / checkpoint.FILE_NAME).exists()
-    assert not list(tmp_path.glob(".belief-*"))  # no temporary file left behind
+    assert checkpoint.journal_path(tmp_path, 0).exists()
+    assert not list(tmp_path.glob(".*"))  # no temporary file left behind
     b = BeliefHandler(cfg)  # "killed": a new instance from the same directory
     assert b.map_seq == a.map_seq and b.state_seq == a.state_seq
     assert b.serve(MapSnapshotRequest()) == a.serve(MapSnapshotRequest())
@@ -84,7 +84,7 @@ def test_killed_adapter_resumes_with_the_same_map(tmp_path):
 
 
 def test_corrupt_checkpoint_starts_empty(tmp_path):
-    (tmp_path / checkpoint.FILE_NAME).write_bytes(b"not a zip")
+    (tmp_path / checkpoint.LEGACY_FILE).write_bytes(b"not a zip")
     h = BeliefHandler(BeliefServiceConfig(checkpoint_dir=str(tmp_path)))
     assert h.belief.places.place_count == 0
 

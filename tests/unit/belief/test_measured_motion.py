@@ -68,16 +68,16 @@ def test_a_restored_belief_measures_the_move_made_after_its_last_checkpoint(tmp_
 
     cfg = BeliefConfig(visibility_enabled=False, scan_match_enabled=False)
     b, _ = step(initial_belief(cfg), _obs(0, 0, 0.0, 0.0, 0.0), cfg)
-    checkpoint.save(tmp_path, b, map_seq=1, state_seq=1)
-    restored, _, _ = checkpoint.load(tmp_path, cfg)
+    checkpoint.save_snapshot(tmp_path / "s.npz", b, map_seq=1, state_seq=1)
+    restored, _, _ = checkpoint.load_snapshot(tmp_path / "s.npz", cfg)
     assert restored.last_odom == b.last_odom
     import numpy as np
 
     from services.belief.visibility import VisibilityGrid
     grid = VisibilityGrid.empty(0.0, 0.0, extent_m=4.0, cell_m=0.5)
     b2 = dataclasses.replace(b, grid=grid, novelty_m2=np.array([2.5]))
-    checkpoint.save(tmp_path, b2, map_seq=1, state_seq=1)
-    again, _, _ = checkpoint.load(tmp_path, cfg)
+    checkpoint.save_snapshot(tmp_path / "s.npz", b2, map_seq=1, state_seq=1)
+    again, _, _ = checkpoint.load_snapshot(tmp_path / "s.npz", cfg)
     assert again.grid is not None and again.grid.shape == grid.shape and again.grid.origin_x_m == grid.origin_x_m
     assert again.novelty_m2 is not None and again.novelty_m2.tolist() == [2.5]
     (dx, dy, dyaw), _ = measured_motion(restored, _obs(1, 20, 0.3, 0.0, 1.6), cfg)
