@@ -9,7 +9,9 @@ do not look like windows) as opaque:
     novelty(x) = sum_rays sum_samples [visible and not seen] * r * dtheta * dr
 
 a polar integral (``r dtheta dr`` is the area a sample stands for), so cells crossed by several rays
-are not counted twice. A place inside a seen room reveals ~0; one at the door of an unseen room
+are not counted twice. The samples sit at ``r = (s + 1/2) dr``, so the sum is an integer times
+``dtheta dr^2 / 2`` (``raycast.novelty_weights``, compiled, each ray stopping at its first wall).
+A place inside a seen room reveals ~0; one at the door of an unseen room
 reveals about that room's area. ``estimate_novelty`` re-estimates a bounded set of places per step.
 """
 
@@ -19,12 +21,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from schemas.perception import Observation
 from services.belief.config import BeliefConfig
 from services.belief.graph import BoolArray, FloatArray, PlaceMap, readonly
-from services.belief.visibility import VisibilityGrid
+from services.belief.raycast import novelty_weights
+from services.belief.visibility import VisibilityGrid, opaque_cells
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,12 +38,14 @@ class RayFan:
         dy: Shape (rays, samples), metres.
         area: Shape (samples,), m² each sample stands for (``r dtheta dr``).
         opaque_from: Samples before this index never block (the place's own neighbourhood).
+        unit_m2: ``dtheta dr^2 / 2``: sample ``s`` stands for ``(2 s + 1)`` of these.
     """
 
     dx: FloatArray
     dy: FloatArray
     area: FloatArray
     opaque_from: int
+    unit_m2: float
 
 
 def ray_fan(range_m: float, *, rays: int, step_m: float, clear_m: float = 0.35) -> RayFan:
@@ -51,15 +55,13 @@ def ray_fan(range_m: float, *, rays: int, step_m: float, clear_m: float = 0.35) 
     area = radii * (2.0 * math.pi / rays) * step_m
     dx = np.outer(np.cos(theta), radii)
     dy = np.outer(np.sin(theta), radii)
-    return RayFan(readonly(dx), readonly(dy), readonly(area), int(np.searchsorted(radii, clear_m)))
+    return RayFan(readonly(dx), readonly(dy), readonly(area), int(np.searchsorted(radii, clear_m)),
+                  (2.0 * math.pi / rays) * step_m * step_m / 2.0)
 
 
 def opaque_mask(grid: VisibilityGrid) -> BoolArray:
-    """Cells that stop a novelty ray: occupied cells dilated by one cell (3 x 3)."""
-    occupied = grid.occ > 0
-    if not occupied.any():
-        return occupied
-    return np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
+    """Cells that stop a novelty ray: occupied cells dilated by one cell (3 x 3, ``VisibilityGrid.opaque``)."""
+    return opaque_cells(grid)
 
 
 def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,
@@ -87,14 +89,9 @@ def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,
         return np.zeros(0)
     if opaque is None:
         opaque = opaque_mask(grid)
-    sx = pts[:, 0, None, None] + fan.dx[None, :, :]
-    sy = pts[:, 1, None, None] + fan.dy[None, :, :]
-    rows, cols, inside = grid.cells(sx, sy)
-    block = opaque[rows, cols] & inside
-    block[:, :, : fan.opaque_from] = False
-    visible = ~np.logical_or.accumulate(block, axis=2)
-    unknown = ~(grid.seen[rows, cols] & inside)
-    return np.einsum("prs,s->p", (visible & unknown).astype(np.float64), fan.area)
+    weights = novelty_weights(pts, fan.dx, fan.dy, fan.opaque_from, seen=grid.seen, opaque=opaque,
+                              origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m)
+    return weights.astype(np.float64) * fan.unit_m2
 
 
 def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, places: PlaceMap, obs: Observation,

@@ -6,6 +6,9 @@ Pure: no I/O, no clock. The belief keeps a coarse visibility grid in the believe
 - ``seen``: the cell was crossed by a beam or held a beam's end point (monotone: once seen, seen).
 - ``occ``: a small signed evidence count per cell, +``hit`` for a beam ending in it, -1 for a beam
   crossing it, clamped to +-``clamp``; a cell is occupied when ``occ > 0``.
+- ``opaque``: the occupied cells dilated by one cell (3 x 3), what stops a novelty ray and scores
+  a scan match; kept up to date by ``integrate_scan`` around the cells whose occupancy flipped
+  (the same array ``ndimage.binary_dilation`` gives, without a pass over the whole grid).
 
 ``integrate_observation`` adds one observation's sweep; ``match_scan`` / ``scan_correction`` lay a
 sweep on the grid to correct odometry drift. What the grid implies for exploration lives in
@@ -50,6 +53,8 @@ class VisibilityGrid:
         origin_y_m: y of that corner, metres.
         cell_m: Cell side, metres.
         scans: Scans integrated.
+        opaque: Shape (rows, cols), occupied cells dilated by one cell; None until first asked for
+            (``opaque_cells``).
     """
 
     seen: BoolArray
@@ -58,6 +63,7 @@ class VisibilityGrid:
     origin_y_m: float
     cell_m: float
     scans: int = 0
+    opaque: BoolArray | None = None
 
     @staticmethod
     def empty(centre_x_m: float, centre_y_m: float, *, extent_m: float, cell_m: float) -> VisibilityGrid:
@@ -81,6 +87,44 @@ class VisibilityGrid:
         h, w = self.shape
         inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
         return np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1), inside
+
+
+_NEIGHBOURS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1))
+
+
+def dilate_occupied(occupied: BoolArray) -> BoolArray:
+    """Occupied cells dilated by one cell (3 x 3, nothing beyond the border), the whole grid."""
+    if not occupied.any():
+        return np.zeros_like(occupied)
+    return np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
+
+
+def opaque_cells(grid: VisibilityGrid) -> BoolArray:
+    """``grid.opaque``, or the dilation of its occupied cells when the grid does not carry it."""
+    if grid.opaque is not None:
+        return grid.opaque
+    return dilate_occupied(grid.occ > 0)
+
+
+def _update_opaque(opaque: BoolArray, occ: Int8Array, flipped: npt.NDArray[np.int64]) -> BoolArray:
+    """``dilate_occupied(occ > 0)`` from the old dilation, given the flat cells whose occupancy flipped."""
+    out = opaque.copy()
+    if flipped.size == 0:
+        return out
+    h, w = occ.shape
+    fr, fc = np.divmod(flipped, w)
+    rows = np.concatenate([fr + dr for dr, _ in _NEIGHBOURS])
+    cols = np.concatenate([fc + dc for _, dc in _NEIGHBOURS])
+    ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    cells = np.unique(rows[ok] * w + cols[ok])
+    cr, cc = np.divmod(cells, w)
+    value = np.zeros(cells.size, dtype=bool)
+    for dr, dc in _NEIGHBOURS:
+        r, c = cr + dr, cc + dc
+        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        value[inside] |= occ[r[inside], c[inside]] > 0
+    out.reshape(-1)[cells] = value
+    return out
 
 
 def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float,
@@ -124,10 +168,17 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     sflat, oflat = seen.reshape(-1), occ.reshape(-1)
     sflat[free_flat] = True
     sflat[hit_flat] = True
+    touched = np.concatenate([free_flat, hit_flat])
+    was = oflat[touched] > 0
     oflat[free_flat] = np.maximum(oflat[free_flat].astype(np.int16) - 1, -_CLAMP).astype(np.int8)
     oflat[hit_flat] = np.minimum(oflat[hit_flat].astype(np.int16) + _HIT, _CLAMP).astype(np.int8)
+    if grid.opaque is None:
+        opaque = dilate_occupied(occ > 0)
+    else:
+        opaque = _update_opaque(grid.opaque, occ, touched[was != (oflat[touched] > 0)])
     return VisibilityGrid(seen=readonly(seen), occ=readonly(occ), origin_x_m=grid.origin_x_m,
-                          origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1)
+                          origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1,
+                          opaque=readonly(opaque))
 
 
 def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float, y_m: float,
@@ -163,8 +214,7 @@ def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArra
     occupied = grid.occ > 0
     if r.size < 20 or np.count_nonzero(occupied) < 50:
         return 0.0, 0.0, 0.0
-    score_map = occupied.astype(np.int8) + ndimage.binary_dilation(
-        occupied, structure=np.ones((3, 3), dtype=bool)).astype(np.int8)
+    score_map = occupied.astype(np.int8) + opaque_cells(grid).astype(np.int8)
     turns = np.arange(-max_turn_rad, max_turn_rad + 1e-9, turn_step_rad)
     shifts = np.arange(-max_shift_m, max_shift_m + 1e-9, shift_step_m)
     ex = r[None, :] * np.cos(a[None, :] + yaw_rad + turns[:, None])  # (T, B)

@@ -1,0 +1,106 @@
+"""The belief's lidar stages as they were before issue 14's rewrites: the reference the new code is checked against.
+
+Copied from the code of the belief at commit 0e3f4e2 (``novelty.expected_novelty`` and
+``opaque_mask``, ``frontiers.frontier_regions``), unchanged but for names, so that tests can run the
+old and the new path on the same real grids and compare.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import cast
+
+import numpy as np
+from scipy import ndimage
+
+from services.belief.frontiers import Frontiers
+from services.belief.graph import BoolArray, FloatArray, IntArray
+from services.belief.novelty import RayFan
+from services.belief.visibility import VisibilityGrid
+
+
+def opaque_mask(grid: VisibilityGrid) -> BoolArray:
+    """Occupied cells dilated by one cell (3 x 3), over the whole grid."""
+    occupied = grid.occ > 0
+    if not occupied.any():
+        return occupied
+    return np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
+
+
+def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,
+                     opaque: BoolArray | None = None) -> FloatArray:
+    """Unknown area visible from each point: the (points, rays, samples) numpy version."""
+    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if pts.shape[0] == 0:
+        return np.zeros(0)
+    if opaque is None:
+        opaque = opaque_mask(grid)
+    sx = pts[:, 0, None, None] + fan.dx[None, :, :]
+    sy = pts[:, 1, None, None] + fan.dy[None, :, :]
+    rows, cols, inside = grid.cells(sx, sy)
+    block = opaque[rows, cols] & inside
+    block[:, :, : fan.opaque_from] = False
+    visible = ~np.logical_or.accumulate(block, axis=2)
+    unknown = ~(grid.seen[rows, cols] & inside)
+    return np.einsum("prs,s->p", (visible & unknown).astype(np.float64), fan.area)
+
+
+def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
+                     min_cells: int) -> Frontiers:
+    """Reachable frontier clusters, scipy.ndimage version."""
+    empty = Frontiers(np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros((0, 0), dtype=bool), 0, 0)
+    seen_rows = np.flatnonzero(grid.seen.any(axis=1))
+    if seen_rows.size == 0:
+        return empty
+    seen_cols = np.flatnonzero(grid.seen.any(axis=0))
+    h, w = grid.shape
+    r0, r1 = max(0, int(seen_rows[0]) - 1), min(h, int(seen_rows[-1]) + 2)
+    c0, c1 = max(0, int(seen_cols[0]) - 1), min(w, int(seen_cols[-1]) + 2)
+    seen = grid.seen[r0:r1, c0:c1]
+    occupied = grid.occ[r0:r1, c0:c1] > 0
+    k = int(math.ceil(clearance_m / grid.cell_m))
+    if k > 0 and occupied.any():
+        yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+        disc = (xx * xx + yy * yy) * grid.cell_m**2 <= clearance_m**2 + 1e-9
+        blocked = ndimage.binary_dilation(occupied, structure=disc)
+    else:
+        blocked = occupied
+    passable = seen & ~np.asarray(blocked, dtype=bool)
+    labels, _count = cast(tuple[IntArray, int], ndimage.label(passable, structure=np.ones((3, 3), dtype=bool)))
+    rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
+    if not inside[0]:
+        return empty
+    rr0, cc0 = int(rr[0]) - r0, int(cc[0]) - c0
+    reach = int(math.ceil(2.0 * max(clearance_m, grid.cell_m) / grid.cell_m))
+    lo_r, lo_c = max(0, rr0 - reach), max(0, cc0 - reach)
+    patch = labels[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1]
+    hits = np.argwhere(patch > 0)
+    if hits.size == 0:
+        return empty
+    d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
+    own = int(patch[tuple(hits[int(np.argmin(d2))])])
+    reachable = labels == own
+    unseen = ~seen
+    grown = ndimage.binary_dilation(unseen, structure=ndimage.generate_binary_structure(2, 1), iterations=2 * k + 2,
+                                    mask=unseen | ~occupied)
+    frontier = reachable & grown
+    flabels, fcount = cast(tuple[IntArray, int], ndimage.label(frontier, structure=np.ones((3, 3), dtype=bool)))
+    if fcount == 0:
+        return Frontiers(empty.points, empty.sizes, reachable, r0, c0)
+    sizes = np.bincount(flabels.reshape(-1), minlength=fcount + 1)
+    fr, fc = np.nonzero(flabels)
+    lab = flabels[fr, fc]
+    cy = np.bincount(lab, weights=fr, minlength=fcount + 1)
+    cx = np.bincount(lab, weights=fc, minlength=fcount + 1)
+    points, kept = [], []
+    for j in np.argsort(-sizes[1:], kind="stable") + 1:
+        if sizes[j] < min_cells:
+            break
+        members = lab == j
+        mr, mc = fr[members], fc[members]
+        best = int(np.argmin((mr - cy[j] / sizes[j]) ** 2 + (mc - cx[j] / sizes[j]) ** 2))
+        points.append((grid.origin_x_m + (mc[best] + c0 + 0.5) * grid.cell_m,
+                       grid.origin_y_m + (mr[best] + r0 + 0.5) * grid.cell_m))
+        kept.append(int(sizes[j]))
+    pts = np.array(points, dtype=np.float64).reshape(-1, 2)
+    return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)

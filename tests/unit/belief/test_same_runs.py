@@ -1,0 +1,25 @@
+"""The same observations give the same map and the same decisions as before issue 14's rewrites.
+
+``tests/unit/golden_runs.py`` digests, step by step, everything the belief and the planner published
+(``MapUpdate``, ``BeliefState``, ``Decision``) in in-process explorations with real lidar sweeps;
+``data/golden_runs.json`` holds the digests of the code before the journal, the compiled ray
+casting and the incremental updates. Today's code must give the same digests at every step.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tests.unit.golden_runs import GOLDEN, digests
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize("world", ["warehouse_large", "office"])
+def test_explorations_publish_what_they_did_before(world: str) -> None:
+    golden = json.loads(GOLDEN.read_text())[world]
+    now = digests(world, len(golden))
+    first = next((k for k, (a, b) in enumerate(zip(now, golden, strict=False)) if a != b), None)
+    assert first is None, f"{world}: step {first} differs"
+    assert len(now) == len(golden)
