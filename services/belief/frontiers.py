@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import cast
 
+import cv2
 import numpy as np
 import numpy.typing as npt
-from scipy import ndimage
-from scipy.sparse import coo_matrix
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from schemas.geometry import reverse_action, sector_of
@@ -93,11 +92,11 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     if k > 0 and occupied.any():
         yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
         disc = (xx * xx + yy * yy) * grid.cell_m**2 <= clearance_m**2 + 1e-9
-        blocked = ndimage.binary_dilation(occupied, structure=disc)
+        blocked = _dilate(occupied, disc)
     else:
         blocked = occupied
-    passable = seen & ~np.asarray(blocked, dtype=bool)
-    labels, _count = cast(tuple[IntArray, int], ndimage.label(passable, structure=np.ones((3, 3), dtype=bool)))
+    passable = seen & ~blocked
+    labels = _label8(passable)
     rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
     if not inside[0]:
         return empty
@@ -112,10 +111,10 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     own = int(patch[tuple(hits[int(np.argmin(d2))])])
     reachable = labels == own
     unseen = ~seen
-    grown = ndimage.binary_dilation(unseen, structure=ndimage.generate_binary_structure(2, 1), iterations=2 * k + 2,
-                                    mask=unseen | ~occupied)
+    grown = _geodesic_dilation(unseen, unseen | ~occupied, iterations=2 * k + 2)
     frontier = reachable & grown
-    flabels, fcount = cast(tuple[IntArray, int], ndimage.label(frontier, structure=np.ones((3, 3), dtype=bool)))
+    flabels = _label8(frontier)
+    fcount = int(flabels.max()) if flabels.size else 0
     if fcount == 0:
         return Frontiers(empty.points, empty.sizes, reachable, r0, c0)
     sizes = np.bincount(flabels.reshape(-1), minlength=fcount + 1)
@@ -135,6 +134,73 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         kept.append(int(sizes[j]))
     pts = np.array(points, dtype=np.float64).reshape(-1, 2)
     return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)
+
+
+_CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=np.uint8)
+
+
+def _dilate(mask: BoolArray, structure: BoolArray) -> BoolArray:
+    """Binary dilation by a symmetric ``structure`` (nothing beyond the border): ``ndimage.binary_dilation``."""
+    return cv2.dilate(mask.astype(np.uint8), structure.astype(np.uint8), borderType=cv2.BORDER_CONSTANT,
+                      borderValue=0).astype(bool)
+
+
+def _geodesic_dilation(seed: BoolArray, mask: BoolArray, *, iterations: int) -> BoolArray:
+    """``ndimage.binary_dilation(seed, 4-connected, iterations, mask=mask)``: grow ``seed`` inside ``mask``."""
+    grown = seed.astype(np.uint8)
+    allowed = mask.astype(np.uint8)
+    for _ in range(iterations):
+        grown = cv2.bitwise_or(grown, cv2.bitwise_and(cv2.dilate(grown, _CROSS, borderType=cv2.BORDER_CONSTANT,
+                                                                 borderValue=0), allowed))
+    return grown.astype(bool)
+
+
+def _label8(mask: BoolArray) -> IntArray:
+    """8-connected components numbered in the order of their first cell (raster order): ``ndimage.label``'s labels."""
+    if mask.size == 0:
+        return np.zeros(mask.shape, dtype=np.int64)
+    count, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    if count <= 2:
+        return labels.astype(np.int64)
+    flat = labels.reshape(-1)
+    cells = np.flatnonzero(flat)
+    _, first = np.unique(flat[cells], return_index=True)
+    order = np.argsort(first, kind="stable")  # label order -> rank of its first cell
+    remap = np.zeros(count, dtype=np.int64)
+    remap[np.arange(1, count)[order]] = np.arange(1, count)
+    return remap[labels]
+
+
+_FORWARD = ((0, 1, 1.0), (1, -1, math.sqrt(2.0)), (1, 0, 1.0), (1, 1, math.sqrt(2.0)))
+"""A cell's edges to the cells after it (raster order), in the order of their indices: right, then the next row."""
+
+
+def _grid_graph(idx: IntArray, rr: IntArray, cc: IntArray, h: int, w: int, *, cell_m: float) -> csr_matrix:
+    """The 8-connected graph of cells as a canonical CSR matrix (each edge once, from the earlier cell).
+
+    Args:
+        idx: Node index of every cell of the window (flat), -1 for a cell not in the graph.
+        rr: Row of every node, in node order (raster order).
+        cc: Column of every node.
+        h: Rows of the window.
+        w: Columns.
+        cell_m: Cell side: edges weigh ``cell_m`` (4-neighbours) or ``sqrt(2) cell_m``.
+
+    Returns:
+        Shape (nodes, nodes): the same matrix (indices sorted within rows) as a COO of the edges
+        converted to CSR, built without the conversion.
+    """
+    n = rr.size
+    targets = np.full((n, len(_FORWARD)), -1, dtype=np.int64)
+    for k, (dr, dc, _) in enumerate(_FORWARD):
+        r2, c2 = rr + dr, cc + dc
+        ok = (r2 < h) & (c2 >= 0) & (c2 < w)
+        targets[ok, k] = idx[r2[ok] * w + c2[ok]]
+    present = targets >= 0
+    weights = np.broadcast_to(np.array([length * cell_m for _, _, length in _FORWARD]), targets.shape)
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(present.sum(axis=1), out=indptr[1:])
+    return csr_matrix((weights[present], targets[present].astype(np.int32), indptr), shape=(n, n))
 
 
 def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, targets_xy: FloatArray, *,
@@ -161,18 +227,7 @@ def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, 
     flat = np.flatnonzero(fr.reachable.reshape(-1))
     idx[flat] = np.arange(flat.size)
     rr, cc = np.divmod(flat, w)
-    src, dst, wt = [], [], []
-    for dr, dc, length in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0))):
-        r2, c2 = rr + dr, cc + dc
-        ok = (r2 < h) & (c2 >= 0) & (c2 < w)
-        j = np.full(flat.size, -1, dtype=np.int64)
-        j[ok] = idx[r2[ok] * w + c2[ok]]
-        ok = j >= 0
-        src.append(np.arange(flat.size)[ok])
-        dst.append(j[ok])
-        wt.append(np.full(int(ok.sum()), length * grid.cell_m))
-    s, d, wgt = np.concatenate(src), np.concatenate(dst), np.concatenate(wt)
-    graph = coo_matrix((wgt, (s, d)), shape=(flat.size, flat.size)).tocsr()
+    graph = _grid_graph(idx, rr, cc, h, w, cell_m=grid.cell_m)
 
     def node(xy: FloatArray) -> npt.NDArray[np.int64]:
         r, c, inside = grid.cells(xy[:, 0], xy[:, 1])
@@ -245,7 +300,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         return linked, {}
     out = set(linked)
     floors: dict[int, float] = {}
-    visited = np.flatnonzero(np.array([editor.visited(p) for p in range(editor.place_count)], dtype=bool))
+    visited = editor.visited_ids()
     targets = {t for _, t in out}
     todo: list[tuple[int, float, float, int]] = []
     for (px, py), size in zip(fr.points[: config.frontier_max], fr.sizes[: config.frontier_max], strict=True):

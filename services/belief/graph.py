@@ -223,6 +223,10 @@ class MapEditor:
         """Whether the robot has been at the place."""
         return bool(self._visited[place_id])
 
+    def visited_ids(self) -> IntArray:
+        """Ids of the visited places so far, ascending."""
+        return np.flatnonzero(np.array(self._visited, dtype=bool))
+
     def set_visited(self, place_id: int) -> None:
         """Mark a place visited."""
         if not self._visited[place_id]:
@@ -297,17 +301,27 @@ class MapEditor:
         )
 
     def near(self, x_m: float, y_m: float, radius_m: float) -> list[int]:
-        """Ids of the places within ``radius_m`` (including the ones added in this step), nearest first."""
+        """Ids of the places within ``radius_m`` (including the ones added in this step), nearest first.
+
+        Ties keep the id order of the cells visited (a stable sort), the order numpy's gave.
+        """
         c = self.cell_m
         ids: list[int] = []
+        cells = self._cells
         for i in range(math.floor((x_m - radius_m) / c), math.floor((x_m + radius_m) / c) + 1):
             for j in range(math.floor((y_m - radius_m) / c), math.floor((y_m + radius_m) / c) + 1):
-                found = self._cells.get((i, j))
+                found = cells.get((i, j))
                 if found:
                     ids.extend(found)
         if not ids:
             return []
-        arr = np.asarray(ids, dtype=np.int64)
-        d2 = np.sum((self._xy[arr] - (x_m, y_m)) ** 2, axis=1)
-        keep = d2 <= radius_m * radius_m
-        return [int(i) for i in arr[keep][np.argsort(d2[keep], kind="stable")]]
+        xy = self._xy
+        r2 = radius_m * radius_m
+        close: list[tuple[float, int]] = []
+        for place_id in ids:
+            dx, dy = float(xy[place_id, 0]) - x_m, float(xy[place_id, 1]) - y_m
+            d2 = dx * dx + dy * dy
+            if d2 <= r2:
+                close.append((d2, place_id))
+        close.sort(key=lambda t: t[0])
+        return [place_id for _, place_id in close]

@@ -127,6 +127,22 @@ def _update_opaque(opaque: BoolArray, occ: Int8Array, flipped: npt.NDArray[np.in
     return out
 
 
+def unique_cells(rows: npt.NDArray[np.int64], cols: npt.NDArray[np.int64], width: int) -> npt.NDArray[np.int64]:
+    """``np.unique(rows * width + cols)``, by marking the cells in their bounding box (no sort).
+
+    A sweep's cells lie within its range of the robot, so the box is small next to the grid and
+    the work does not grow with the map.
+    """
+    if rows.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    r0, c0 = int(rows.min()), int(cols.min())
+    bw = int(cols.max()) - c0 + 1
+    box = np.zeros((int(rows.max()) - r0 + 1) * bw, dtype=bool)
+    box[(rows - r0) * bw + (cols - c0)] = True
+    local = np.flatnonzero(box)
+    return (local // bw + r0) * width + (local % bw + c0)
+
+
 def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float,
                    y_m: float, yaw_rad: float, range_min_m: float, range_max_m: float) -> VisibilityGrid:
     """The grid after one lidar sweep taken at (x, y, yaw) in the believed frame.
@@ -159,9 +175,9 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     fr, fc, fin = grid.cells(x_m + cos[:, None] * t[None, :], y_m + sin[:, None] * t[None, :])
     keep = free_mask & fin
     h, w = grid.shape
-    free_flat = np.unique(fr[keep] * w + fc[keep])
+    free_flat = unique_cells(fr[keep], fc[keep], w)
     hr, hc, hin = grid.cells(x_m + cos[hit] * r[hit], y_m + sin[hit] * r[hit])
-    hit_flat = np.unique(hr[hin] * w + hc[hin])
+    hit_flat = unique_cells(hr[hin], hc[hin], w)
     free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
     seen = grid.seen.copy()
     occ = grid.occ.copy()

@@ -104,3 +104,26 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         kept.append(int(sizes[j]))
     pts = np.array(points, dtype=np.float64).reshape(-1, 2)
     return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)
+
+
+def geodesic_graph(fr: Frontiers, cell_m: float) -> object:
+    """The reachable cells' graph of ``frontiers.geodesic_paths``, built through a COO matrix as before."""
+    from scipy.sparse import coo_matrix
+
+    h, w = fr.reachable.shape
+    idx = np.full(h * w, -1, dtype=np.int64)
+    flat = np.flatnonzero(fr.reachable.reshape(-1))
+    idx[flat] = np.arange(flat.size)
+    rr, cc = np.divmod(flat, w)
+    src, dst, wt = [], [], []
+    for dr, dc, length in ((0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0))):
+        r2, c2 = rr + dr, cc + dc
+        ok = (r2 < h) & (c2 >= 0) & (c2 < w)
+        j = np.full(flat.size, -1, dtype=np.int64)
+        j[ok] = idx[r2[ok] * w + c2[ok]]
+        ok = j >= 0
+        src.append(np.arange(flat.size)[ok])
+        dst.append(j[ok])
+        wt.append(np.full(int(ok.sum()), length * cell_m))
+    s, d, wgt = np.concatenate(src), np.concatenate(dst), np.concatenate(wt)
+    return coo_matrix((wgt, (s, d)), shape=(flat.size, flat.size)).tocsr()

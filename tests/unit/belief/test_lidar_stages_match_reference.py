@@ -70,3 +70,39 @@ def test_frontier_regions_are_the_same(beliefs: list[Belief]) -> None:
         np.testing.assert_array_equal(new.sizes, old.sizes)
         np.testing.assert_array_equal(new.reachable, old.reachable)
         assert (new.row0, new.col0) == (old.row0, old.col0)
+
+
+@pytest.mark.timeout(600)
+def test_the_geodesic_graph_is_the_same_matrix(beliefs: list[Belief]) -> None:
+    cfg = BeliefConfig()
+    for b in beliefs[1::4]:
+        assert b.grid is not None
+        fr = frontiers.frontier_regions(b.grid, b.believed_x_m, b.believed_y_m, clearance_m=cfg.body.radius_m,
+                                        min_cells=cfg.frontier_min_cells)
+        h, w = fr.reachable.shape
+        idx = np.full(h * w, -1, dtype=np.int64)
+        flat = np.flatnonzero(fr.reachable.reshape(-1))
+        idx[flat] = np.arange(flat.size)
+        rr, cc = np.divmod(flat, w)
+        new = frontiers._grid_graph(idx, rr, cc, h, w, cell_m=b.grid.cell_m)
+        old = legacy.geodesic_graph(fr, b.grid.cell_m)
+        for name in ("indptr", "indices", "data"):
+            np.testing.assert_array_equal(getattr(new, name), getattr(old, name), err_msg=name)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_opencv_morphology_equals_scipy_on_random_masks(seed: int) -> None:
+    from scipy import ndimage
+
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(1, 90)), int(rng.integers(1, 90)))
+    mask = rng.random(shape) < rng.uniform(0.05, 0.7)
+    allowed = mask | (rng.random(shape) < 0.5)
+    labels, _ = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+    np.testing.assert_array_equal(frontiers._label8(mask), labels)
+    disc = np.array([[0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [1, 1, 1, 1, 1], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0]], dtype=bool)
+    np.testing.assert_array_equal(frontiers._dilate(mask, disc), ndimage.binary_dilation(mask, structure=disc))
+    seed_cells = mask & allowed
+    grown = ndimage.binary_dilation(seed_cells, structure=ndimage.generate_binary_structure(2, 1), iterations=6,
+                                    mask=allowed)
+    np.testing.assert_array_equal(frontiers._geodesic_dilation(seed_cells, allowed, iterations=6), grown)
