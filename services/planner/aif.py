@@ -183,10 +183,11 @@ def _explore(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
     time_cost = cfg.explore_step_cost_nats
     lidar = efe.novelty_known(graph)
     bound = cfg.min_novelty_gain_nats if lidar else cfg.min_info_gain_nats
-    cg = goal_field.confident_graph(graph, min_probability=cfg.confident_probability)
     if lidar and time_cost > 0:
         cg = goal_field.confident_graph(graph, min_probability=cfg.explore_probability,
                                         risk_steps=cfg.collision_weight / time_cost)
+    else:
+        cg = goal_field.confident_graph(graph, min_probability=cfg.confident_probability)
     commit = -1
     if lidar and graph.has_place(ctx.previous_goal_place_id):
         commit = graph.index_of(ctx.previous_goal_place_id)

@@ -58,26 +58,99 @@ def confident_graph(graph: PlaceGraph, *, min_probability: float, risk_steps: fl
             edge instead of taking it).
 
     Returns:
-        The graph, deduplicated to the cheapest transition per (source, target).
+        The graph, deduplicated to the cheapest transition per (source, target), sources and
+        targets ascending. Each place's out-edges are kept in ``graph.derived`` and recomputed only
+        for the places whose rows a ``MapUpdate`` changed (``PlaceGraph.changed_sources``), so a
+        decision does not rebuild them from every row of the map.
     """
-    n = graph.size
-    to = graph.row_to[:n]
-    p = graph.row_p[:n]
-    mask = (to >= 0) & (p >= min_probability)
-    src_i, _action, slot = np.nonzero(mask)
-    dst = to[src_i, _action, slot]
-    prob = p[src_i, _action, slot]
-    cost = 1.0 - np.log(prob) if risk_steps is None else (1.0 + risk_steps * (1.0 - prob)) / prob
-    keep = src_i != dst
-    src_i, dst, cost = src_i[keep], dst[keep], cost[keep]
-    if src_i.size:
+    key = ("confident", min_probability, risk_steps)
+    rows = graph.derived.get(key)
+    if not isinstance(rows, _ConfidentRows):
+        rows = _ConfidentRows(min_probability, risk_steps)
+        graph.derived[key] = rows
+    rows.sync(graph)
+    return rows.graph(graph.size)
+
+
+class _ConfidentRows:
+    """Each place's confident out-edges, padded: ``target[i, :degree[i]]`` ascending, ``cost`` alike."""
+
+    def __init__(self, min_probability: float, risk_steps: float | None) -> None:
+        self.min_probability = min_probability
+        self.risk_steps = risk_steps
+        self.version = -1
+        self.target = np.full((0, 4), -1, dtype=np.int64)
+        self.cost = np.zeros((0, 4))
+        self.degree = np.zeros(0, dtype=np.int64)
+
+    def sync(self, graph: PlaceGraph) -> None:
+        """Bring the rows up to ``graph.version`` (only the changed places; all when too far behind)."""
+        n = graph.size
+        changed = graph.changed_sources(self.version) if self.version >= 0 else None
+        if changed is None:
+            self.degree = np.zeros(0, dtype=np.int64)
+            changed = np.arange(n, dtype=np.int64)
+        if len(self.degree) < n:
+            self._grow(n)
+        changed = changed[changed < n]
+        if changed.size:
+            self._recompute(graph, changed)
+        self.version = graph.version
+
+    def _grow(self, n: int) -> None:
+        cap = max(n, 2 * len(self.degree), 64)
+        width = self.target.shape[1]
+        target = np.full((cap, width), -1, dtype=np.int64)
+        cost = np.zeros((cap, width))
+        degree = np.zeros(cap, dtype=np.int64)
+        k = len(self.degree)
+        target[:k], cost[:k], degree[:k] = self.target[:k], self.cost[:k], self.degree
+        self.target, self.cost, self.degree = target, cost, degree
+
+    def _recompute(self, graph: PlaceGraph, sources: IntArray) -> None:
+        to = graph.row_to[sources]
+        p = graph.row_p[sources]
+        mask = (to >= 0) & (p >= self.min_probability)
+        local, _action, slot = np.nonzero(mask)
+        src_i = sources[local]
+        dst = to[local, _action, slot]
+        prob = p[local, _action, slot]
+        risk = self.risk_steps
+        cost = 1.0 - np.log(prob) if risk is None else (1.0 + risk * (1.0 - prob)) / prob
+        keep = src_i != dst
+        src_i, dst, cost = src_i[keep], dst[keep], cost[keep]
+        self.target[sources] = -1
+        self.degree[sources] = 0
+        if src_i.size == 0:
+            return
         order = np.lexsort((cost, dst, src_i))
         src_i, dst, cost = src_i[order], dst[order], cost[order]
         first = np.ones(src_i.size, dtype=bool)
         first[1:] = (src_i[1:] != src_i[:-1]) | (dst[1:] != dst[:-1])
         src_i, dst, cost = src_i[first], dst[first], cost[first]
-    matrix = csr_matrix((cost, (src_i, dst)), shape=(n, n))
-    return ConfidentGraph(matrix, src_i.astype(np.int64), dst.astype(np.int64), cost)
+        starts = np.flatnonzero(np.r_[True, src_i[1:] != src_i[:-1]])
+        counts = np.diff(np.r_[starts, src_i.size])
+        rank = np.arange(src_i.size) - np.repeat(starts, counts)
+        width = int(rank.max()) + 1
+        if width > self.target.shape[1]:
+            grow = width - self.target.shape[1]
+            self.target = np.pad(self.target, ((0, 0), (0, grow)), constant_values=-1)
+            self.cost = np.pad(self.cost, ((0, 0), (0, grow)))
+        self.target[src_i, rank] = dst
+        self.cost[src_i, rank] = cost
+        self.degree[src_i[starts]] = counts
+
+    def graph(self, n: int) -> ConfidentGraph:
+        """The ``ConfidentGraph`` of the first ``n`` places."""
+        present = self.target[:n] >= 0
+        target = self.target[:n][present]
+        cost = self.cost[:n][present]
+        degree = self.degree[:n]
+        source = np.repeat(np.arange(n, dtype=np.int64), degree)
+        indptr = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(degree, out=indptr[1:])
+        matrix = csr_matrix((cost, target.astype(np.int32), indptr), shape=(n, n))
+        return ConfidentGraph(matrix, source, target, cost)
 
 
 def distance_to(cg: ConfidentGraph, sources: IntArray) -> FloatArray:

@@ -29,6 +29,8 @@ EMPTY = -2
 """Filler of unused outcome slots in ``row_to``."""
 MAX_OUTCOMES = 8
 """Outcomes kept per row (the most likely ones, renormalised)."""
+ROW_LOG = 64
+"""Updates whose changed rows ``changed_sources`` remembers."""
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -91,6 +93,8 @@ class PlaceGraph:
         place_ids: ``place_ids[i]`` is the belief's id of index ``i``.
         rows: ``(index, action) -> Row`` for every known row.
         novelty_m2: Expected novelty by index (``PlaceInfo.novelty_m2``), m², NaN where the belief gave none.
+        derived: Structures derived from the rows and kept up to date from the deltas
+            (``goal_field``'s confident rows), by key.
     """
 
     def __init__(self, action_count: int, *, step_m: float = 0.65, influence_radius_m: float = 0.5,
@@ -114,6 +118,8 @@ class PlaceGraph:
         self.novelty_m2 = np.zeros(0)
         self.row_to = np.zeros((0, action_count, MAX_OUTCOMES), dtype=np.int64)
         self.row_p = np.zeros((0, action_count, MAX_OUTCOMES))
+        self.derived: dict[object, object] = {}
+        self._row_log: list[tuple[int, IntArray]] = []
         self._grow(capacity)
 
     @property
@@ -184,7 +190,24 @@ class PlaceGraph:
         self.view_confidence[i] = place.view_confidence
         self.novelty_m2[i] = np.nan if place.novelty_m2 is None else place.novelty_m2
 
-    def _set_rows(self, edges: list[EdgeInfo]) -> None:
+    def changed_sources(self, since_version: int) -> IntArray | None:
+        """Indices whose rows changed after ``since_version`` (None when the log does not go back that far).
+
+        Derived structures (``goal_field.confident_graph``'s rows) update only these.
+        """
+        if since_version == self.version:
+            return np.zeros(0, dtype=np.int64)
+        if not self._row_log or self._row_log[0][0] > since_version + 1:
+            return None
+        parts = [changed for version, changed in self._row_log if version > since_version]
+        return np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
+
+    def _log_rows(self, changed: set[int]) -> None:
+        self._row_log.append((self.version, np.fromiter(changed, dtype=np.int64, count=len(changed))))
+        if len(self._row_log) > ROW_LOG:
+            del self._row_log[0]
+
+    def _set_rows(self, edges: list[EdgeInfo]) -> set[int]:
         grouped: dict[tuple[int, int], tuple[list[int], list[float]]] = {}
         for e in edges:
             if e.action >= self.action_count:
@@ -204,6 +227,7 @@ class PlaceGraph:
             k = len(row.outcomes)
             self.row_to[i, action, :k] = row.outcomes
             self.row_p[i, action, :k] = row.probabilities
+        return {self._index[from_id] for from_id, _ in grouped}
 
     def apply_update(self, update: MapUpdate) -> None:
         """Apply one delta (places first, then the complete new rows), and set ``seq``.
@@ -216,9 +240,10 @@ class PlaceGraph:
             raise ValueError(f"map has {update.action_count} actions, the mirror {self.action_count}")
         for place in update.places:
             self._set_place(place)
-        self._set_rows(update.edges)
+        changed = self._set_rows(update.edges)
         self.seq = update.seq
         self.version += 1
+        self._log_rows(changed)
 
     @classmethod
     def from_snapshot(cls, snapshot: MapSnapshot) -> PlaceGraph:
