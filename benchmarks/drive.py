@@ -23,6 +23,7 @@ side, joined by doors: the 10,000-place world).
 from __future__ import annotations
 
 import math
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -122,6 +123,16 @@ def invert(a: Pose) -> Pose:
     return -c * a[0] - s * a[1], s * a[0] - c * a[1], -a[2]
 
 
+def drive_planner_config(seed: int) -> PlannerConfig:
+    """The exploration's planner: the default one, except that it explores until no novelty is left.
+
+    ``efe.explore_stop_cost_nats`` 0: the stop rule that ends a run when the last scraps of unseen
+    space are not worth the way there would end the campus at ~6,000 places; the benchmarks need the
+    map to grow to 10,000 (the decisions themselves are made as usual).
+    """
+    return PlannerConfig.model_validate({"seed": seed, "efe": {"explore_stop_cost_nats": 0.0}})
+
+
 class LocalBus:
     """The part of the ``Bus`` the planner handler uses: its queries, answered by the belief handler in-process."""
 
@@ -171,7 +182,7 @@ class ExploreDrive:
         checkpoint_dir: The belief's checkpoint directory (a temporary one if None; checkpoints are
             part of the step the service runs).
         belief_config: Belief parameters (defaults otherwise, with the checkpoint directory).
-        planner_config: Planner parameters (defaults otherwise).
+        planner_config: Planner parameters (``drive_planner_config`` otherwise).
     """
 
     world: World
@@ -193,7 +204,7 @@ class ExploreDrive:
             self.checkpoint_dir = Path(self._tmp.name)
         config = self.belief_config or BeliefServiceConfig()
         self.belief = BeliefHandler(config.model_copy(update={"checkpoint_dir": str(self.checkpoint_dir)}))
-        self.planner = PlannerHandler(self.planner_config or PlannerConfig(seed=self.seed), LocalBus(self.belief))
+        self.planner = PlannerHandler(self.planner_config or drive_planner_config(self.seed), LocalBus(self.belief))
         self.sectors = PerceptionConfig().sectors
         self._views: dict[tuple[int, int], int] = {}
         self._step = 0
@@ -211,7 +222,7 @@ class ExploreDrive:
         return self.belief.belief.places.place_count
 
     def step(self) -> StepTiming:
-        """One observation, belief step, decision and move."""
+        """One observation, belief step, decision and move (a line on stderr every 100 steps)."""
         obs = self._observe()
         c0, t0 = time.process_time(), time.perf_counter()
         out = list(self.belief.handle(obs))
@@ -232,6 +243,8 @@ class ExploreDrive:
                             len(update.edges),
                             decision.diagnostics.stage.value if decision and decision.diagnostics else "")
         self.steps.append(timing)
+        if len(self.steps) % 100 == 0:
+            sys.stderr.write(f"drive: step {len(self.steps)}, {timing.places} places\n")
         return timing
 
     def _observe(self) -> Observation:

@@ -20,6 +20,7 @@ from benchmarks.drive import ExploreDrive, bench_world
 from schemas.base import Message
 from schemas.belief import BeliefState, MapUpdate
 from schemas.planner import Decision
+from services.planner.config import PlannerConfig
 
 GOLDEN = Path(__file__).parent / "belief" / "data" / "golden_runs.json"
 RUNS = {"warehouse_large": 150, "office": 60}
@@ -40,7 +41,7 @@ def digests(world: str, steps: int) -> list[str]:
     """One digest per step of an exploration of ``world`` (seed 0, first start)."""
     out: list[str] = []
     kept: list[Message] = []
-    drive = ExploreDrive(bench_world(world), seed=0, on_messages=kept.extend)
+    drive = ExploreDrive(bench_world(world), seed=0, on_messages=kept.extend, planner_config=PlannerConfig(seed=0))
     for _ in range(steps):
         if drive.done:
             break
