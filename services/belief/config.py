@@ -77,7 +77,8 @@ class BeliefConfig(_Model):
         learn_min_probability: Posterior entries below this are not learned from.
         visibility_enabled: Keep the lidar visibility grid and estimate each place's novelty.
         visibility_cell_m: Cell side of the visibility grid.
-        visibility_extent_m: Side of the square grid, centred on the first believed pose.
+        visibility_extent_m: Side of the square grid at first, centred on the first believed pose; a
+            sweep that reaches beyond it grows it by what it needs plus a quarter of this.
         novelty_range_m: Range of the novelty ray casting (at most the lidar's range).
         novelty_rays: Rays of the novelty ray casting (over 360 degrees).
         novelty_step_m: Radial sample spacing of the ray casting.

@@ -260,12 +260,41 @@ def scan_correction(grid: VisibilityGrid, obs: Observation, x_m: float, y_m: flo
                       min_gain=config.scan_match_min_gain)
 
 
+def grown_to_cover(grid: VisibilityGrid, x0_m: float, y0_m: float, x1_m: float, y1_m: float, *,
+                   step_m: float) -> VisibilityGrid:
+    """``grid``, or a larger one holding the same cells, so that the box ``[x0, x1] x [y0, y1]`` is inside it.
+
+    A side the box crosses is moved out by what the box needs plus ``step_m`` (so that a robot
+    walking along it does not grow the grid every step); the cells keep their lattice (the origin
+    moves by whole cells) and the new cells are unknown. Nothing changes for a box inside.
+    """
+    h, w = grid.shape
+    c = grid.cell_m
+    c0 = math.floor((x0_m - grid.origin_x_m) / c)
+    c1 = math.floor((x1_m - grid.origin_x_m) / c)
+    r0 = math.floor((y0_m - grid.origin_y_m) / c)
+    r1 = math.floor((y1_m - grid.origin_y_m) / c)
+    if c0 >= 0 and r0 >= 0 and c1 < w and r1 < h:
+        return grid
+    extra = int(math.ceil(step_m / c))
+    left = -c0 + extra if c0 < 0 else 0
+    right = c1 - (w - 1) + extra if c1 >= w else 0
+    below = -r0 + extra if r0 < 0 else 0
+    above = r1 - (h - 1) + extra if r1 >= h else 0
+    pad = ((below, above), (left, right))
+    opaque = None if grid.opaque is None else readonly(np.pad(grid.opaque, pad))
+    return VisibilityGrid(seen=readonly(np.pad(grid.seen, pad)), occ=readonly(np.pad(grid.occ, pad)),
+                          origin_x_m=grid.origin_x_m - left * c, origin_y_m=grid.origin_y_m - below * c, cell_m=c,
+                          scans=grid.scans, opaque=opaque)
+
+
 def integrate_observation(grid: VisibilityGrid | None, obs: Observation, x_m: float, y_m: float, yaw_rad: float,
                           config: BeliefConfig) -> VisibilityGrid | None:
     """The grid after the observation's lidar sweep at the believed pose (unchanged without a sweep).
 
     Args:
-        grid: The grid before, None if no sweep was integrated yet (then one is centred here).
+        grid: The grid before, None if no sweep was integrated yet (then one is centred here). A
+            grid the sweep would reach beyond grows first (``grown_to_cover``).
         obs: The observation (``scan`` may be None).
         x_m: Believed x of the robot, metres.
         y_m: Believed y, metres.
@@ -277,6 +306,9 @@ def integrate_observation(grid: VisibilityGrid | None, obs: Observation, x_m: fl
         return grid
     if grid is None:
         grid = VisibilityGrid.empty(x_m, y_m, extent_m=config.visibility_extent_m, cell_m=config.visibility_cell_m)
+    reach = scan.range_max_m + grid.cell_m
+    grid = grown_to_cover(grid, x_m - reach, y_m - reach, x_m + reach, y_m + reach,
+                          step_m=config.visibility_extent_m / 4.0)
     ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)
     angles = scan_angles(scan)
     return integrate_scan(grid, ranges, angles, x_m=x_m, y_m=y_m, yaw_rad=yaw_rad, range_min_m=scan.range_min_m,

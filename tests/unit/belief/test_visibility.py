@@ -53,3 +53,26 @@ def test_the_sweep_corrects_a_small_pose_error():
                               max_shift_m=0.2, shift_step_m=0.1, max_turn_rad=0.05, turn_step_rad=0.0125,
                               min_gain=0.03)
     assert abs(0.6 + dx - 0.5) < 0.11 and abs(-0.4 + dy + 0.3) < 0.11
+
+
+def test_a_sweep_beyond_the_grid_grows_it_and_keeps_every_cell():
+    import numpy as np
+
+    from services.belief.visibility import VisibilityGrid, grown_to_cover, integrate_scan
+
+    grid = VisibilityGrid.empty(0.0, 0.0, extent_m=4.0, cell_m=0.2)
+    angles = np.linspace(-np.pi, np.pi, 90, endpoint=False)
+    grid = integrate_scan(grid, np.full(90, 1.5), angles, x_m=0.0, y_m=0.0, yaw_rad=0.0, range_min_m=0.1,
+                          range_max_m=3.0)
+    assert grown_to_cover(grid, -1.0, -1.0, 1.0, 1.0, step_m=1.0) is grid
+    big = grown_to_cover(grid, -1.0, -1.0, 5.3, 1.0, step_m=1.0)
+    assert big.shape[0] == grid.shape[0] and big.shape[1] == grid.shape[1] + 17 + 5
+    assert big.origin_x_m == grid.origin_x_m and big.origin_y_m == grid.origin_y_m
+    np.testing.assert_array_equal(big.seen[:, : grid.shape[1]], grid.seen)
+    np.testing.assert_array_equal(big.occ[:, : grid.shape[1]], grid.occ)
+    left = grown_to_cover(grid, -2.5, -2.9, 1.0, 1.0, step_m=1.0)
+    dx = round((grid.origin_x_m - left.origin_x_m) / 0.2)
+    dy = round((grid.origin_y_m - left.origin_y_m) / 0.2)
+    assert (dx, dy) == (3 + 5, 5 + 5)
+    np.testing.assert_array_equal(left.seen[dy:dy + grid.shape[0], dx:dx + grid.shape[1]], grid.seen)
+    assert left.opaque is not None and left.opaque.shape == left.shape
