@@ -36,6 +36,20 @@ from worlds.maps import load_world
 METRICS = ("distance_to_90_m", "distance_to_95_m", "distance_to_99_m", "coverage_fraction", "distance_m",
            "interventions", "wall_s", "decision_ms_p50", "decision_ms_p99", "places", "steps",
            "view_coverage_fraction")
+SERVICES = ("belief", "planner", "perception", "simulator", "motion")
+SERVICE_METRICS = tuple(f"{svc}_{m}" for svc in SERVICES for m in ("handle_ms_p50", "handle_ms_p99", "rss_peak_mb"))
+"""Per service, from its last ``Health`` (``metrics.json``'s ``service_handle_ms``)."""
+
+
+def service_metrics(metrics: dict[str, Any]) -> dict[str, float | None]:
+    """``SERVICE_METRICS`` of one run's metrics (None for a service that sent no ``Health``)."""
+    costs = metrics.get("service_handle_ms") or {}
+    out: dict[str, float | None] = {}
+    for svc in SERVICES:
+        c = costs.get(svc) or {}
+        out.update({f"{svc}_handle_ms_p50": c.get("p50"), f"{svc}_handle_ms_p99": c.get("p99"),
+                    f"{svc}_rss_peak_mb": c.get("rss_peak_mb")})
+    return out
 
 
 def spread(values: list[float | None]) -> dict[str, float | None]:
@@ -49,7 +63,8 @@ def spread(values: list[float | None]) -> dict[str, float | None]:
 
 def summarise(results: dict[str, dict[str, list[dict[str, Any]]]]) -> dict[str, Any]:
     """Per world and planner, the spread of every metric."""
-    return {world: {planner: {m: spread([r.get(m) for r in runs]) for m in METRICS} | {"runs": len(runs)}
+    return {world: {planner: {m: spread([r.get(m) for r in runs]) for m in METRICS + SERVICE_METRICS}
+                    | {"runs": len(runs)}
                     for planner, runs in by_planner.items()} for world, by_planner in results.items()}
 
 
@@ -71,6 +86,24 @@ def table(summary: dict[str, Any]) -> str:
             lines.append(f"| {world} | {planner} | {s['runs']} | {fmt(s['distance_to_95_m'])} | "
                          f"{fmt(s['distance_to_99_m'])} | {fmt(s['coverage_fraction'], pct=True)} % | "
                          f"{s['interventions']['max'] if total is not None else '-'} max |")
+    return "\n".join(lines) + "\n"
+
+
+def service_table(summary: dict[str, Any]) -> str:
+    """A Markdown table of what the runs cost: decisions, belief and planner handle times, memory, wall time."""
+    lines = ["| world | planner | decision p99 (ms) | belief handle p50 / p99 (ms) | planner handle p99 (ms) | "
+             "peak RSS belief / planner / perception (MB) | wall (s) |", "|---|---|---|---|---|---|---|"]
+
+    def med(s: dict[str, Any], key: str) -> str:
+        v = s.get(key, {}).get("median")
+        return "-" if v is None else f"{v:.1f}"
+
+    for world, by_planner in summary.items():
+        for planner, s in by_planner.items():
+            lines.append(f"| {world} | {planner} | {med(s, 'decision_ms_p99')} | {med(s, 'belief_handle_ms_p50')} / "
+                         f"{med(s, 'belief_handle_ms_p99')} | {med(s, 'planner_handle_ms_p99')} | "
+                         f"{med(s, 'belief_rss_peak_mb')} / {med(s, 'planner_rss_peak_mb')} / "
+                         f"{med(s, 'perception_rss_peak_mb')} | {med(s, 'wall_s')} |")
     return "\n".join(lines) + "\n"
 
 
@@ -173,6 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                  "start_index": k, "start": None})
                 sys.stderr.write(f"bench explore: {world} {planner} start {k}\n")
                 metrics = run_exploration(run_args, run_dir, show_progress=False)
+                metrics = {**metrics, **service_metrics(metrics)}
                 results.setdefault(world, {}).setdefault(planner, []).append(metrics)
                 dirs.setdefault(world, {}).setdefault(planner, []).append(run_dir)
                 if planner == "aif" and args.goals:
@@ -191,8 +225,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (args.out / "table.md").write_text(table({w: {p: s for p, s in v.items() if p != "goal_reaching"}
-                                              for w, v in summary.items()}))
+    runs_only = {w: {p: s for p, s in v.items() if p != "goal_reaching"} for w, v in summary.items()}
+    (args.out / "table.md").write_text(table(runs_only) + "\n" + service_table(runs_only))
     (args.out / "goals.json").write_text(json.dumps(goals, indent=1) + "\n")
     sys.stdout.write(json.dumps(summary) + "\n")
     return 0

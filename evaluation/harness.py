@@ -36,6 +36,17 @@ from schemas.simulator import SimCommand, TruthState
 log = logging.getLogger(__name__)
 
 
+def service_costs(health: Health) -> dict[str, float]:
+    """What a service's last ``Health`` says it costs.
+
+    Returns:
+        ``p50``, ``p99``, ``max``: handle time over its last 256 messages, ms; ``rss_peak_mb``: its
+        peak resident memory, MB.
+    """
+    return {"p50": round(health.handle_ms_p50, 3), "p99": round(health.handle_ms_p99, 3),
+            "max": round(health.handle_ms_max, 3), "rss_peak_mb": round(health.rss_peak_mb, 1)}
+
+
 @dataclass
 class Limits:
     """When a run ends if the planner does not say it is complete.
@@ -143,8 +154,7 @@ class Harness:
         self.record.grid = self.bus.query(GridRequest(), OccupancyGrid, timeout_s=5.0)
         self.send_mission(MissionKind.STOP)
         self.record.rejected_messages = sum(h.rejected_total for h in self.health.values())
-        self.record.service_handle_ms = {name: {"p50": round(h.handle_ms_p50, 3), "max": round(h.handle_ms_max, 3)}
-                                         for name, h in sorted(self.health.items())}
+        self.record.service_handle_ms = {name: service_costs(h) for name, h in sorted(self.health.items())}
         if self.record_path is not None:
             save_record(self.record_path, self.record)
         return self.record
