@@ -11,7 +11,8 @@ motion, simulator) and writes, under ``--out``:
   ``failed`` count), runs that ended by themselves, interventions (total), coverage of the
   ceiling; per world the ratios aif/frontier, aif/oracle, frontier/oracle of those medians, and
   the median of each ratio over the worlds (``benchmarks/suite_report.py``);
-- ``table.md``: the same as one Markdown table, the ratios and the overall figures;
+- ``table.md``: the same as one Markdown table, the ratios and the overall figures, then what the
+  runs cost (median decision time, handle times and peak memory of the services);
 - ``coverage_<world>.png``: coverage of the ceiling against distance, every run, one colour per planner;
 - with goals (default for ``--worlds``, ``--goals`` for a suite): after each aif run, ``cogmap reach``
   to a near and a far place of the run (``goals.json``, ``goals_<world>.png``; Fig. 7).
@@ -40,7 +41,7 @@ from typing import Any, NoReturn
 
 from benchmarks.goals import goal_chart, goal_runs
 from benchmarks.suite import PLANNERS, RunLimits, WorldRun, adhoc_suite, load_suite, prepare, suite_names
-from benchmarks.suite_report import summarise, table, to_json
+from benchmarks.suite_report import service_table, summarise, table, to_json
 from evaluation.charts import PLANNER_COLOURS, Curve, coverage_figure, write_figure
 from evaluation.explore import add_run_args, build_compose, cache_dir, run_exploration
 from schemas.errors import CogmapError
@@ -48,9 +49,26 @@ from services.simulator.checkpoint import ensure_ceiling
 from services.simulator.config import SimulatorConfig
 from worlds.maps import WORLD_NAMES, Pose, load_world
 
+SERVICES = ("belief", "planner", "perception", "simulator", "motion")
+SERVICE_METRICS = tuple(f"{svc}_{m}" for svc in SERVICES for m in ("handle_ms_p50", "handle_ms_p99", "rss_peak_mb"))
+"""Per service, from its last ``Health`` (``metrics.json``'s ``service_handle_ms``)."""
+
+
+def service_metrics(metrics: dict[str, Any]) -> dict[str, float | None]:
+    """``SERVICE_METRICS`` of one run's metrics (None for a service that sent no ``Health``)."""
+    costs = metrics.get("service_handle_ms") or {}
+    out: dict[str, float | None] = {}
+    for svc in SERVICES:
+        c = costs.get(svc) or {}
+        out.update({f"{svc}_handle_ms_p50": c.get("p50"), f"{svc}_handle_ms_p99": c.get("p99"),
+                    f"{svc}_rss_peak_mb": c.get("rss_peak_mb")})
+    return out
+
+
 KEPT = ("world", "planner", "start_index", "coverage_fraction", "coverage_ceiling", "coverage_of_ceiling",
         "distance_to_90_m", "distance_to_95_m", "distance_to_99_m", "distance_m", "ended_by_itself", "finished",
-        "interventions", "stall_kicks", "wall_s", "steps", "decision_ms_p50", "decision_ms_p99", "error")
+        "interventions", "stall_kicks", "wall_s", "steps", "decision_ms_p50", "decision_ms_p99", "error",
+        *SERVICE_METRICS)
 
 
 @dataclass(frozen=True)
@@ -89,7 +107,8 @@ def run_task(base: argparse.Namespace, task: Task, run_dir: Path) -> dict[str, A
         metrics = {"error": str(exc), "coverage_fraction": 0.0, "coverage_of_ceiling": 0.0, "distance_m": 0.0,
                    "distance_to_90_m": None, "distance_to_95_m": None, "distance_to_99_m": None,
                    "ended_by_itself": False, "interventions": 0, "wall_s": time.monotonic() - t0}
-    return {**metrics, "world": task.world.label, "planner": task.planner, "start_index": task.start_index}
+    return {**metrics, **service_metrics(metrics), "world": task.world.label, "planner": task.planner,
+            "start_index": task.start_index}
 
 
 def precompute_ceilings(base: argparse.Namespace, tasks: list[Task], cache: Path) -> dict[str, list[float]]:
@@ -231,7 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if goals:
         out["goal_reaching"] = goals
     (args.out / "summary.json").write_text(json.dumps(out, indent=1) + "\n")
-    (args.out / "table.md").write_text(table(summary))
+    (args.out / "table.md").write_text(table(summary) + "\n" + service_table(by_world))
     if goals:
         (args.out / "goals.json").write_text(json.dumps(goals, indent=1) + "\n")
     sys.stdout.write(json.dumps(out) + "\n")

@@ -180,3 +180,24 @@ def table(summary: Mapping[str, Any]) -> str:
         lines.append(f"| {planner} | {s['runs']} | {s['ended_by_itself']} | {s['interventions_total']} | "
                      f"{s['runs_below_97_percent_of_ceiling']} | {medians} | {s['wall_s_total']:.0f} |")
     return "\n".join(lines) + "\n"
+
+
+def service_table(runs: Runs) -> str:
+    """What the runs cost, as Markdown.
+
+    Per world and planner the medians of the decision time, the belief's and planner's handle
+    times, peak memory and wall time (from each run's last ``Health``).
+    """
+    lines = ["| world | planner | decision p99 (ms) | belief handle p50 / p99 (ms) | planner handle p99 (ms) | "
+             "peak RSS belief / planner / perception (MB) | wall (s) |", "|---|---|---|---|---|---|---|"]
+    for world, by_planner in runs.items():
+        for planner, items in by_planner.items():
+            def med(key: str, items: Sequence[Mapping[str, Any]] = items) -> str:
+                values = [float(r[key]) for r in items if r.get(key) is not None]
+                return f"{statistics.median(values):.1f}" if values else "-"
+
+            lines.append(f"| {world} | {planner} | {med('decision_ms_p99')} | {med('belief_handle_ms_p50')} / "
+                         f"{med('belief_handle_ms_p99')} | {med('planner_handle_ms_p99')} | "
+                         f"{med('belief_rss_peak_mb')} / {med('planner_rss_peak_mb')} / "
+                         f"{med('perception_rss_peak_mb')} | {med('wall_s')} |")
+    return "\n".join(lines) + "\n"

@@ -27,8 +27,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from evaluation.harness import Harness, Limits, ProgressDisplay
+from evaluation.harness import Harness, Limits
 from evaluation.preflight import check_run, world_param
+from evaluation.progress import ProgressDisplay
 from evaluation.record import free_path, recording
 from evaluation.report import RunRecord, load_record, write_report
 from evaluation.view import attached_view

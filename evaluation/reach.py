@@ -27,9 +27,9 @@ from typing import Any
 
 from evaluation.explore import build_compose, parse_pose
 from evaluation.goals import GoalSpec, image_message, resume_from, run_goals, world_to_believed
-from evaluation.harness import ProgressDisplay
 from evaluation.pictures import read_truth
 from evaluation.preflight import world_of
+from evaluation.progress import ProgressDisplay
 from evaluation.report import write_decisions
 from runtime.files import write_json_atomic
 from schemas.errors import ConfigError

@@ -1,14 +1,15 @@
 """Bus adapter of the belief service: observations in, map deltas and belief states out.
 
-No domain logic: it calls ``core.step``, numbers the messages, checkpoints after every step and
-answers ``MapSnapshotRequest``. Logging lives here, not in the core.
+No domain logic: it calls ``core.step``, numbers the messages, makes every step durable
+(``checkpoint.BeliefStore``: a journal record per step, snapshots now and then) and answers
+``MapSnapshotRequest``. Logging lives here, not in the core.
 
 Meaning checks (``config.plausibility``): an observation whose step is far beyond the last one, whose
 odometry moved farther than the robot can drive in the elapsed ticks, or whose move reports such a
 displacement is refused (``InputRejected``: counted in ``Health.rejected``, nothing changes); the same
 odometry jump seen ``strikes`` times in a row is accepted with the dead reckoning re-anchored.
-A checkpoint that cannot be read or written is a ``ServiceFailure``: the service stops and says why
-rather than start an empty map over it or go on without saving.
+A checkpoint that cannot be read (no intact snapshot left) or written is a ``ServiceFailure``: the
+service stops and says why rather than start an empty map over it or go on without saving.
 """
 
 from __future__ import annotations
@@ -51,20 +52,25 @@ class BeliefHandler:
         self._strikes = 0
         self._state_sent = False
         self._dir = Path(config.checkpoint_dir) if config.checkpoint_dir else None
+        self.store = (checkpoint.BeliefStore(self._dir, compact_every=config.checkpoint_compact_every)
+                      if self._dir is not None else None)
         self._restore()
 
     def _restore(self) -> None:
-        if self._dir is None:
+        if self.store is None:
             return
         try:
-            restored = checkpoint.load(self._dir, self.config)
-        except Exception as exc:  # any damage (BeliefError, a truncated zip, bad arrays): say so and stop
+            restored = self.store.load(self.config)
+        except Exception as exc:  # any damage (CheckpointError, a truncated zip, bad arrays): say so and stop
             raise ServiceFailure(f"the checkpoint in {self._dir} cannot be read ({type(exc).__name__}: {exc}); "
                                  "move it aside to start a new map") from exc
-        if restored is not None:
-            self.belief, self.map_seq, self.state_seq = restored
-            log.info("belief: restored %d places at step %d (map seq %d) from %s",
-                     self.belief.places.place_count, self.belief.last_step, self.map_seq, self._dir)
+        if restored is None:
+            return
+        for note in restored.notes:
+            log.error("belief: checkpoint: %s", note)
+        self.belief, self.map_seq, self.state_seq = restored.belief, restored.map_seq, restored.state_seq
+        log.info("belief: restored %d places at step %d (map seq %d) from %s",
+                 self.belief.places.place_count, self.belief.last_step, self.map_seq, restored.source)
 
     def handle(self, msg: Message) -> Iterable[Message]:
         """Handle an ``Observation`` (one model step) or a ``Mission``.
@@ -87,7 +93,8 @@ class BeliefHandler:
                       self.belief.last_step)
             return []
         msg = self._plausible(msg)
-        self.belief, report = core.step(self.belief, msg, self.config)
+        before = self.belief
+        self.belief, report = core.step(before, msg, self.config)
         self._any_step = False
         if report.move_disagreed and msg.move is not None:
             log.warning("belief: step %d: move %d reported (%.2f m, %.2f m, %.2f rad), odometry disagrees; "
@@ -97,12 +104,7 @@ class BeliefHandler:
         self.state_seq += 1
         update = messages.map_update(self.belief, report, seq=self.map_seq, config=self.config)
         state = self._state(msg)
-        if self._dir is not None:
-            try:
-                checkpoint.save(self._dir, self.belief, map_seq=self.map_seq, state_seq=self.state_seq)
-            except OSError as exc:
-                raise ServiceFailure(describe_os_error(exc, f"cannot save the checkpoint of step {msg.step} "
-                                                            f"to {self._dir}")) from exc
+        self.checkpoint(before, report, sweep_range_m=msg.scan.range_max_m if msg.scan is not None else None)
         self._state_sent = True
         log.debug("belief: step %d place %d conf %.2f places %d", msg.step, state.current_place_id,
                   state.confidence, state.place_count)
@@ -176,6 +178,21 @@ class BeliefHandler:
             return obs
         still = move.model_copy(update={"believed_dx_m": 0.0, "believed_dy_m": 0.0, "believed_dyaw_rad": 0.0})
         return obs.model_copy(update={"move": still})
+
+    def checkpoint(self, before: core.Belief, report: core.StepReport, *, sweep_range_m: float | None) -> None:
+        """Make the step just made durable (a journal record; nothing without a checkpoint folder).
+
+        Raises:
+            ServiceFailure: the record cannot be written (a full or read-only disk): nothing pretends to save.
+        """
+        if self.store is None:
+            return
+        try:
+            self.store.commit(before, self.belief, report, map_seq=self.map_seq, state_seq=self.state_seq,
+                              sweep_range_m=sweep_range_m)
+        except OSError as exc:
+            raise ServiceFailure(describe_os_error(exc, f"cannot save the checkpoint of step {self.belief.last_step} "
+                                                        f"to {self._dir}")) from exc
 
     def serve(self, request: Message) -> Message:
         """Answer ``MapSnapshotRequest`` with the whole map, ``GridRequest`` with the occupancy grid.

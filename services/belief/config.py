@@ -79,7 +79,8 @@ class BeliefConfig(_Model):
         learn_min_probability: Posterior entries below this are not learned from.
         visibility_enabled: Keep the lidar visibility grid and estimate each place's novelty.
         visibility_cell_m: Cell side of the visibility grid.
-        visibility_extent_m: Side of the square grid, centred on the first believed pose.
+        visibility_extent_m: Side of the square grid at first, centred on the first believed pose; a
+            sweep that reaches beyond it grows it by what it needs plus a quarter of this.
         novelty_range_m: Range of the novelty ray casting (at most the lidar's range).
         novelty_rays: Rays of the novelty ray casting (over 360 degrees).
         novelty_step_m: Radial sample spacing of the ray casting.
@@ -238,7 +239,10 @@ class BeliefServiceConfig(BeliefConfig):
     """The belief model plus the adapter's own settings.
 
     Attributes:
-        checkpoint_dir: Directory of the per-step checkpoint; None disables checkpoints.
+        checkpoint_dir: Directory of the checkpoint (a journal record per step, snapshots now and
+            then: ``checkpoint.BeliefStore``); None disables checkpoints.
+        checkpoint_compact_every: Journal records after which a new snapshot of the whole model is
+            written (and a new journal begun).
         top_places: Posterior entries published in ``BeliefState.top_places``.
         grid_publish_every: Publish the ``OccupancyGrid`` every this many observations (0: never;
             it is always served on ``grid_request``).
@@ -246,6 +250,7 @@ class BeliefServiceConfig(BeliefConfig):
     """
 
     checkpoint_dir: str | None = None
+    checkpoint_compact_every: int = Field(default=1000, ge=1)
     top_places: int = Field(default=8, ge=1, le=32)
     grid_publish_every: int = Field(default=5, ge=0)
     plausibility: Plausibility = Field(default_factory=Plausibility)

@@ -6,6 +6,9 @@ Pure: no I/O, no clock. The belief keeps a coarse visibility grid in the believe
 - ``seen``: the cell was crossed by a beam or held a beam's end point (monotone: once seen, seen).
 - ``occ``: a small signed evidence count per cell, +``hit`` for a beam ending in it, -1 for a beam
   crossing it, clamped to +-``clamp``; a cell is occupied when ``occ > 0``.
+- ``opaque``: the occupied cells dilated by one cell (3 x 3), what stops a novelty ray and scores
+  a scan match; kept up to date by ``integrate_scan`` around the cells whose occupancy flipped
+  (the same array ``ndimage.binary_dilation`` gives, without a pass over the whole grid).
 
 ``integrate_observation`` adds one observation's sweep; ``match_scan`` / ``scan_correction`` lay a
 sweep on the grid to correct odometry drift. What the grid implies for exploration lives in
@@ -50,6 +53,8 @@ class VisibilityGrid:
         origin_y_m: y of that corner, metres.
         cell_m: Cell side, metres.
         scans: Scans integrated.
+        opaque: Shape (rows, cols), occupied cells dilated by one cell; None until first asked for
+            (``opaque_cells``).
     """
 
     seen: BoolArray
@@ -58,6 +63,7 @@ class VisibilityGrid:
     origin_y_m: float
     cell_m: float
     scans: int = 0
+    opaque: BoolArray | None = None
 
     @staticmethod
     def empty(centre_x_m: float, centre_y_m: float, *, extent_m: float, cell_m: float) -> VisibilityGrid:
@@ -81,6 +87,60 @@ class VisibilityGrid:
         h, w = self.shape
         inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
         return np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1), inside
+
+
+_NEIGHBOURS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1))
+
+
+def dilate_occupied(occupied: BoolArray) -> BoolArray:
+    """Occupied cells dilated by one cell (3 x 3, nothing beyond the border), the whole grid."""
+    if not occupied.any():
+        return np.zeros_like(occupied)
+    return np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
+
+
+def opaque_cells(grid: VisibilityGrid) -> BoolArray:
+    """``grid.opaque``, or the dilation of its occupied cells when the grid does not carry it."""
+    if grid.opaque is not None:
+        return grid.opaque
+    return dilate_occupied(grid.occ > 0)
+
+
+def _update_opaque(opaque: BoolArray, occ: Int8Array, flipped: npt.NDArray[np.int64]) -> BoolArray:
+    """``dilate_occupied(occ > 0)`` from the old dilation, given the flat cells whose occupancy flipped."""
+    out = opaque.copy()
+    if flipped.size == 0:
+        return out
+    h, w = occ.shape
+    fr, fc = np.divmod(flipped, w)
+    rows = np.concatenate([fr + dr for dr, _ in _NEIGHBOURS])
+    cols = np.concatenate([fc + dc for _, dc in _NEIGHBOURS])
+    ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    cells = np.unique(rows[ok] * w + cols[ok])
+    cr, cc = np.divmod(cells, w)
+    value = np.zeros(cells.size, dtype=bool)
+    for dr, dc in _NEIGHBOURS:
+        r, c = cr + dr, cc + dc
+        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        value[inside] |= occ[r[inside], c[inside]] > 0
+    out.reshape(-1)[cells] = value
+    return out
+
+
+def unique_cells(rows: npt.NDArray[np.int64], cols: npt.NDArray[np.int64], width: int) -> npt.NDArray[np.int64]:
+    """``np.unique(rows * width + cols)``, by marking the cells in their bounding box (no sort).
+
+    A sweep's cells lie within its range of the robot, so the box is small next to the grid and
+    the work does not grow with the map.
+    """
+    if rows.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    r0, c0 = int(rows.min()), int(cols.min())
+    bw = int(cols.max()) - c0 + 1
+    box = np.zeros((int(rows.max()) - r0 + 1) * bw, dtype=bool)
+    box[(rows - r0) * bw + (cols - c0)] = True
+    local = np.flatnonzero(box)
+    return (local // bw + r0) * width + (local % bw + c0)
 
 
 def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float,
@@ -115,19 +175,26 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     fr, fc, fin = grid.cells(x_m + cos[:, None] * t[None, :], y_m + sin[:, None] * t[None, :])
     keep = free_mask & fin
     h, w = grid.shape
-    free_flat = np.unique(fr[keep] * w + fc[keep])
+    free_flat = unique_cells(fr[keep], fc[keep], w)
     hr, hc, hin = grid.cells(x_m + cos[hit] * r[hit], y_m + sin[hit] * r[hit])
-    hit_flat = np.unique(hr[hin] * w + hc[hin])
+    hit_flat = unique_cells(hr[hin], hc[hin], w)
     free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
     seen = grid.seen.copy()
     occ = grid.occ.copy()
     sflat, oflat = seen.reshape(-1), occ.reshape(-1)
     sflat[free_flat] = True
     sflat[hit_flat] = True
+    touched = np.concatenate([free_flat, hit_flat])
+    was = oflat[touched] > 0
     oflat[free_flat] = np.maximum(oflat[free_flat].astype(np.int16) - 1, -_CLAMP).astype(np.int8)
     oflat[hit_flat] = np.minimum(oflat[hit_flat].astype(np.int16) + _HIT, _CLAMP).astype(np.int8)
+    if grid.opaque is None:
+        opaque = dilate_occupied(occ > 0)
+    else:
+        opaque = _update_opaque(grid.opaque, occ, touched[was != (oflat[touched] > 0)])
     return VisibilityGrid(seen=readonly(seen), occ=readonly(occ), origin_x_m=grid.origin_x_m,
-                          origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1)
+                          origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1,
+                          opaque=readonly(opaque))
 
 
 def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float, y_m: float,
@@ -163,8 +230,7 @@ def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArra
     occupied = grid.occ > 0
     if r.size < 20 or np.count_nonzero(occupied) < 50:
         return 0.0, 0.0, 0.0
-    score_map = occupied.astype(np.int8) + ndimage.binary_dilation(
-        occupied, structure=np.ones((3, 3), dtype=bool)).astype(np.int8)
+    score_map = occupied.astype(np.int8) + opaque_cells(grid).astype(np.int8)
     turns = np.arange(-max_turn_rad, max_turn_rad + 1e-9, turn_step_rad)
     shifts = np.arange(-max_shift_m, max_shift_m + 1e-9, shift_step_m)
     ex = r[None, :] * np.cos(a[None, :] + yaw_rad + turns[:, None])  # (T, B)
@@ -194,12 +260,41 @@ def scan_correction(grid: VisibilityGrid, obs: Observation, x_m: float, y_m: flo
                       min_gain=config.scan_match_min_gain)
 
 
+def grown_to_cover(grid: VisibilityGrid, x0_m: float, y0_m: float, x1_m: float, y1_m: float, *,
+                   step_m: float) -> VisibilityGrid:
+    """``grid``, or a larger one holding the same cells, so that the box ``[x0, x1] x [y0, y1]`` is inside it.
+
+    A side the box crosses is moved out by what the box needs plus ``step_m`` (so that a robot
+    walking along it does not grow the grid every step); the cells keep their lattice (the origin
+    moves by whole cells) and the new cells are unknown. Nothing changes for a box inside.
+    """
+    h, w = grid.shape
+    c = grid.cell_m
+    c0 = math.floor((x0_m - grid.origin_x_m) / c)
+    c1 = math.floor((x1_m - grid.origin_x_m) / c)
+    r0 = math.floor((y0_m - grid.origin_y_m) / c)
+    r1 = math.floor((y1_m - grid.origin_y_m) / c)
+    if c0 >= 0 and r0 >= 0 and c1 < w and r1 < h:
+        return grid
+    extra = int(math.ceil(step_m / c))
+    left = -c0 + extra if c0 < 0 else 0
+    right = c1 - (w - 1) + extra if c1 >= w else 0
+    below = -r0 + extra if r0 < 0 else 0
+    above = r1 - (h - 1) + extra if r1 >= h else 0
+    pad = ((below, above), (left, right))
+    opaque = None if grid.opaque is None else readonly(np.pad(grid.opaque, pad))
+    return VisibilityGrid(seen=readonly(np.pad(grid.seen, pad)), occ=readonly(np.pad(grid.occ, pad)),
+                          origin_x_m=grid.origin_x_m - left * c, origin_y_m=grid.origin_y_m - below * c, cell_m=c,
+                          scans=grid.scans, opaque=opaque)
+
+
 def integrate_observation(grid: VisibilityGrid | None, obs: Observation, x_m: float, y_m: float, yaw_rad: float,
                           config: BeliefConfig) -> VisibilityGrid | None:
     """The grid after the observation's lidar sweep at the believed pose (unchanged without a sweep).
 
     Args:
-        grid: The grid before, None if no sweep was integrated yet (then one is centred here).
+        grid: The grid before, None if no sweep was integrated yet (then one is centred here). A
+            grid the sweep would reach beyond grows first (``grown_to_cover``).
         obs: The observation (``scan`` may be None).
         x_m: Believed x of the robot, metres.
         y_m: Believed y, metres.
@@ -211,6 +306,9 @@ def integrate_observation(grid: VisibilityGrid | None, obs: Observation, x_m: fl
         return grid
     if grid is None:
         grid = VisibilityGrid.empty(x_m, y_m, extent_m=config.visibility_extent_m, cell_m=config.visibility_cell_m)
+    reach = scan.range_max_m + grid.cell_m
+    grid = grown_to_cover(grid, x_m - reach, y_m - reach, x_m + reach, y_m + reach,
+                          step_m=config.visibility_extent_m / 4.0)
     ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)
     angles = scan_angles(scan)
     return integrate_scan(grid, ranges, angles, x_m=x_m, y_m=y_m, yaw_rad=yaw_rad, range_min_m=scan.range_min_m,

@@ -79,8 +79,8 @@ def test_killed_adapter_resumes_with_the_same_map(tmp_path):
     world = World()
     a = BeliefHandler(cfg)
     run_steps(a, world, 4)
-    assert (tmp_path / checkpoint.FILE_NAME).exists()
-    assert not list(tmp_path.glob(".belief-*"))  # no temporary file left behind
+    assert checkpoint.journal_path(tmp_path, 0).exists()
+    assert not list(tmp_path.glob(".*"))  # no temporary file left behind
     b = BeliefHandler(cfg)  # "killed": a new instance from the same directory
     assert b.map_seq == a.map_seq and b.state_seq == a.state_seq
     assert b.serve(MapSnapshotRequest()) == a.serve(MapSnapshotRequest())
@@ -92,11 +92,11 @@ def test_killed_adapter_resumes_with_the_same_map(tmp_path):
 @pytest.mark.parametrize("content", [b"not a zip", b"", b"PK\x03\x04truncated"])
 def test_damaged_checkpoint_stops_the_service_with_one_line(tmp_path, content):
     """Before: an empty map was started over the damaged file (or the service crash-looped on a truncated one)."""
-    (tmp_path / checkpoint.FILE_NAME).write_bytes(content)
+    (tmp_path / checkpoint.LEGACY_FILE).write_bytes(content)
     with pytest.raises(ServiceFailure, match="cannot be read") as info:
         BeliefHandler(BeliefServiceConfig(checkpoint_dir=str(tmp_path)))
     assert "\n" not in str(info.value)
-    assert (tmp_path / checkpoint.FILE_NAME).read_bytes() == content, "the damaged file is left as it was"
+    assert (tmp_path / checkpoint.LEGACY_FILE).read_bytes() == content, "the damaged file is left as it was"
 
 
 def test_runs_under_run_service_with_a_fake_bus():

@@ -7,7 +7,8 @@ import math
 
 from rich.console import Console
 
-from evaluation.harness import Harness, Limits, ProgressDisplay, progress_line
+from evaluation.harness import Harness, Limits
+from evaluation.progress import ProgressDisplay, progress_line
 from evaluation.report import RunRecord, TruthSample, compute_metrics, home_metrics
 from schemas.belief import GridRequest, MapSnapshot, MapSnapshotRequest, OccupancyGrid
 from schemas.mission import Mission, MissionKind
