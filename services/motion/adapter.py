@@ -5,9 +5,12 @@ No control logic here: ``services.motion.controller`` decides every command. The
 resends the last ``Twist`` after ``resend_period_s`` of wall-clock silence (harmless: the simulator
 ignores a Twist for another tick) and publishes each ``MoveResult``.
 
-Safety: when a goal ends, is superseded or the planner's liveliness token has been gone for
-``planner_lost_grace_s`` (wall clock: a fault timer; a token back sooner, as after motion's own
-stall, changes nothing), the next command is zero. In ``lockstep`` nothing is sent while no goal
+Safety: when a goal ends or is superseded the next command is zero. While the planner's liveliness
+token is away the robot holds: in ``lockstep`` no tick is answered (simulated time stands still), in
+``realtime`` every tick gets a zero ``Twist``; a token back within ``planner_lost_grace_s`` (wall
+clock: a fault timer) lets the goal go on exactly where it was, as after motion's own session
+dropped during a stall or a router restart, so the timer never changes what is decided; one gone
+longer cancels the goal. In ``lockstep`` nothing is sent while no goal
 is active (simulated time stands still); in ``realtime`` a zero ``Twist`` goes out on every new tick while idle.
 
 Determinism: in ``lockstep`` a tick is answered only with its own scan. A tick whose scan has not
@@ -92,7 +95,7 @@ class MotionHandler:
                             self.config.planner_lost_grace_s, self.state.goal.goal_id)
                 return self._cancel("planner liveliness lost")
         odom = self.odom
-        if odom is None:
+        if odom is None or self._holding():
             return []
         if self._tick_unanswered(odom) and now_s - self.odom_arrived_s >= self.config.resend_period_s:
             if self.config.clock != "realtime":
@@ -121,7 +124,7 @@ class MotionHandler:
             if self.planner_lost_s is not None:
                 log.info("motion: planner liveliness back within the grace period; the goal goes on")
             self.planner_lost_s = None
-            return []
+            return self._maybe_step()
         self.planner_lost_s = self.clock()
         return self.on_idle(self.clock()) if self.config.planner_lost_grace_s == 0 else []
 
@@ -179,10 +182,18 @@ class MotionHandler:
     def _tick_unanswered(self, odom: Odometry) -> bool:
         return self.last_twist is None or odom.tick > self.last_twist.tick
 
+    def _holding(self) -> bool:
+        """Whether a goal waits for its planner's token to come back (within the grace)."""
+        return self.planner_lost_s is not None and self.state.goal is not None
+
     def _maybe_step(self) -> list[Message]:
         odom, scan = self.odom, self.scan
         if odom is None or scan is None or scan.tick != odom.tick or not self._tick_unanswered(odom):
             return []
+        if self._holding():
+            if self.config.clock != "realtime":
+                return []  # lockstep: hold the tick; simulated time stands still until the planner is back
+            return [self._send(Twist(stamp_ns=odom.stamp_ns, tick=odom.tick, v_mps=0.0, w_radps=0.0))]
         self._stale_logged = False
         return self._step(scan, odom)
 

@@ -91,8 +91,9 @@ class MotionConfig(_Model):
         resend_period_s: Wall-clock silence after which the last Twist is sent again, s.
         planner_service: Liveliness name whose loss cancels the active goal.
         planner_lost_grace_s: Wall-clock time the planner's token may stay away before the goal is
-            cancelled, s. A token that comes back sooner (motion's own session dropped and came back
-            after a stall, a router restart) cancels nothing, so a stall does not change the run.
+            cancelled, s. Meanwhile the robot holds (lockstep: no tick answered; realtime: zero
+            commands); a token that comes back sooner (motion's own session dropped during a stall,
+            a router restart) lets the goal go on where it was.
         body: The robot's size and action model (``schemas.robot``); copied into ``controller``.
         controller: The controller's gains and limits.
     """

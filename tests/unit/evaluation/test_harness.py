@@ -152,3 +152,25 @@ def test_progress_on_a_terminal_draws_a_rich_bar():
         display({**STATUS, "phase": "home"})
     text = out.getvalue()
     assert "\x1b[" in text and "going home" in text and "45.7 %" in text and "places   23" in text
+
+
+def test_a_belief_is_judged_against_the_truth_of_its_own_observation():
+    """A state that answers the scan of tick 3 is paired with the truth of tick 3, not the later teleport."""
+    from schemas.base import Pose2D
+    from schemas.belief import BeliefState
+
+    bus = FakeBus()
+    robot = ScriptedRobot(bus)
+    harness = Harness(bus, RunRecord(world="grid"), limits=Limits(max_wall_s=5.0))
+    for _ in range(3):
+        robot.truth()  # ticks 1-3 at (1, 2)
+    robot.x = 9.0  # carried away at tick 4, before the belief answers the observation of tick 3
+    robot.truth()
+    bus.inject(BeliefState(stamp_ns=300_000_000, seq=1, step=1, map_seq=1, current_place_id=0, confidence=1.0,
+                           entropy_nats=0.0, believed=Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.0), localised=True,
+                           place_count=1, view_count=1))
+    harness._drain(0.05)
+    (sample,) = harness.record.beliefs
+    assert (sample.tick, sample.true_x_m) == (3, 1.0)
+    harness.close()
+

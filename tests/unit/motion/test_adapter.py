@@ -160,14 +160,15 @@ def test_planner_liveliness_lost_cancels_and_stops():
     assert list(handler.on_alive("planner", True)) == []
     assert list(handler.on_alive("belief", False)) == []
     assert list(handler.on_alive("planner", False)) == [], "a grace period first"
+    sim.step(tw.v_mps, tw.w_radps)
+    assert deliver(handler, sim) == [], "lockstep: the tick is held while the planner is away"
     clock.now += 1.9
     assert results(list(handler.on_idle(clock.now))) == []
     clock.now += 0.1
     out = list(handler.on_idle(clock.now))
     assert [r.status for r in results(out)] == [MoveStatus.CANCELLED]
     assert "liveliness" in results(out)[0].failure_reason
-    sim.step(tw.v_mps, tw.w_radps)
-    stop = twists(deliver(handler, sim))
+    stop = twists(out)
     assert len(stop) == 1 and stop[0].tick == sim.tick and stop[0].v_mps == 0.0 and stop[0].w_radps == 0.0
     sim.step(0.0, 0.0)
     assert deliver(handler, sim) == []
@@ -179,10 +180,13 @@ def test_a_planner_token_back_within_the_grace_cancels_nothing():
     handler = MotionHandler(MotionConfig(), clock=clock)
     sim = open_sim()
     handler.handle(move(x=2.0))
-    deliver(handler, sim)
+    tw = twists(deliver(handler, sim))[0]
     assert list(handler.on_alive("planner", False)) == []
+    sim.step(tw.v_mps, tw.w_radps)
+    assert deliver(handler, sim) == [], "held"
     clock.now += 0.5
-    assert list(handler.on_alive("planner", True)) == []
+    resumed = twists(list(handler.on_alive("planner", True)))
+    assert len(resumed) == 1 and resumed[0].tick == sim.tick and resumed[0].v_mps > 0, "the held tick answered"
     clock.now += 5.0
     assert results(list(handler.on_idle(clock.now))) == []
     assert handler.state.goal is not None and handler.state.goal.goal_id == 1
