@@ -67,8 +67,12 @@ class BeliefConfig(_Model):
         transition_weight: Exponent of the learned transition prior (odometry must be able to win).
         transition_prior: Dirichlet concentration c0 of the "any other place" outcome of every row.
         min_transition_mix: Lower bound of that outcome's share of a row.
-        lost_threshold: A localised belief whose top probability falls below this is lost.
-        relocalised_threshold: A lost belief is localised again when its top probability reaches this.
+        lost_threshold: A localised belief is lost when the posterior mass within
+            ``localised_radius_m`` of the most probable place falls below this.
+        relocalised_threshold: A lost belief is localised again when that mass reaches this.
+        localised_radius_m: Places this close to the most probable one are one hypothesis of where
+            the robot is: a robot between two places 0.5 m apart splits the posterior between them
+            and still knows where it is.
         view_conflict_ratio: A known view explained this many times better by a place beyond the
             influence radius than by the inferred place means "lost" (0 disables).
         pose_pull_gain: Share of the gap to the inferred place's pose closed per confident step.
@@ -146,15 +150,16 @@ class BeliefConfig(_Model):
     min_transition_mix: float = Field(default=0.05, gt=0.0, le=1.0)
     lost_threshold: float = Field(default=0.5, gt=0.0, lt=1.0)
     relocalised_threshold: float = Field(default=0.8, gt=0.0, le=1.0)
+    localised_radius_m: float = Field(default=1.0, ge=0.0, le=10.0)
     view_conflict_ratio: float = Field(default=10.0, ge=0.0)
-    pose_pull_gain: float = Field(default=0.5, ge=0.0, le=1.0)
+    pose_pull_gain: float = Field(default=0.0, ge=0.0, le=1.0)
     failure_statuses: tuple[Literal["blocked", "stalled", "timeout"], ...] = ("blocked", "stalled")
     max_support: int = Field(default=32, ge=1, le=1024)
     min_probability: float = Field(default=1e-6, gt=0.0, lt=0.01)
     view_candidates: int = Field(default=16, ge=0, le=1024)
     learn_min_probability: float = Field(default=0.05, gt=0.0, lt=1.0)
     visibility_enabled: bool = True
-    visibility_cell_m: float = Field(default=0.2, gt=0.01, le=2.0)
+    visibility_cell_m: float = Field(default=0.05, gt=0.01, le=2.0)
     visibility_extent_m: float = Field(default=100.0, gt=1.0, le=1000.0)
     novelty_range_m: float = Field(default=12.0, gt=0.1, le=100.0)
     novelty_rays: int = Field(default=72, ge=8, le=1440)

@@ -38,9 +38,10 @@ from services.belief.errors import ObservationError
 from services.belief.expansion import expand_sectors, rotate_sectors
 from services.belief.frontiers import link_frontiers
 from services.belief.graph import FloatArray, IntArray, MapEditor, PlaceMap, readonly
-from services.belief.inference import infer, view_conflict
+from services.belief.inference import infer, local_mass, view_conflict
 from services.belief.learning import learn_transitions, top_hypotheses
 from services.belief.novelty import estimate_novelty
+from services.belief.passage import passage
 from services.belief.relocalise import Fit, GridFit, global_match, is_kidnapped, scan_fit
 from services.belief.visibility import VisibilityGrid, integrate_observation, scan_correction
 
@@ -185,9 +186,10 @@ def _first_step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple
     if obs.view_id >= 0:
         editor.add_view(origin, obs.view_id, config.view_learning_rate)
     free = np.asarray(obs.sector_free_m, dtype=np.float64)
-    expand_sectors(editor, origin, bx, by, free, 1.0, config)
     grid = integrate_observation(belief.grid, obs, bx, by, byaw, config)
-    links, floors = link_frontiers(editor, grid, bx, by, belief.frontier_links, config)
+    passable = passage(grid, radius_m=config.body.radius_m) if grid is not None else None
+    expand_sectors(editor, origin, bx, by, free, 1.0, config, passable)
+    links, floors = link_frontiers(editor, grid, bx, by, belief.frontier_links, config, passable=passable)
     places = editor.freeze()
     novelty, touched = estimate_novelty(grid, belief.novelty_m2, places, obs, bx, by, config, floors=floors)
     new = Belief(places=places, q_ids=readonly(np.array([origin], dtype=np.int64)),
@@ -220,7 +222,7 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
     ids, probs = infer(editor, belief.q_ids, belief.q_probs, offset=off, displacement=np.array([dx, dy]),
                        action=action, view_id=obs.view_id, view_count=obs.view_count, predicted=(px, py),
                        config=config)
-    confidence = float(probs[0])
+    confidence = local_mass(editor.xy, ids, probs, radius_m=config.localised_radius_m)
     threshold = config.lost_threshold if belief.localised else config.relocalised_threshold
     localised = confidence >= threshold and not view_conflict(editor, int(ids[0]), obs.view_id, obs.view_count,
                                                               config)
@@ -237,14 +239,15 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
     if lidar is not None:
         bx, by, pyaw = lidar.x_m, lidar.y_m, lidar.yaw_rad
     elif localised:
-        gap_x, gap_y = editor.xy[place, 0] - px, editor.xy[place, 1] - py
-        if not belief.localised or math.hypot(gap_x, gap_y) > config.influence_radius_m:
+        if not belief.localised:  # re-localised: the evidence moved the belief to that place
             bx, by = float(editor.xy[place, 0]), float(editor.xy[place, 1])
-        else:
-            bx, by = px + config.pose_pull_gain * gap_x, py + config.pose_pull_gain * gap_y
         if config.scan_match_enabled and obs.scan is not None and belief.grid is not None:
             cx, cy, cyaw = scan_correction(belief.grid, obs, bx, by, pyaw, config)
             bx, by, pyaw = bx + cx, by + cy, wrap_angle(pyaw + cyaw)
+        if belief.localised:
+            gap_x, gap_y = editor.xy[place, 0] - bx, editor.xy[place, 1] - by
+            if math.hypot(gap_x, gap_y) <= config.influence_radius_m:
+                bx, by = bx + config.pose_pull_gain * gap_x, by + config.pose_pull_gain * gap_y
     learned = localised and belief.localised
     if learned and move is not None and action is not None and move.status != MoveStatus.CANCELLED:
         learn_transitions(editor, belief.q_ids, belief.q_probs, ids, probs, action=action,
@@ -254,13 +257,14 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
             for t, pt in top_hypotheses(ids, probs, config.learn_min_probability):
                 editor.add_view(t, obs.view_id, config.view_learning_rate * pt)
         editor.set_visited(place)
-        free = rotate_sectors(obs.sector_free_m, pyaw - obs.odom.yaw_rad)
-        expand_sectors(editor, place, bx, by, free, confidence, config)
     grid, novelty, touched, links = belief.grid, belief.novelty_m2, (), belief.frontier_links
     floors: dict[int, float] = {}
     if localised:
         grid = integrate_observation(grid, obs, float(bx), float(by), pyaw, config)
-        links, floors = link_frontiers(editor, grid, float(bx), float(by), links, config)
+        passable = passage(grid, radius_m=config.body.radius_m) if grid is not None else None
+        free = rotate_sectors(obs.sector_free_m, pyaw - obs.odom.yaw_rad)
+        expand_sectors(editor, place, bx, by, free, confidence, config, passable)
+        links, floors = link_frontiers(editor, grid, float(bx), float(by), links, config, passable=passable)
     places = editor.freeze()
     if localised:
         novelty, touched = estimate_novelty(grid, novelty, places, obs, float(editor.xy[place, 0]),

@@ -8,13 +8,14 @@ grow chains of hypothetical places, never beyond the measured free distance minu
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
 from schemas.geometry import TWO_PI, reverse_action, sector_mid, sector_of, sector_width
 from services.belief.config import BeliefConfig
 from services.belief.graph import BLOCKED, BoolArray, FloatArray, MapEditor
+from services.belief.passage import Passage
 
 
 def rotate_sectors(free_m: Iterable[float], offset_rad: float) -> FloatArray:
@@ -90,16 +91,21 @@ def corridor_clear_many(targets: FloatArray, free_m: FloatArray, *, radius_m: fl
 
 
 def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: FloatArray, weight: float,
-            config: BeliefConfig) -> None:
+                   config: BeliefConfig, passable: Passage | None = None) -> None:
     """Predicted transitions and hypothetical places along free sectors, from the robot's position.
 
     For each sector k: the target is the nearest existing place in the sector within
     ``sector_reach_m``, else a point ``step_m`` along the mid-angle (merged with a place within the
-    influence radius, else created as a hypothetical place). If a robot-wide corridor to it is free
-    (``corridor_clear``: never beyond free distance minus robot radius, neighbouring sectors
-    included), the row n[place, k] gains ``predicted_forward`` (reverse: ``predicted_reverse``);
+    influence radius, else created as a hypothetical place). If the way there is free for the
+    robot's body, the row n[place, k] gains ``predicted_forward`` (reverse: ``predicted_reverse``);
     otherwise the target loses ``predicted_blocked_*`` and BLOCKED gains as much. Free sectors
-    continue as a chain of up to ``expansion_depth`` places, each corridor-checked from the robot.
+    continue as a chain of up to ``expansion_depth`` places, each checked from the robot.
+
+    "Free for the body" is decided by the visibility grid when there is one (``passable``: every
+    point of the segment on a seen free cell with the robot's clearance, the first radius excepted:
+    a door seen at an angle is open, though no 30-degree sector sees through it), else by the
+    sector distances (``corridor_clear``: never beyond free distance minus robot radius,
+    neighbouring sectors included).
 
     Args:
         editor: The map being edited.
@@ -109,6 +115,7 @@ def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: Fl
         free: Free distance per sector in the believed frame, shape (n,), metres.
         weight: qs(place), scales every update.
         config: Model parameters.
+        passable: Where the body fits on this step's grid (``passage.passage``), or None.
     """
     n = config.body.sector_count
     rates = config.learning
@@ -126,12 +133,17 @@ def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: Fl
     mids = np.array([sector_mid(k, n) for k in range(n)])
     steps = np.arange(1, depth + 1) * config.body.step_m
     points = np.stack([np.outer(steps, np.cos(mids)), np.outer(steps, np.sin(mids))], axis=-1).astype(np.float64)
-    clear = corridor_clear_many(points.reshape(-1, 2), free, radius_m=radius).reshape(depth, n)
+
+    def clear_to(offsets: FloatArray) -> BoolArray:
+        if passable is not None:
+            return passable.clear_many(bx, by, offsets, skip_m=radius)
+        return corridor_clear_many(offsets, free, radius_m=radius)
+
+    clear = clear_to(points.reshape(-1, 2)).reshape(depth, n)
     existing_ids = sorted(set(nearest.values()))
     existing_clear: dict[int, bool] = {}
     if existing_ids:
-        offsets = editor.xy[np.array(existing_ids)] - (bx, by)
-        ok = corridor_clear_many(offsets, free, radius_m=radius)
+        ok = clear_to(editor.xy[np.array(existing_ids)] - (bx, by))
         existing_clear = {p: bool(c) for p, c in zip(existing_ids, ok, strict=True)}
 
     for k in range(n):
@@ -141,7 +153,7 @@ def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: Fl
         else:
             is_clear = bool(clear[0, k])
             if is_clear and config.expansion_depth > 0:
-                target = _merge_or_create(editor, bx, by, points[0, k], free, place, config)
+                target = _merge_or_create(editor, bx, by, points[0, k], clear_to, place, config)
         back = reverse_action(k, n)
         if target >= 0 and is_clear:
             editor.update_row(place, k, target, rates.predicted_forward * weight, **kw)
@@ -159,7 +171,7 @@ def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: Fl
         for j in range(1, config.expansion_depth):
             if not clear[j, k]:
                 break
-            nxt = _merge_or_create(editor, bx, by, points[j, k], free, place, config)
+            nxt = _merge_or_create(editor, bx, by, points[j, k], clear_to, place, config)
             if nxt < 0 or nxt == previous:
                 continue
             vx, vy = editor.xy[nxt] - editor.xy[previous]
@@ -169,8 +181,8 @@ def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: Fl
             previous = nxt
 
 
-def _merge_or_create(editor: MapEditor, bx: float, by: float, offset: FloatArray, free: FloatArray,
-                     place: int, config: BeliefConfig) -> int:
+def _merge_or_create(editor: MapEditor, bx: float, by: float, offset: FloatArray,
+                     clear_to: Callable[[FloatArray], BoolArray], place: int, config: BeliefConfig) -> int:
     """The place for a free point: an existing one within the influence radius, or a new one; -1 if none.
 
     An existing place is used only if the corridor to it is free too; the robot's own place is never
@@ -182,6 +194,5 @@ def _merge_or_create(editor: MapEditor, bx: float, by: float, offset: FloatArray
         existing = close[0]
         if existing == place:
             return -1
-        ox, oy = editor.xy[existing, 0] - bx, editor.xy[existing, 1] - by
-        return existing if corridor_clear(ox, oy, free, radius_m=config.body.radius_m) else -1
+        return existing if bool(clear_to((editor.xy[existing] - (bx, by)).reshape(1, 2))[0]) else -1
     return editor.add_place(x, y, visited=False)

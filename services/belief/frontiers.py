@@ -19,6 +19,7 @@ from scipy.sparse.csgraph import dijkstra
 from schemas.geometry import reverse_action, sector_of
 from services.belief.config import BeliefConfig
 from services.belief.graph import BLOCKED, BoolArray, FloatArray, IntArray, MapEditor
+from services.belief.passage import Passage, passage
 from services.belief.visibility import VisibilityGrid
 
 
@@ -56,17 +57,17 @@ class Frontiers:
 
 
 def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
-                     min_cells: int) -> Frontiers:
+                     min_cells: int, passable: Passage | None = None) -> Frontiers:
     """Clusters of reachable free cells that border unseen space (where a new view would reveal most).
 
-    A cell is *passable* when it is seen, not occupied and farther than ``clearance_m`` from every
-    occupied cell (occupied cells dilated by a disc of that radius); the robot reaches the passable
-    cells 8-connected to its own (or to the nearest passable cell within two clearances of it), so a
-    frontier is never behind a wall. A *frontier* cell is a reachable cell with an unseen
-    cell within ``2 ceil(clearance / cell) + 2`` 4-connected steps over seen-free cells (a narrow
-    sight line into unseen space ends there, walls do not let it through); frontier cells are
-    clustered 8-connected and clusters of fewer than ``min_cells``
-    are dropped. Computed on the bounding box of the seen cells only.
+    A cell is *passable* when the robot's disc fits there (``passage``: seen, not occupied, the
+    robot's clearance from every occupied cell by an exact distance transform); the robot reaches
+    the passable cells 8-connected to its own (or to the nearest passable cell within two clearances
+    of it), so a frontier is never behind a wall. A *frontier* cell is a reachable cell with an
+    unseen cell within ``2 ceil(clearance / cell) + 2`` 4-connected steps over seen-free cells (a
+    narrow sight line into unseen space ends there, walls do not let it through); frontier cells are
+    clustered 8-connected and clusters of fewer than ``min_cells`` are dropped. Computed on the
+    window of the seen cells only.
 
     Args:
         grid: The visibility grid.
@@ -74,29 +75,22 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         y_m: Robot y, metres.
         clearance_m: Distance to keep from occupied cells, metres (the robot radius).
         min_cells: Smallest cluster kept, cells.
+        passable: ``passage(grid, radius_m=clearance_m)`` if already computed.
 
     Returns:
         The frontiers (no points when nothing is seen or the robot is not on a passable cell).
     """
     empty = Frontiers(np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros((0, 0), dtype=bool), 0, 0)
-    seen_rows = np.flatnonzero(grid.seen.any(axis=1))
-    if seen_rows.size == 0:
+    if passable is None:
+        passable = passage(grid, radius_m=clearance_m)
+    if passable.ok.size == 0:
         return empty
-    seen_cols = np.flatnonzero(grid.seen.any(axis=0))
-    h, w = grid.shape
-    r0, r1 = max(0, int(seen_rows[0]) - 1), min(h, int(seen_rows[-1]) + 2)
-    c0, c1 = max(0, int(seen_cols[0]) - 1), min(w, int(seen_cols[-1]) + 2)
+    r0, c0 = passable.row0, passable.col0
+    r1, c1 = r0 + passable.ok.shape[0], c0 + passable.ok.shape[1]
     seen = grid.seen[r0:r1, c0:c1]
     occupied = grid.occ[r0:r1, c0:c1] > 0
     k = int(math.ceil(clearance_m / grid.cell_m))
-    if k > 0 and occupied.any():
-        yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
-        disc = (xx * xx + yy * yy) * grid.cell_m**2 <= clearance_m**2 + 1e-9
-        blocked = _dilate(occupied, disc)
-    else:
-        blocked = occupied
-    passable = seen & ~blocked
-    labels = _label8(passable)
+    labels = _label8(passable.ok)
     rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
     if not inside[0]:
         return empty
@@ -260,8 +254,8 @@ def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, 
 
 
 def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y_m: float,
-                   linked: frozenset[tuple[int, int]],
-                   config: BeliefConfig) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
+                   linked: frozenset[tuple[int, int]], config: BeliefConfig, *,
+                   passable: Passage | None = None) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
     """Make the grid's reachable frontier regions places the planner can reach, in place on ``editor``.
 
     The place graph only grows along free sectors from where the robot stood, so unseen space can
@@ -290,13 +284,17 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         y_m: Robot y, metres.
         linked: Pairs chained before.
         config: ``frontier_*``, ``body``, ``influence_radius_m``, ``learning``.
+        passable: ``passage(grid, radius_m=body.radius_m)`` if already computed.
 
     Returns:
         ``linked`` plus the pairs chained now, and the novelty floor of the frontier places (m²).
     """
     if grid is None or not config.frontier_places or config.frontier_max == 0:
         return linked, {}
-    fr = frontier_regions(grid, x_m, y_m, clearance_m=config.body.radius_m, min_cells=config.frontier_min_cells)
+    if passable is None:
+        passable = passage(grid, radius_m=config.body.radius_m)
+    fr = frontier_regions(grid, x_m, y_m, clearance_m=config.body.radius_m, min_cells=config.frontier_min_cells,
+                          passable=passable)
     if len(fr.points) == 0:
         return linked, {}
     out = set(linked)
@@ -330,12 +328,17 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         floors[target] = max(floors.get(target, 0.0), config.frontier_depth_m * size * grid.cell_m)
         if (source, target) not in out:
             out.add((source, target))
-            chain_places(editor, source, target, found[1], config)
+            chain_places(editor, source, target, found[1], config, passable=passable)
     return frozenset(out), floors
 
 
-def chain_places(editor: MapEditor, source: int, target: int, path: FloatArray, config: BeliefConfig) -> None:
-    """Predicted transitions source -> target along a grid path (shape (k, 2), metres), a place every ``step_m``."""
+def chain_places(editor: MapEditor, source: int, target: int, path: FloatArray, config: BeliefConfig, *,
+                 passable: Passage | None = None) -> None:
+    """Predicted transitions source -> target along a grid path (shape (k, 2), metres), a place every ``step_m``.
+
+    A point of the path becomes the nearest place within the influence radius if the way to it is
+    passable (``passable``: not a place behind the wall the path runs along), else a new one.
+    """
     n = config.body.sector_count
     rates = config.learning
     kw = {"max_targets": config.max_targets, "count_cap": config.count_cap}
@@ -347,7 +350,8 @@ def chain_places(editor: MapEditor, source: int, target: int, path: FloatArray, 
     for j in range(1, hops):
         k = min(int(np.searchsorted(along, total * j / hops)), len(path) - 1)
         x, y = float(path[k, 0]), float(path[k, 1])
-        close = editor.near(x, y, config.influence_radius_m)
+        close = [c for c in editor.near(x, y, config.influence_radius_m)
+                 if passable is None or passable.clear((x, y), (float(editor.xy[c, 0]), float(editor.xy[c, 1])))]
         node = close[0] if close else editor.add_place(x, y, visited=False)
         if node != nodes[-1] and node != target:
             nodes.append(node)

@@ -96,6 +96,27 @@ def infer(editor: MapEditor, q_ids: IntArray, q_probs: FloatArray, *, offset: Fl
     return ids, probs
 
 
+def local_mass(xy: FloatArray, ids: IntArray, probs: FloatArray, *, radius_m: float) -> float:
+    """Posterior mass of the places within ``radius_m`` of the most probable one (``ids[0]``).
+
+    Args:
+        xy: Place poses, shape (N, 2), metres.
+        ids: Posterior support, most probable first, shape (k,).
+        probs: Their probabilities, shape (k,), sum 1.
+        radius_m: Radius of one hypothesis, metres.
+
+    Examples:
+        >>> import numpy as np
+        >>> xy = np.array([[0.0, 0.0], [0.5, 0.0], [5.0, 0.0]])
+        >>> local_mass(xy, np.array([0, 1, 2]), np.array([0.5, 0.3, 0.2]), radius_m=1.0)
+        0.8
+    """
+    if len(ids) == 0:
+        return 0.0
+    d = np.hypot(*(xy[ids] - xy[ids[0]]).T)
+    return float(np.clip(probs[d <= radius_m].sum(), 0.0, 1.0))
+
+
 def view_conflict(editor: MapEditor, place: int, view_id: int, view_count: int, config: BeliefConfig) -> bool:
     """Whether a known view is explained far better by a place away from ``place`` (a kidnap sign).
 

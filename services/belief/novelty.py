@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from schemas.perception import Observation
@@ -48,8 +49,13 @@ class RayFan:
     unit_m2: float
 
 
-def ray_fan(range_m: float, *, rays: int, step_m: float, clear_m: float = 0.35) -> RayFan:
-    """The ray fan for novelty: ``rays`` directions, samples every ``step_m`` up to ``range_m``."""
+def ray_fan(range_m: float, *, rays: int, step_m: float, clear_m: float = 0.1) -> RayFan:
+    """The ray fan for novelty: ``rays`` directions, samples every ``step_m`` up to ``range_m``.
+
+    Samples nearer than ``clear_m`` never block (the place's own cell). It must stay below the
+    robot's clearance from walls: a place 0.25 m from a wall whose rays ignored their first 0.35 m
+    looked through the wall and promised the unknown outside the building.
+    """
     theta = (np.arange(rays) + 0.5) * 2.0 * math.pi / rays
     radii = (np.arange(int(math.floor(range_m / step_m))) + 0.5) * step_m
     area = radii * (2.0 * math.pi / rays) * step_m
@@ -59,9 +65,23 @@ def ray_fan(range_m: float, *, rays: int, step_m: float, clear_m: float = 0.35) 
                   (2.0 * math.pi / rays) * step_m * step_m / 2.0)
 
 
-def opaque_mask(grid: VisibilityGrid) -> BoolArray:
-    """Cells that stop a novelty ray: occupied cells dilated by one cell (3 x 3, ``VisibilityGrid.opaque``)."""
-    return opaque_cells(grid)
+def opaque_mask(grid: VisibilityGrid, *, radius_m: float = 0.15) -> BoolArray:
+    """Cells that stop a novelty ray: occupied cells dilated by a disc of ``radius_m`` (at least one cell).
+
+    A wall seen from afar is a row of hit cells with gaps between the beams (360 beams are 0.1 m
+    apart at 6 m): the dilation closes gaps up to twice the radius, so rays do not see "unknown
+    space" through a wall the lidar itself cannot see through. Up to a cell and a half it is the
+    grid's own 3 x 3 dilation (``VisibilityGrid.opaque``, kept up to date incrementally).
+    """
+    k = int(math.ceil(radius_m / grid.cell_m - 1e-9))
+    if k <= 1:
+        return opaque_cells(grid)
+    occupied = grid.occ > 0
+    if not occupied.any():
+        return occupied
+    yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+    disc = ((xx * xx + yy * yy) <= (radius_m / grid.cell_m) ** 2 + 1e-9).astype(np.uint8)
+    return cv2.dilate(occupied.astype(np.uint8), disc, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
 
 
 def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,

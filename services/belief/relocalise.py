@@ -72,10 +72,30 @@ def _endpoints(scan: LaserScan, stride: int) -> tuple[FloatArray, FloatArray]:
     return ranges[ok], angles[ok]
 
 
+FIT_CELL_M = 0.2
+"""The fits are scored on cells of at least this side (a finer grid is max-pooled to it): the
+thresholds were measured at 0.2 m, and a strict fit on 0.05 m cells fails true poses whose end points
+land a cell off after the scan matcher's 0.1 m steps."""
+
+
+def coarsened(grid: VisibilityGrid, cell_m: float) -> VisibilityGrid:
+    """``grid`` on cells of about ``cell_m`` (an integer multiple): seen if any cell was, occupied if any is."""
+    f = int(round(cell_m / grid.cell_m))
+    if f <= 1:
+        return grid
+    h, w = grid.shape
+    ph, pw = (-h) % f, (-w) % f
+    seen = np.pad(grid.seen, ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).any(axis=(1, 3))
+    occ = np.pad(grid.occ, ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).max(axis=(1, 3))
+    return VisibilityGrid(seen=seen, occ=occ.astype(np.int8), origin_x_m=grid.origin_x_m,
+                          origin_y_m=grid.origin_y_m, cell_m=grid.cell_m * f, scans=grid.scans)
+
+
 class GridFit:
-    """The grid's fit maps, computed once per grid: occupied-or-next-to-it and seen."""
+    """The grid's fit maps, computed once per grid: occupied-or-next-to-it and seen (on ``FIT_CELL_M`` cells)."""
 
     def __init__(self, grid: VisibilityGrid):
+        grid = coarsened(grid, FIT_CELL_M)
         self.grid = grid
         occupied = grid.occ > 0
         self.occupied: BoolArray = np.asarray(occupied, dtype=bool)

@@ -73,6 +73,7 @@ def test_restore_is_exact_after_every_step(tmp_path: Path, observations: tuple, 
 def test_a_restored_handler_goes_on_as_the_one_that_was_killed(tmp_path: Path, observations: tuple) -> None:
     a = feed(tmp_path, observations, upto=12, compact_every=5)
     b = restore(tmp_path, compact_every=5)
+    a.store = None  # a is the killed one: it goes on in memory only, as the reference (never two writers)
     for obs in observations[12:]:
         assert list(a.handle(obs)) == list(b.handle(obs))
     c = restore(tmp_path, compact_every=5)

@@ -44,9 +44,10 @@ def test_compiled_novelty_equals_the_numpy_ray_casting_to_rounding(beliefs: list
     for b in beliefs[::3]:
         assert b.grid is not None
         xy = np.concatenate([b.places.xy, rng.uniform(-15, 15, size=(50, 2))])  # places and anywhere, even outside
+        opaque = novelty.opaque_mask(b.grid)  # the same blocking cells: the ray casting itself is compared
         for f in (fan, coarse):
             new = novelty.expected_novelty(b.grid, xy, f)
-            old = legacy.expected_novelty(b.grid, xy, f)
+            old = legacy.expected_novelty(b.grid, xy, f, opaque=opaque)
             np.testing.assert_allclose(new, old, rtol=1e-12, atol=1e-12)
 
 
@@ -58,18 +59,24 @@ def test_scan_match_scores_are_unchanged(beliefs: list[Belief]) -> None:
 
 
 @pytest.mark.timeout(600)
-def test_frontier_regions_are_the_same(beliefs: list[Belief]) -> None:
+def test_frontier_regions_lie_where_the_body_fits(beliefs: list[Belief]) -> None:
+    """Since issue 12 the frontiers use ``passage`` (the body's clearance by a distance transform), no longer
+    the legacy disc dilation: the reachable cells are passable ones, and every frontier lies on one."""
+    from services.belief.passage import passage
+
     cfg = BeliefConfig()
     for b in beliefs:
         assert b.grid is not None
         new = frontiers.frontier_regions(b.grid, b.believed_x_m, b.believed_y_m, clearance_m=cfg.body.radius_m,
                                          min_cells=cfg.frontier_min_cells)
-        old = legacy.frontier_regions(b.grid, b.believed_x_m, b.believed_y_m, clearance_m=cfg.body.radius_m,
-                                      min_cells=cfg.frontier_min_cells)
-        np.testing.assert_array_equal(new.points, old.points)
-        np.testing.assert_array_equal(new.sizes, old.sizes)
-        np.testing.assert_array_equal(new.reachable, old.reachable)
-        assert (new.row0, new.col0) == (old.row0, old.col0)
+        ok = passage(b.grid, radius_m=cfg.body.radius_m)
+        assert (new.row0, new.col0) == (ok.row0, ok.col0)
+        assert not (new.reachable & ~ok.ok).any()
+        if len(new.points):
+            rows = np.floor((new.points[:, 1] - b.grid.origin_y_m) / b.grid.cell_m).astype(int) - new.row0
+            cols = np.floor((new.points[:, 0] - b.grid.origin_x_m) / b.grid.cell_m).astype(int) - new.col0
+            assert len(new.sizes) == len(new.points) and (new.sizes >= cfg.frontier_min_cells).all()
+            assert ok.ok.shape[0] > rows.max() >= 0 and ok.ok.shape[1] > cols.max() >= 0
 
 
 @pytest.mark.timeout(600)

@@ -3,8 +3,9 @@
 ``tests/unit/golden_runs.py`` digests, step by step, everything the belief and the planner published
 (``MapUpdate``, ``BeliefState``, ``Decision``) in in-process explorations with real lidar sweeps;
 ``data/golden_runs.json`` holds the digests of the code before the journal, the compiled ray
-casting and the incremental updates (main at 892ace0, with the reliability and goal work, written
-by ``python -m tests.unit.golden_runs`` there). Today's code must give the same digests at every
+casting and the incremental updates (main at 892ace0), then regenerated for issue 12's changes of
+behaviour (0.05 m grid, passage, novelty's opaque disc, local mass) by ``python -m
+tests.unit.golden_runs``. Today's code must give the same digests at every
 step; a change meant to alter behaviour regenerates them and says so in its commit.
 """
 
