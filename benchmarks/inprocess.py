@@ -25,8 +25,8 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from evaluation.explore import add_run_args, build_compose
-from evaluation.preflight import world_of
 from evaluation.harness import Limits
+from evaluation.preflight import world_of
 from evaluation.report import BeliefSample, DecisionSample, RunRecord, TruthSample, compute_metrics, write_report
 from runtime.bus import Closeable, OnAlive, OnMessage, OnQuery, OnRaw, OnReject, Responder
 from runtime.service import ServiceSpec
