@@ -87,8 +87,8 @@ def coarsened(grid: VisibilityGrid, cell_m: float) -> VisibilityGrid:
     ph, pw = (-h) % f, (-w) % f
     seen = np.pad(grid.seen, ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).any(axis=(1, 3))
     occ = np.pad(grid.occ, ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).max(axis=(1, 3))
-    return VisibilityGrid(seen=np.asarray(seen, dtype=bool), occ=np.asarray(occ, dtype=np.int8), origin_x_m=grid.origin_x_m,
-                          origin_y_m=grid.origin_y_m, cell_m=grid.cell_m * f, scans=grid.scans)
+    return VisibilityGrid(seen=np.asarray(seen, dtype=bool), occ=np.asarray(occ, dtype=np.int8),
+                          origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m * f, scans=grid.scans)
 
 
 class GridFit:
