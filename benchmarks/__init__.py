@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 NAMES = ("transport", "sim", "perception", "recognition", "motion", "belief", "planner", "explore", "reach",
-         "chaos", "runtime", "determinism")
+         "chaos", "runtime", "determinism", "split")
 
 
 def main(argv: Sequence[str]) -> int:

@@ -42,9 +42,16 @@ def main_up(argv: Sequence[str]) -> int:
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                         help="another endpoint for the router, e.g. tls/0.0.0.0:7449 so that remote modules can "
                         "reach it (the composition's own endpoints are loopback only); repeatable")
+    parser.add_argument("--router-connect", action="append", default=[], metavar="ENDPOINT",
+                        help="link the composition's router to another router, router to router, e.g. "
+                        "tcp/ROBOT_HOST:7447 where the rest of the robot runs (compose/offboard.toml); "
+                        "re-dialled while unreachable; repeatable")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s supervisor %(levelname)s %(message)s")
     try:
+        if args.router_connect and args.connect:
+            raise ConfigError("--router-connect links the composition's own router to another one; with --connect "
+                              "the composition has no router of its own: use one or the other")
         compose = load_compose(args.compose)
         if args.tls_host:
             if not (compose.security.enabled and compose.security.tls):
@@ -52,9 +59,10 @@ def main_up(argv: Sequence[str]) -> int:
                                   "(e.g. compose/secure.toml)")
             compose = compose.model_copy(update={"security": compose.security.model_copy(
                 update={"tls_hosts": [*compose.security.tls_hosts, *args.tls_host]})})
-        if args.listen:
+        if args.listen or args.router_connect:
             compose = compose.model_copy(update={"router": compose.router.model_copy(
-                update={"listen": [*compose.router.listen, *args.listen]})})
+                update={"listen": [*compose.router.listen, *args.listen],
+                        "connect": [*compose.router.connect, *args.router_connect]})})
         if args.name:
             compose = compose.model_copy(update={"name": args.name})
         if args.only:

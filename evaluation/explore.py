@@ -99,7 +99,13 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE",
                         help="override a service parameter, e.g. --set planner.mcts.num_simulations=60")
     parser.add_argument("--compose", default="sim",
-                        help="base composition: sim (default) or secure (authentication, access control)")
+                        help="base composition: sim (default), secure (authentication, access control) or "
+                        "onboard (the belief and planner run on another host: compose/offboard.toml there)")
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                        help="another endpoint for the run's router (its own is a free loopback port), e.g. "
+                        "tcp/ROBOT_HOST:7447 that another host's router links to; repeatable")
+    parser.add_argument("--router-connect", action="append", default=[], metavar="ENDPOINT",
+                        help="link the run's router to another host's router, router to router; repeatable")
     parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
                         help="folder of computed coverage ceilings shared by runs (default $COGMAP_CACHE_DIR, "
                         "else ~/.cache/cogmap)")
@@ -144,10 +150,10 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
     else:
         planner.params["strategy"] = args.planner
     planner.params["seed"] = args.seed
-    return compose.model_copy(update={
-        "name": name, "services": services,
-        "router": compose.router.model_copy(update={"listen": ["tcp/127.0.0.1:0"]}),
-    })
+    router = compose.router.model_copy(update={
+        "listen": ["tcp/127.0.0.1:0", *(getattr(args, "listen", None) or [])],
+        "connect": [*compose.router.connect, *(getattr(args, "router_connect", None) or [])]})
+    return compose.model_copy(update={"name": name, "services": services, "router": router})
 
 
 @contextmanager
@@ -176,8 +182,12 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
                     raise RunFailed(failed)
                 time.sleep(0.1)
             if missing:
+                remote = sorted(missing - set(supervisor.children))
+                elsewhere = (f"; {', '.join(remote)} must join from another host (e.g. cogmap up "
+                             f"compose/offboard.toml --router-connect tcp/THIS_HOST:PORT, with --listen here)"
+                             if remote else "")
                 raise ConfigError(f"services did not come up within {startup_s:.0f} s: {sorted(missing)} "
-                                  f"(logs in {out / 'logs'})")
+                                  f"(logs in {out / 'logs'}){elsewhere}")
             yield supervisor, bus
     finally:
         stop.set()

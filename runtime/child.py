@@ -23,7 +23,8 @@ REPO = Path(__file__).resolve().parents[1]
 PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
+    """In a child, before exec (``preexec_fn``): be SIGKILLed when the parent dies (no orphan)."""
     libc = ctypes.CDLL("libc.so.6", use_errno=True)
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
@@ -82,7 +83,7 @@ class Child:
             with open(self.log_path, "ab") as out:
                 self.proc = subprocess.Popen(
                     self.argv, cwd=REPO, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
-                    start_new_session=True, preexec_fn=_die_with_parent, env=env, pass_fds=pass_fds,
+                    start_new_session=True, preexec_fn=die_with_parent, env=env, pass_fds=pass_fds,
                 )
         finally:
             if write_fd is not None:

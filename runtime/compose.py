@@ -7,6 +7,7 @@ A compose file is TOML::
 
     [router]                          # omit or enabled = false to join a router elsewhere
     listen = ["tcp/127.0.0.1:7447"]   # port 0 picks a free port
+    connect = []                      # other routers to link to (a robot's services split over hosts)
 
     [restart]                         # defaults for every service
     policy = "on-failure"             # "always" | "on-failure" | "never"
@@ -63,6 +64,8 @@ class RouterSpec(BaseModel):
 
     enabled: bool = True
     listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = Field(default_factory=list, description="Other routers this one links to, router to "
+                               "router (e.g. tcp/ROBOT_HOST:7447): the services of both share one key space.")
     config: dict[str, Any] = Field(default_factory=dict, description="Raw zenoh config paths (auth, ACL, TLS).")
 
 

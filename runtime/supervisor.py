@@ -136,6 +136,9 @@ class Supervisor:
         os.chmod(config_file.parent, 0o700)
         write_atomic(config_file, json.dumps(config).encode(), mode=0o600)
         argv = [self.python, "-m", "runtime.router", "--config-file", str(config_file)]
+        for ep in spec.connect:
+            argv += ["--connect", ep]
+        head = len(argv)
         for ep in listen:
             argv += ["--listen", ep]
         self.router = Child(name="router", argv=argv, policy=self.compose.restart,
@@ -162,7 +165,7 @@ class Supervisor:
                 prefix = ep[:-1]
                 ep = next((e for e in endpoints if e.startswith(prefix)), ep)
             fixed += ["--listen", ep]
-        self.router.argv = argv[:5] + fixed
+        self.router.argv = argv[:head] + fixed
         log.info("router listening on %s (pid %s)", self.endpoint, self.router.pid)
 
     def _service_argv(self, name: str) -> list[str]:
@@ -341,6 +344,7 @@ class Supervisor:
         return {
             "name": self.compose.name, "robot_id": self.compose.robot_id, "supervisor_pid": os.getpid(),
             "endpoint": self.endpoint, "tls_endpoint": self.tls_endpoint, "run_dir": str(self.run_dir),
+            "router_connect": list(self.compose.router.connect) if self.router is not None else [],
             "secure": self.credentials is not None,
             "users_file": str(self.credentials.users_file) if self.credentials else None,
             "ca_certificate": self.certificates["ca_cert"] if self.certificates else None,

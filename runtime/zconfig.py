@@ -41,10 +41,12 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     }
     cfg = zenoh.Config.from_json5(json.dumps(base))
     extra: dict[str, Any] = {"scouting/delay": 0}
+    extra["connect/retry"] = RETRY
     if settings.mode != "router":
         extra["connect/timeout_ms"] = settings.connect_timeout_ms
-        extra["connect/retry"] = RETRY
         extra["connect/exit_on_failure"] = True
+    # A router keeps zenoh's defaults for its own connect endpoints (other routers): it waits for them
+    # forever (timeout -1) without exiting, and dials a lost one again at the RETRY pace.
     if settings.user is not None:
         extra["transport/auth/usrpwd"] = {"user": settings.user, "password": settings.password or ""}
     if settings.root_ca_certificate is not None:

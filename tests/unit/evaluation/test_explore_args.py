@@ -75,3 +75,12 @@ def test_coverage_thresholds_are_fractions_of_the_ceiling() -> None:
     no_ceiling = coverage_metrics([sample(0.0, 0.5, None), sample(5.0, 0.96, None)])
     assert no_ceiling["coverage_ceiling"] is None and no_ceiling["distance_to_95_m"] == 5.0
     assert no_ceiling["distance_to_99_m"] is None
+
+
+def test_listen_and_router_connect_reach_the_runs_router(tmp_path) -> None:
+    compose = build_compose(_args(["--compose", "onboard", "--listen", "tcp/10.77.1.1:7447", "--router-connect",
+                                   "tcp/10.77.1.2:7447"]), tmp_path / "out", name="t")
+    assert compose.router.listen == ["tcp/127.0.0.1:0", "tcp/10.77.1.1:7447"]
+    assert compose.router.connect == ["tcp/10.77.1.2:7447"]
+    assert not compose.services["planner"].enabled and not compose.services["belief"].enabled
+    assert build_compose(_args([]), tmp_path / "out", name="t").router.listen == ["tcp/127.0.0.1:0"]

@@ -44,3 +44,21 @@ def test_a_service_module_declares_its_configuration_model():
 
     assert service_config_model("services.planner") is PlannerConfig
     assert service_config_model("tests.integration.echo_service") is None  # a module without a config package
+
+
+def test_onboard_and_offboard_run_each_service_of_the_robot_once_and_alike():
+    """A robot split over two hosts: every service runs on exactly one of them, with the same robot and body."""
+    onboard, offboard = load_compose("onboard"), load_compose("offboard")
+    on = {n for n, e in onboard.services.items() if e.enabled}
+    off = {n for n, e in offboard.services.items() if e.enabled}
+    assert on | off == set(CONFIGS) and not on & off
+    assert onboard.robot_id == offboard.robot_id and onboard.robot == offboard.robot
+    assert onboard.name != offboard.name and onboard.router.enabled and offboard.router.enabled
+    assert offboard.router.connect == [] and onboard.router.listen == ["tcp/127.0.0.1:7447"]
+
+
+def test_a_compose_file_names_the_routers_its_router_links_to(tmp_path: Path) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text('name = "edge"\n[router]\nlisten = ["tcp/127.0.0.1:0"]\nconnect = ["tcp/10.0.0.1:7447"]\n')
+    assert load_compose(path).router.connect == ["tcp/10.0.0.1:7447"]
+    assert load_compose("sim").router.connect == []
