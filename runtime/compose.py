@@ -21,7 +21,7 @@ A compose file is TOML::
     tls = false                       # also a tls/ endpoint for remote modules
 
     [robot]                           # optional: radius_m, step_m, sector_count for every service
-    [services.simulator]              # module defaults to services.<name>
+    [services.simulator]              # module defaults to services.<name>; robot_id to the composition's
     [services.simulator.params]       # the service's configuration (its pydantic model)
     world = "warehouse_small"
 
@@ -94,6 +94,13 @@ class ServiceEntry(BaseModel):
     args: list[str] = Field(default_factory=list)
     publishes: list[str] | None = Field(default=None, description="Secure profile: key prefixes (after "
                                         "cogmap/<robot>/) it may publish on; default: its own service's.")
+    robot_id: str | None = Field(default=None, pattern=r"^[a-z0-9][a-z0-9_\-]*$",
+                                 description="The robot this service belongs to (default: the composition's): "
+                                 "its keys are cogmap/<robot_id>/..., and in the secure profile the only ones it "
+                                 "may publish, serve or declare a token on.")
+    bus_name: str | None = Field(default=None, pattern=r"^[a-z0-9][a-z0-9_\-]*$",
+                                 description="The name the service declares on the bus (token, health key), when "
+                                 "it is neither the entry's name nor given by a services.<name> module.")
 
 
 class Compose(BaseModel):
@@ -113,6 +120,22 @@ class Compose(BaseModel):
     def module_of(self, name: str) -> str:
         """The Python module that runs service ``name``."""
         return self.services[name].module or f"services.{name}"
+
+    def robot_of(self, name: str) -> str:
+        """The robot service ``name`` belongs to."""
+        return self.services[name].robot_id or self.robot_id
+
+    def bus_name_of(self, name: str) -> str:
+        """Service ``name``'s own name on the bus (its liveliness token, its health key).
+
+        The entry's ``bus_name`` if given; else a ``services.<kind>`` module is ``<kind>`` whatever the
+        entry is called (``planner_r2`` runs a ``planner``), and any other module goes by the entry's name.
+        """
+        entry = self.services[name]
+        if entry.bus_name:
+            return entry.bus_name
+        parts = self.module_of(name).split(".")
+        return parts[1] if len(parts) == 2 and parts[0] == "services" else name
 
     def params_of(self, name: str) -> dict[str, Any]:
         """The parameters service ``name`` starts with: its own, plus the composition's ``robot`` as ``body``."""

@@ -9,8 +9,12 @@
   ground truth), may subscribe to every message key except ``sim/truth``, may ask queries on
   message keys except truth, may declare a queryable and reply only on its own keys (only the
   simulator answers ``sim/camera``, only the belief ``belief/map_snapshot``: another user's forged
-  reply never reaches the asker), and may declare only its own liveliness token. The
-  ``operator`` may do everything (it is the evaluator and the person at the keyboard).
+  reply never reaches the asker), and may declare only its own liveliness token. Its own keys are
+  its **own robot's** (``cogmap/<its robot id>/...``): in a composition that runs services of
+  several robots (a service's ``robot_id`` in the compose file), robot A's planner cannot publish
+  goals, serve queries or declare a token under robot B's id; it may read every robot's keys of
+  the composition but truth (planners of a fleet see each other). The ``operator`` may do
+  everything (it is the evaluator and the person at the keyboard).
 - **TLS**: ``make_certificates`` creates a CA and a server certificate for ``localhost``,
   ``127.0.0.1`` and any extra host names (``security.tls_hosts``, ``cogmap up --tls-host``) with the
   ``cryptography`` package; the router then also listens on a ``tls/`` endpoint that remote modules
@@ -96,14 +100,25 @@ def readable_keys(robot_id: str) -> list[str]:
     return keys + [f"cogmap/{robot_id}/*/health/v1"]
 
 
-def access_control(robot_id: str, services: list[str], *, publishes: dict[str, list[str]] | None = None
+def access_control(robot_id: str, services: list[str], *, publishes: dict[str, list[str]] | None = None,
+                   robot_of: dict[str, str] | None = None, service_of: dict[str, str] | None = None
                    ) -> dict[str, Any]:
-    """The router's ``access_control`` configuration for ``services`` (user = service name).
+    """The router's ``access_control`` configuration for ``services`` (user = the compose entry's name).
 
-    ``publishes`` overrides the key prefixes a service may publish on (default ``PUBLISH_PREFIXES``).
+    Args:
+        robot_id: The composition's robot: every user's, unless ``robot_of`` says otherwise.
+        services: The user names, one per service of the composition.
+        publishes: Per user, the key prefixes (after ``cogmap/<robot>/``) it may publish on (default
+            ``PUBLISH_PREFIXES`` of its service).
+        robot_of: Per user, the robot it belongs to: it may publish, serve and declare its token
+            under that robot's id only.
+        service_of: Per user, its service's name on the bus (liveliness token, health key, default
+            prefixes), e.g. ``planner`` for a user ``planner_r2``; default the user name.
     """
-    root = f"cogmap/{robot_id}"
-    read = readable_keys(robot_id)
+    robot_of, service_of = robot_of or {}, service_of or {}
+    robots = list(dict.fromkeys([robot_id, *(robot_of.get(n, robot_id) for n in services)]))
+    read = [key for robot in robots for key in readable_keys(robot)]
+    alive = [f"cogmap/{robot}/alive/**" for robot in robots]
     rules: list[dict[str, Any]] = [
         {"id": "operator_all", "messages": ALL_MESSAGES, "flows": ["ingress", "egress"], "permission": "allow",
          "key_exprs": ["cogmap/**"]},
@@ -114,25 +129,26 @@ def access_control(robot_id: str, services: list[str], *, publishes: dict[str, l
         {"id": "agents_hear_replies", "messages": ["reply"], "flows": ["egress"], "permission": "allow",
          "key_exprs": read},
         {"id": "agents_liveliness", "messages": ["declare_liveliness_subscriber", "liveliness_query", "reply"],
-         "flows": ["ingress", "egress"], "permission": "allow", "key_exprs": [f"{root}/alive/**"]},
+         "flows": ["ingress", "egress"], "permission": "allow", "key_exprs": alive},
         {"id": "agents_tokens_seen", "messages": ["liveliness_token"], "flows": ["egress"], "permission": "allow",
-         "key_exprs": [f"{root}/alive/**"]},
+         "key_exprs": alive},
     ]
     subjects = [{"id": OPERATOR, "usernames": [OPERATOR]}]
     policies = [{"id": "operator", "rules": ["operator_all"], "subjects": [OPERATOR]}]
     common = ["agents_subscribe", "agents_receive", "agents_ask", "agents_hear_replies", "agents_liveliness",
               "agents_tokens_seen"]
     for name in services:
-        prefixes = (publishes or {}).get(name) or PUBLISH_PREFIXES.get(name, [name])
+        root, service = f"cogmap/{robot_of.get(name, robot_id)}", service_of.get(name, name)
+        prefixes = (publishes or {}).get(name) or PUBLISH_PREFIXES.get(service, [service])
         own = [f"{root}/{p}/**" for p in prefixes]
         rules.append({"id": f"{name}_publish", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
-                      "key_exprs": own + [f"{root}/{name}/health/**"]})
+                      "key_exprs": own + [f"{root}/{service}/health/**"]})
         rules.append({"id": f"{name}_serve", "messages": ["declare_queryable", "reply"], "flows": ["ingress"],
                       "permission": "allow", "key_exprs": own})
         rules.append({"id": f"{name}_queried", "messages": ["query"], "flows": ["egress"], "permission": "allow",
                       "key_exprs": own})
         rules.append({"id": f"{name}_token", "messages": ["liveliness_token"], "flows": ["ingress"],
-                      "permission": "allow", "key_exprs": [f"{root}/alive/{name}"]})
+                      "permission": "allow", "key_exprs": [f"{root}/alive/{service}"]})
         subjects.append({"id": name, "usernames": [name]})
         policies.append({"id": name, "rules": [*common, f"{name}_publish", f"{name}_serve", f"{name}_queried",
                                                f"{name}_token"], "subjects": [name]})
@@ -141,13 +157,18 @@ def access_control(robot_id: str, services: list[str], *, publishes: dict[str, l
 
 
 def router_security_config(robot_id: str, services: list[str], creds: Credentials, *,
-                           tls: dict[str, str] | None = None, publishes: dict[str, list[str]] | None = None
+                           tls: dict[str, str] | None = None, publishes: dict[str, list[str]] | None = None,
+                           robot_of: dict[str, str] | None = None, service_of: dict[str, str] | None = None
                            ) -> dict[str, Any]:
-    """Raw zenoh config paths for a router with authentication, access control and optional TLS."""
+    """Raw zenoh config paths for a router with authentication, access control and optional TLS.
+
+    ``publishes``, ``robot_of`` and ``service_of`` are ``access_control``'s.
+    """
     config: dict[str, Any] = {
         "transport/auth/usrpwd": {"user": ROUTER_USER, "password": creds.password(ROUTER_USER),
                                   "dictionary_file": str(creds.users_file)},
-        "access_control": access_control(robot_id, services, publishes=publishes),
+        "access_control": access_control(robot_id, services, publishes=publishes, robot_of=robot_of,
+                                         service_of=service_of),
     }
     if tls is not None:
         config["transport/link/tls"] = {"listen_certificate": tls["server_cert"],

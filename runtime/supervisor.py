@@ -127,8 +127,10 @@ class Supervisor:
         if self.credentials is not None:
             names = [n for n, e in self.compose.services.items() if e.enabled]
             publishes = {n: e.publishes for n, e in self.compose.services.items() if e.publishes}
-            config.update(router_security_config(self.compose.robot_id, names, self.credentials,
-                                                 tls=self.certificates, publishes=publishes))
+            config.update(router_security_config(
+                self.compose.robot_id, names, self.credentials, tls=self.certificates, publishes=publishes,
+                robot_of={n: self.compose.robot_of(n) for n in names},
+                service_of={n: self.compose.bus_name_of(n) for n in names}))
         if self.certificates is not None:
             listen.append("tls/127.0.0.1:0")
         config_file = self.run_dir / "secrets" / "router.json"  # the router's password: never in argv
@@ -172,7 +174,7 @@ class Supervisor:
         entry = self.compose.services[name]
         assert self.endpoint is not None
         argv = [self.python, "-m", self.compose.module_of(name), "--connect", self.endpoint,
-                "--robot-id", self.compose.robot_id, "--params-json", json.dumps(self.compose.params_of(name))]
+                "--robot-id", self.compose.robot_of(name), "--params-json", json.dumps(self.compose.params_of(name))]
         if self.credentials is not None:
             argv += ["--user", name]
         elif entry.user:

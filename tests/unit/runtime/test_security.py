@@ -64,3 +64,40 @@ def test_tls_host_needs_a_tls_composition(capsys):
     from cli.compositions import main_up
 
     assert main_up(["sim", "--tls-host", "robot.lan"]) == 2
+
+
+def test_each_users_own_keys_are_its_own_robots():
+    from runtime.security import access_control
+
+    acl = access_control("r1", ["planner", "planner_r2"], robot_of={"planner_r2": "r2"},
+                         service_of={"planner_r2": "planner"})
+    rules = {r["id"]: r for r in acl["rules"]}
+    assert rules["planner_publish"]["key_exprs"] == ["cogmap/r1/planner/**", "cogmap/r1/planner/health/**"]
+    assert rules["planner_r2_publish"]["key_exprs"] == ["cogmap/r2/planner/**", "cogmap/r2/planner/health/**"]
+    assert rules["planner_r2_serve"]["key_exprs"] == ["cogmap/r2/planner/**"]
+    assert rules["planner_r2_token"]["key_exprs"] == ["cogmap/r2/alive/planner"]
+    read = rules["agents_subscribe"]["key_exprs"]
+    assert any(k.startswith("cogmap/r1/") for k in read) and any(k.startswith("cogmap/r2/") for k in read)
+    assert not any("sim/truth" in k for k in read)
+    assert rules["agents_liveliness"]["key_exprs"] == ["cogmap/r1/alive/**", "cogmap/r2/alive/**"]
+    single = access_control("tb3", ["planner"])
+    assert {r["id"]: r for r in single["rules"]}["agents_liveliness"]["key_exprs"] == ["cogmap/tb3/alive/**"]
+
+
+def test_a_service_entry_runs_as_its_robot_under_its_name_on_the_bus(tmp_path):
+    from runtime.compose import load_compose
+    from runtime.supervisor import Supervisor
+
+    path = tmp_path / "c.toml"
+    path.write_text('robot_id = "r1"\n[services.planner]\n[services.planner_r2]\nmodule = "services.planner"\n'
+                    'robot_id = "r2"\n[services.echo]\nmodule = "tests.integration.echo_service"\n'
+                    '[services.echo_r2]\nmodule = "tests.integration.echo_service"\nbus_name = "echo"\n'
+                    'robot_id = "r2"\n')
+    compose = load_compose(path)
+    assert [compose.robot_of(n) for n in compose.services] == ["r1", "r2", "r1", "r2"]
+    assert [compose.bus_name_of(n) for n in compose.services] == ["planner", "planner", "echo", "echo"]
+    sup = Supervisor(compose, connect="tcp/127.0.0.1:1", run_dir=tmp_path / "run")
+    argv = sup._service_argv("planner_r2")
+    assert argv[argv.index("--robot-id") + 1] == "r2" and argv[argv.index("-m") + 1] == "services.planner"
+    argv = sup._service_argv("echo")
+    assert argv[argv.index("--robot-id") + 1] == "r1"
