@@ -21,8 +21,9 @@ exist only there, nothing of the machine's own network is touched or addressed. 
 unprivileged user namespaces; where namespaces are not allowed it says so and exits with 2.
 
 Prints one JSON object. Targets (issue 18): ``same_coverage`` (split within ``COVERAGE_NOISE`` of
-one host) and ``cut.lost_total`` 0 (the cut costs no place and no view), with no decision while
-the link was down (``cut.decisions_during_cut`` 0: it was really cut).
+one host) and ``cut.lost_total`` 0 (the cut costs no place and no view), with no decision reaching
+the robot's host while the link was down (``cut.decisions_during_cut`` 0, counted from
+``IN_FLIGHT_S`` after the cut: it was really cut).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -45,13 +46,17 @@ from evaluation.chaos import Chaos, Identity, losses
 from evaluation.explore import add_run_args, run_exploration
 from evaluation.harness import Harness
 from evaluation.report import load_record
+from runtime.bus import Closeable
 from runtime.child import die_with_parent
 from runtime.supervisor import Supervisor
+from schemas.planner import Decision
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOT_IP, SERVER_IP, PORT = "10.77.1.1", "10.77.1.2", 7447
 ROBOT_DEV, SERVER_DEV = "va", "vb"
 REMOTE = ("belief", "planner")
+IN_FLIGHT_S = 0.5
+"""A decision that reaches the robot's host this soon after the cut was on its way before it (not counted)."""
 COVERAGE_NOISE = 0.01
 """Coverage difference still "the same run": what ``test_stalls`` allows after a 10 s freeze of a service."""
 RUN_KEYS = ("steps", "places", "views", "coverage_fraction", "distance_m", "interventions", "stall_kicks",
@@ -94,10 +99,15 @@ class LinkCut:
     alive_late_in_cut: list[str] | None = None
     resumed_after_s: float | None = None
     lost: dict[str, int] | None = None
+    arrivals: list[float] = field(default_factory=list)
+    _watch: Closeable | None = None
 
     def __call__(self, harness: Harness, supervisor: Supervisor) -> None:
         """One turn of the harness loop."""
         now = time.monotonic()
+        if self._watch is None:  # when each decision reaches the robot's host (the harness counts them later)
+            self._watch = harness.bus.subscribe(Decision, lambda _d: self.arrivals.append(time.monotonic()),
+                                                lambda _k, _e: None)
         if self.cut_at is None:
             if harness.done_reason or harness.record.steps < self.at_step:
                 return
@@ -113,7 +123,8 @@ class LinkCut:
                 self.alive_late_in_cut = sorted(harness.bus.alive_services())  # what the robot's router still knows
             if time.monotonic() - self.cut_at < self.cut_s:
                 return
-            self.decisions_during_cut = harness.record.steps - self.steps_at_cut
+            since = self.cut_at + IN_FLIGHT_S
+            self.decisions_during_cut = sum(1 for t in self.arrivals if t > since)
             _ip("link", "set", "dev", self.device, "up")
             self.restored_at = time.monotonic()
             self.steps_at_cut = harness.record.steps
@@ -127,6 +138,7 @@ class LinkCut:
         after = Chaos.identity(harness)
         if after is not None:
             self.after, self.lost = after, losses(self.before or after, after)
+            self._watch.undeclare()
 
     def report(self) -> dict[str, Any]:
         """When the cut was made, whether the run went on, and what it lost by identity."""

@@ -101,7 +101,8 @@ def main_ps(argv: Sequence[str]) -> int:
         sys.stdout.write("no running composition\n")
         return 0
     for comp in comps:
-        sys.stdout.write(f"{comp['name']}  robot={comp['robot_id']}  router={comp['endpoint']}  "
+        links = f"  linked to {','.join(comp['router_connect'])}" if comp.get("router_connect") else ""
+        sys.stdout.write(f"{comp['name']}  robot={comp['robot_id']}  router={comp['endpoint']}{links}  "
                          f"supervisor pid={comp['supervisor_pid']}\n")
         sys.stdout.write(f"  {'SERVICE':<12} {'PID':>7} {'STATE':<8} {'RESTARTS':>8} {'UPTIME':>9}  LAST REASON\n")
         for svc in comp["services"]:

@@ -10,6 +10,8 @@ warehouse_mini, cuts the link for 5 s at decision 4 and brings it back. Judged b
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
 
@@ -22,13 +24,15 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(300
 
 
 def test_a_robot_split_over_two_hosts_explores_as_on_one_and_a_5_s_link_cut_costs_nothing(tmp_path):
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        pytest.fail("unshare and ip (util-linux, iproute2) are needed for this test")
     refused = namespaces_refused()
     if refused is not None:
-        pytest.skip(refused)
+        pytest.skip(refused)  # e.g. a container that forbids user and network namespaces
     env = {"COGMAP_STATE_DIR": str(tmp_path / "state"), "COGMAP_CACHE_DIR": str(tmp_path / "cache")}
     proc = subprocess.run([sys.executable, "-m", "cli.main", "bench", "split", "--quick", "--json",
                            "--out", str(tmp_path / "runs")], cwd=REPO, capture_output=True, text=True,
-                          timeout=280, env={**__import__("os").environ, **env})
+                          timeout=280, env={**os.environ, **env})
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     cut, run = result["cut"], result["run"]
