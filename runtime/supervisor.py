@@ -127,8 +127,10 @@ class Supervisor:
         if self.credentials is not None:
             names = [n for n, e in self.compose.services.items() if e.enabled]
             publishes = {n: e.publishes for n, e in self.compose.services.items() if e.publishes}
-            config.update(router_security_config(self.compose.robot_id, names, self.credentials,
-                                                 tls=self.certificates, publishes=publishes))
+            config.update(router_security_config(
+                self.compose.robot_id, names, self.credentials, tls=self.certificates, publishes=publishes,
+                robot_of={n: self.compose.robot_of(n) for n in names},
+                service_of={n: self.compose.bus_name_of(n) for n in names}))
         if self.certificates is not None:
             listen.append("tls/127.0.0.1:0")
         config_file = self.run_dir / "secrets" / "router.json"  # the router's password: never in argv
@@ -136,6 +138,9 @@ class Supervisor:
         os.chmod(config_file.parent, 0o700)
         write_atomic(config_file, json.dumps(config).encode(), mode=0o600)
         argv = [self.python, "-m", "runtime.router", "--config-file", str(config_file)]
+        for ep in spec.connect:
+            argv += ["--connect", ep]
+        head = len(argv)
         for ep in listen:
             argv += ["--listen", ep]
         self.router = Child(name="router", argv=argv, policy=self.compose.restart,
@@ -162,14 +167,14 @@ class Supervisor:
                 prefix = ep[:-1]
                 ep = next((e for e in endpoints if e.startswith(prefix)), ep)
             fixed += ["--listen", ep]
-        self.router.argv = argv[:5] + fixed
+        self.router.argv = argv[:head] + fixed
         log.info("router listening on %s (pid %s)", self.endpoint, self.router.pid)
 
     def _service_argv(self, name: str) -> list[str]:
         entry = self.compose.services[name]
         assert self.endpoint is not None
         argv = [self.python, "-m", self.compose.module_of(name), "--connect", self.endpoint,
-                "--robot-id", self.compose.robot_id, "--params-json", json.dumps(self.compose.params_of(name))]
+                "--robot-id", self.compose.robot_of(name), "--params-json", json.dumps(self.compose.params_of(name))]
         if self.credentials is not None:
             argv += ["--user", name]
         elif entry.user:
@@ -341,6 +346,7 @@ class Supervisor:
         return {
             "name": self.compose.name, "robot_id": self.compose.robot_id, "supervisor_pid": os.getpid(),
             "endpoint": self.endpoint, "tls_endpoint": self.tls_endpoint, "run_dir": str(self.run_dir),
+            "router_connect": list(self.compose.router.connect) if self.router is not None else [],
             "secure": self.credentials is not None,
             "users_file": str(self.credentials.users_file) if self.credentials else None,
             "ca_certificate": self.certificates["ca_cert"] if self.certificates else None,
