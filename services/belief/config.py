@@ -113,7 +113,9 @@ class BeliefConfig(_Model):
         frontier_min_cells: Smallest frontier cluster linked, cells.
         frontier_link_m: Longest grid path from a visited place a frontier is chained along, metres.
         frontier_max: Frontier clusters considered per step (largest first).
-        frontier_depth_m: A frontier place's novelty is at least its cluster's length times this, m².
+        frontier_depth_m: A frontier place's novelty is at least its cluster's length times this, m²
+            (12 m² per metre: what 1.0 times the cells times the cell side gave on the 0.05 m grid;
+            6 was measured worse on bookstore (d95 45 m against 23) and left a house at 80 %).
         kidnap_check_enabled: A localised belief whose lidar sweep contradicts the grid is lost
             (``relocalise.scan_fit``), and a lost one looks for where the sweep fits
             (``relocalise.global_match``).
@@ -183,7 +185,7 @@ class BeliefConfig(_Model):
     frontier_min_cells: int = Field(default=3, ge=1)
     frontier_link_m: float = Field(default=10.0, gt=0.0)
     frontier_max: int = Field(default=24, ge=0)
-    frontier_depth_m: float = Field(default=1.0, ge=0.0)
+    frontier_depth_m: float = Field(default=12.0, ge=0.0)
     kidnap_check_enabled: bool = True
     kidnap_fit_threshold: float = Field(default=0.65, ge=0.0, le=1.0)
     kidnap_min_points: int = Field(default=30, ge=1)

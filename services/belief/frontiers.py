@@ -253,6 +253,21 @@ def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, 
     return out
 
 
+def frontier_length_m(cells: int, cell_m: float, config: BeliefConfig) -> float:
+    """The length of a frontier cluster of ``cells`` cells: its area over the width of the frontier band.
+
+    The band is the reachable cells within ``2 ceil(radius / cell) + 2`` cells of unseen space
+    (``frontier_regions``), so its width in metres depends on the cell size; the length does not.
+
+    Examples:
+        >>> from services.belief.config import BeliefConfig
+        >>> round(frontier_length_m(60, 0.2, BeliefConfig()), 3), round(frontier_length_m(480, 0.05, BeliefConfig()), 3)
+        (2.0, 2.0)
+    """
+    band_cells = 2 * math.ceil(config.body.radius_m / cell_m - 1e-9) + 2
+    return cells * cell_m / band_cells
+
+
 def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y_m: float,
                    linked: frozenset[tuple[int, int]], config: BeliefConfig, *,
                    passable: Passage | None = None) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
@@ -274,8 +289,9 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
       the link is not below the planner's reachability cut-off;
     - each (visited, frontier) pair once (``linked``): a move that failed there is not re-predicted;
     - the frontier place's novelty is at least ``frontier_depth_m`` times the cluster's length
-      (cells times ``cell_m``), m², while the cluster exists and the place is unvisited (once
-      visited, the frontier is the ray casting's alone: every frontier is worth one visit at most).
+      (``frontier_length_m``: its area over the band's width), m², while the cluster exists and
+      the place is unvisited (once visited, the frontier is the ray casting's alone: every
+      frontier is worth one visit at most).
 
     Args:
         editor: The map being edited.
@@ -312,7 +328,8 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
             if not fr.passable(grid, (float(editor.xy[target, 0]), float(editor.xy[target, 1])),
                                (float(editor.xy[target, 0]), float(editor.xy[target, 1]))):
                 continue
-            floors[target] = max(floors.get(target, 0.0), config.frontier_depth_m * int(size) * grid.cell_m)
+            floors[target] = max(floors.get(target, 0.0),
+                                 config.frontier_depth_m * frontier_length_m(int(size), grid.cell_m, config))
             continue
         todo.append((target, float(px), float(py), int(size)))
     if not todo or visited.size == 0:
@@ -325,7 +342,8 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         source = int(visited[found[0]])
         if target < 0:
             target = editor.add_place(px, py, visited=False)
-        floors[target] = max(floors.get(target, 0.0), config.frontier_depth_m * size * grid.cell_m)
+        floors[target] = max(floors.get(target, 0.0), config.frontier_depth_m * frontier_length_m(size, grid.cell_m,
+                                                                                                   config))
         if (source, target) not in out:
             out.add((source, target))
             chain_places(editor, source, target, found[1], config, passable=passable)

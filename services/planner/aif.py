@@ -207,6 +207,13 @@ def _explore(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
         fields = replace(fields, info_gain=fields.info_gain + bonus)
     reachable = goal_field.reachable_from(cg, root)
     best = float(fields.info_gain[reachable].max()) if reachable.size else 0.0
+    if best < bound and float(fields.info_gain.max(initial=0.0)) >= bound:
+        # something is left, but no transition from here leads to it (the robot's place is an island:
+        # measured on a generated house, the run ended at 80 % with rooms unseen): drive to the
+        # nearest visited place the island does not reach, and decide again from there
+        exit_plan = leave_island(graph, ctx.belief, root)
+        if exit_plan is not None:
+            return exit_plan
     if best < bound:
         what = "goal not found: " if goal.kind == "reach" else ""
         return Plan(PlannerMode.EXPLORE, -1, -1, done=True,
