@@ -280,6 +280,10 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
     return new, report
 
 
+LOST_SEEN_SHARE = 0.3
+"""A lost belief's sweep confirms the dead-reckoned pose when at least this share of it lies in seen cells."""
+
+
 def lidar_verdict(gf: GridFit, belief: Belief, obs: Observation, editor: MapEditor, place: int, localised: bool,
                   predicted: tuple[float, float, float], config: BeliefConfig) -> tuple[bool, Fit | None]:
     """What the lidar says about the localisation (``relocalise``): ``(localised, pose the lidar sets or None)``.
@@ -288,7 +292,13 @@ def lidar_verdict(gf: GridFit, belief: Belief, obs: Observation, editor: MapEdit
       the robot (the inferred place's pose when regaining localisation, else the dead-reckoned one),
       else the robot was carried away (a kidnapping) and the belief is lost.
     - Lost before this step: if the sweep fits at the dead-reckoned pose (the last step's proposal
-      moved by odometry), the lidar confirms it: localised there.
+      moved by odometry: 90 % of the end points in seen cells on or next to an occupied one, the
+      strict fit not contradicting it, a place near), the lidar confirms it: localised there. This
+      also holds on new ground, where a third of the sweep in seen cells is enough (a belief whose
+      posterior spread over the hypothetical places of a new room stayed lost for 28 steps with a
+      pose 0.1 m right), and it wins over views that would jump the belief farther than the
+      influence radius: odometry continuity decides between look-alike rooms (a generated house:
+      an 8 m jump, then 300 steps "localised" 7 m off).
     - Lost now and the sweep contradicts the grid: the pose where it fits unambiguously
       (``global_match``) is proposed; the belief moves there but stays lost until the next step
       confirms it. (Lost on new ground, where the sweep says nothing, nothing is proposed.)
@@ -297,17 +307,27 @@ def lidar_verdict(gf: GridFit, belief: Belief, obs: Observation, editor: MapEdit
     scan = obs.scan
     assert scan is not None
     contradicted = False
+    here: Fit | None = None
+    fits_here = False
+    if not belief.localised:
+        here = scan_fit(gf, scan, px, py, pyaw, config)
+        strict_here = scan_fit(gf, scan, px, py, pyaw, config, strict=True)
+        contradicted = is_kidnapped(strict_here, config)
+        fits_here = (here.points >= config.kidnap_min_points and here.fit >= config.relocalise_fit
+                     and here.seen >= LOST_SEEN_SHARE and not contradicted
+                     and bool(editor.near(here.x_m, here.y_m, config.sector_reach_m)))
     if localised:
-        x, y = (float(editor.xy[place, 0]), float(editor.xy[place, 1])) if not belief.localised else (px, py)
+        if belief.localised:
+            x, y = px, py
+        else:
+            x, y = float(editor.xy[place, 0]), float(editor.xy[place, 1])
+            if fits_here and math.hypot(x - px, y - py) > config.influence_radius_m:
+                return True, here  # the views would jump far; the sweep fits where odometry says
         if not is_kidnapped(scan_fit(gf, scan, x, y, pyaw, config, strict=True), config):
             return True, None
         contradicted = True
-    if not belief.localised:
-        here = scan_fit(gf, scan, px, py, pyaw, config)
-        if here.points >= config.kidnap_min_points and here.fit >= config.relocalise_fit and here.seen >= 0.7 \
-                and editor.near(here.x_m, here.y_m, config.sector_reach_m):
-            return True, here
-        contradicted = contradicted or is_kidnapped(scan_fit(gf, scan, px, py, pyaw, config, strict=True), config)
+    if fits_here:
+        return True, here
     return False, global_match(gf, scan, config) if contradicted else None
 
 
