@@ -84,7 +84,8 @@ class BeliefConfig(_Model):
         visibility_enabled: Keep the lidar visibility grid and estimate each place's novelty.
         visibility_cell_m: Cell side of the visibility grid.
         visibility_extent_m: Side of the square grid at first, centred on the first believed pose; a
-            sweep that reaches beyond it grows it by what it needs plus a quarter of this.
+            sweep that reaches beyond it grows it by what it needs plus a quarter of this (32 m: at
+            0.05 m cells a 100 m grid was 4 M cells, and every whole-grid pass cost milliseconds).
         novelty_range_m: Range of the novelty ray casting (at most the lidar's range).
         novelty_rays: Rays of the novelty ray casting (over 360 degrees).
         novelty_step_m: Radial sample spacing of the ray casting.
@@ -162,7 +163,7 @@ class BeliefConfig(_Model):
     learn_min_probability: float = Field(default=0.05, gt=0.0, lt=1.0)
     visibility_enabled: bool = True
     visibility_cell_m: float = Field(default=0.05, gt=0.01, le=2.0)
-    visibility_extent_m: float = Field(default=100.0, gt=1.0, le=1000.0)
+    visibility_extent_m: float = Field(default=32.0, gt=1.0, le=1000.0)
     novelty_range_m: float = Field(default=12.0, gt=0.1, le=100.0)
     novelty_rays: int = Field(default=72, ge=8, le=1440)
     novelty_step_m: float = Field(default=0.2, gt=0.01, le=2.0)

@@ -83,13 +83,21 @@ def coarsened(grid: VisibilityGrid, cell_m: float) -> VisibilityGrid:
     f = int(round(cell_m / grid.cell_m))
     if f <= 1:
         return grid
-    h, w = grid.shape
+    rows, cols = np.flatnonzero(grid.seen.any(axis=1)), np.flatnonzero(grid.seen.any(axis=0))
+    if rows.size == 0:
+        return VisibilityGrid(seen=np.zeros((1, 1), dtype=bool), occ=np.zeros((1, 1), dtype=np.int8),
+                              origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m * f,
+                              scans=grid.scans)
+    r0, c0 = (int(rows[0]) // f) * f, (int(cols[0]) // f) * f  # the seen window, on the coarse lattice
+    r1, c1 = int(rows[-1]) + 1, int(cols[-1]) + 1
+    h, w = r1 - r0, c1 - c0
     ph, pw = (-h) % f, (-w) % f
-    seen = np.pad(grid.seen, ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).any(axis=(1, 3))
-    occ = np.pad(grid.occ, ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).max(axis=(1, 3))
+    window = (slice(r0, r1), slice(c0, c1))
+    seen = np.pad(grid.seen[window], ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).any(axis=(1, 3))
+    occ = np.pad(grid.occ[window], ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).max(axis=(1, 3))
     return VisibilityGrid(seen=np.asarray(seen, dtype=bool), occ=np.asarray(occ, dtype=np.int8),
-                          origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m * f,
-                          scans=grid.scans)
+                          origin_x_m=grid.origin_x_m + c0 * grid.cell_m, origin_y_m=grid.origin_y_m + r0 * grid.cell_m,
+                          cell_m=grid.cell_m * f, scans=grid.scans)
 
 
 class GridFit:
