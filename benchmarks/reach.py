@@ -134,8 +134,8 @@ def bench_world(world_name: str, args: argparse.Namespace, out: Path) -> dict[st
     goal_dir = out / world_name / "goals"
     explored = resume_from(explore_dir, goal_dir)
     compose_args = argparse.Namespace(world=metrics["world"], map=None, seed=metrics.get("seed", 0), start=None,
-                                      start_index=metrics.get("start_index", 0), planner="aif", scenario=None, set=[],
-                                      compose="sim")
+                                      start_index=metrics.get("start_index", 0), planner="aif",
+                                      rig=metrics.get("rig"), scenario=None, set=[], compose="sim")
     compose = build_compose(compose_args, goal_dir, name=f"bench-reach-{world_name}")
     world_spec = world_of(compose)
     world = load_world(world_spec)

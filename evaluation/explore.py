@@ -39,6 +39,8 @@ from runtime.files import describe_os_error
 from runtime.supervisor import Supervisor, parse_service_sets
 from schemas.errors import CogmapError, ConfigError
 from schemas.mission import MissionKind
+from schemas.rig import rig_named
+from schemas.robot import RobotBody
 from worlds.errors import WorldError
 from worlds.maps import WORLD_NAMES, resolve_yaml
 
@@ -89,6 +91,9 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
                         help="aif (the agent), frontier (the explore_lite-like baseline) or oracle (next-best-view "
                         "on the true map: a lower bound, evaluation only; open profile only)")
     parser.add_argument("--scenario", type=Path, help="scenario TOML (moved obstacles, faults, drift)")
+    parser.add_argument("--rig", default=None, metavar="NAME",
+                        help="the robot's sensor rig: tb3 (360-degree lidar, three cameras), forward (270-degree "
+                        "lidar, one 90-degree camera) or lidar_only (default: the compose file's, else tb3)")
     limits = Limits()
     parser.add_argument("--max-distance", type=float, default=limits.max_distance_m, metavar="M",
                         help=f"stop after M metres (default {limits.max_distance_m:g})")
@@ -144,8 +149,15 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
     else:
         planner.params["strategy"] = args.planner
     planner.params["seed"] = args.seed
+    robot = compose.robot
+    if getattr(args, "rig", None) is not None:
+        try:
+            rig = rig_named(args.rig)
+        except ValueError as exc:
+            raise ConfigError(f"--rig: {exc}") from exc
+        robot = (robot or RobotBody()).model_copy(update={"rig": rig})
     return compose.model_copy(update={
-        "name": name, "services": services,
+        "name": name, "services": services, "robot": robot,
         "router": compose.router.model_copy(update={"listen": ["tcp/127.0.0.1:0"]}),
     })
 
@@ -209,7 +221,7 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
     saved = load_record(record_path) if resume else None
     record = saved or RunRecord(world=world.name, parameters={
         "seed": args.seed, "planner": args.planner, "start_index": args.start_index,
-        "start": list(args.start) if args.start else None,
+        "rig": (compose.robot or RobotBody()).rig.name, "start": list(args.start) if args.start else None,
         "scenario": str(args.scenario.resolve()) if args.scenario else None,
         "max_distance_m": args.max_distance, "max_steps": args.max_steps, "overrides": list(args.set),
     })

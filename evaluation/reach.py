@@ -81,7 +81,7 @@ def run_reach(source: Path, out: Path, *, goal_pose: tuple[float, float] | None 
     explored = resume_from(source, out)
     metrics = json.loads((source / "metrics.json").read_text())
     args = argparse.Namespace(world=metrics["world"], map=None, seed=metrics.get("seed", 0), start=None,
-                              start_index=metrics.get("start_index", 0), planner="aif",
+                              start_index=metrics.get("start_index", 0), planner="aif", rig=metrics.get("rig"),
                               scenario=Path(metrics["scenario"]) if metrics.get("scenario") else None, set=[],
                               compose="sim")
     compose = build_compose(args, out, name=f"reach-{out.name}")

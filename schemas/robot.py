@@ -8,26 +8,36 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, field_validator
 
 from schemas.base import Frozen
+from schemas.rig import DEFAULT_RIG, RIGS, SensorRig, resolve_rig
 
 
 class RobotBody(Frozen):
-    """Size of the robot and the length and count of its moves.
+    """Size of the robot, the length and count of its moves, and its sensor rig.
 
     Defaults: the paper's TurtleBot3 Waffle (base 0.265 x 0.265 m, modelled as a 0.22 m disc),
-    12 yaw sectors of 30 degrees and moves of 0.65 m (de Tinguy et al., ICCAS 2025).
+    12 yaw sectors of 30 degrees and moves of 0.65 m (de Tinguy et al., ICCAS 2025), with the
+    ``tb3`` rig (``schemas.rig``).
 
     Attributes:
         radius_m: Radius of the disc the body is modelled as, metres.
         step_m: Length of one action in free space, metres.
         sector_count: Yaw sectors of the action model (actions ``0..n-1``, STAY is ``n``).
+        rig: The lidar and cameras: a shipped rig's name, or a table naming one with overrides
+            (``schemas.rig.resolve_rig``).
     """
 
     radius_m: float = Field(default=0.22, gt=0.01, le=2.0)
     step_m: float = Field(default=0.65, gt=0.05, le=10.0)
     sector_count: int = Field(default=12, ge=3, le=63)
+    rig: SensorRig = Field(default_factory=lambda: RIGS[DEFAULT_RIG])
+
+    @field_validator("rig", mode="before")
+    @classmethod
+    def _named_rig(cls, data: Any) -> Any:
+        return resolve_rig(data)
 
     @property
     def action_count(self) -> int:

@@ -26,8 +26,10 @@ from schemas.limits import (
 
 
 class LaserScan(Message):
-    """One 360-degree 2-D lidar sweep in the robot frame.
+    """One 2-D lidar sweep in the robot frame: beam ``i`` at ``angle_min_rad + i * angle_increment_rad``.
 
+    A 360-degree lidar, or a narrower fan (a 270-degree lidar sends ``angle_min_rad`` = -3*pi/4): what
+    lies outside ``[angle_min, angle_min + (beam_count - 1) * increment]`` was not looked at.
     ``ranges_m`` holds ``beam_count`` little-endian float32 values. A beam with no return reads
     ``range_max_m``; a dropped-out (invalid) beam reads 0.0, below ``range_min_m``, or NaN. Values
     above ``range_max_m`` (and infinities) are refused.
@@ -109,13 +111,20 @@ class CameraImage(Frozen):
 
 
 class CameraFrames(Message):
-    """The reply to ``CameraRequest``: one image per camera of the rig, taken at ``tick``."""
+    """The reply to ``CameraRequest``: one image per camera of the rig, taken at ``tick``.
+
+    A rig may have any number of cameras, none included (a lidar-only robot replies with none).
+
+    Change log:
+        v1 (rev 1): ``cameras`` may be empty (before: at least one). The fields are unchanged, so
+        every rev-0 payload still decodes; a rev-0 reader refuses an empty list.
+    """
 
     SERVICE = "sim"
     TOPIC = "camera_frames"
 
     tick: Count
-    cameras: list[CameraImage] = Field(min_length=1, max_length=16)
+    cameras: list[CameraImage] = Field(min_length=0, max_length=16)
     blackout: bool = False
 
 

@@ -42,6 +42,7 @@ from services.belief.inference import infer, view_conflict
 from services.belief.learning import learn_transitions, top_hypotheses
 from services.belief.novelty import estimate_novelty
 from services.belief.relocalise import Fit, GridFit, global_match, is_kidnapped, scan_fit
+from services.belief.sweep import looked_sectors
 from services.belief.visibility import VisibilityGrid, integrate_observation, scan_correction
 
 
@@ -185,7 +186,7 @@ def _first_step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple
     if obs.view_id >= 0:
         editor.add_view(origin, obs.view_id, config.view_learning_rate)
     free = np.asarray(obs.sector_free_m, dtype=np.float64)
-    expand_sectors(editor, origin, bx, by, free, 1.0, config)
+    expand_sectors(editor, origin, bx, by, free, 1.0, config, looked_sectors(obs.scan, byaw, config.body.sector_count))
     grid = integrate_observation(belief.grid, obs, bx, by, byaw, config)
     links, floors = link_frontiers(editor, grid, bx, by, belief.frontier_links, config)
     places = editor.freeze()
@@ -255,7 +256,7 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
                 editor.add_view(t, obs.view_id, config.view_learning_rate * pt)
         editor.set_visited(place)
         free = rotate_sectors(obs.sector_free_m, pyaw - obs.odom.yaw_rad)
-        expand_sectors(editor, place, bx, by, free, confidence, config)
+        expand_sectors(editor, place, bx, by, free, confidence, config, looked_sectors(obs.scan, pyaw, n))
     grid, novelty, touched, links = belief.grid, belief.novelty_m2, (), belief.frontier_links
     floors: dict[int, float] = {}
     if localised:

@@ -90,7 +90,7 @@ def corridor_clear_many(targets: FloatArray, free_m: FloatArray, *, radius_m: fl
 
 
 def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: FloatArray, weight: float,
-            config: BeliefConfig) -> None:
+            config: BeliefConfig, looked: BoolArray | None = None) -> None:
     """Predicted transitions and hypothetical places along free sectors, from the robot's position.
 
     For each sector k: the target is the nearest existing place in the sector within
@@ -109,6 +109,8 @@ def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: Fl
         free: Free distance per sector in the believed frame, shape (n,), metres.
         weight: qs(place), scales every update.
         config: Model parameters.
+        looked: Shape (n,): the sectors the sweep covered (``sweep.looked_sectors``); the others are
+            left alone (no place, no evidence). None: every sector.
     """
     n = config.body.sector_count
     rates = config.learning
@@ -135,6 +137,8 @@ def expand_sectors(editor: MapEditor, place: int, bx: float, by: float, free: Fl
         existing_clear = {p: bool(c) for p, c in zip(existing_ids, ok, strict=True)}
 
     for k in range(n):
+        if looked is not None and not looked[k]:
+            continue
         target = nearest.get(k, -1)
         if target >= 0:
             is_clear = existing_clear[target]

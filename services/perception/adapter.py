@@ -26,6 +26,9 @@ decides *when* (``ARCHITECTURE.md``, the loop):
   after re-localising from a kidnapping): a stored view matches only if both agree. A scan older than
   the move's final tick (the timed-out case) gives no profile, so the view is decided, and stored,
   on appearance alone.
+- Views come from whatever cameras the rig has (``CameraFrames`` says): cameras that do not go
+  all around give a partial panorama (the gaps filled along each row); a rig without cameras
+  gives views of the scan's range profile alone (``ViewMemory.observe_profile``), and no looks.
 - Cameras that give nothing (no reply, ``blackout``, a failed panorama) give ``view_id`` -1,
   ``match_score`` 0 and ``is_new_view`` False; the service never stops for them.
 - Every look (the grey panorama and its colour twin, ``panorama.project_rig_lab``) goes into the
@@ -316,8 +319,20 @@ class PerceptionHandler:
                 raise ServiceFailure(describe_os_error(exc, f"cannot save look {index} to {self.config.state_dir}")
                                      ) from exc
 
+    def _save_new_view(self, result: ViewMatchResult) -> None:
+        if result.is_new_view and self.config.state_dir is not None:
+            try:
+                save_views(self.memory, self.config.state_dir)
+            except OSError as exc:
+                raise ServiceFailure(describe_os_error(exc, f"cannot save the view memory to {self.config.state_dir}")
+                                     ) from exc
+
     def _view(self, frames: CameraFrames | None, yaw_rad: float, profile: np.ndarray | None,
               step: int = 0) -> ViewMatchResult:
+        if frames is not None and not frames.cameras:  # a rig without cameras: the view is the range profile
+            result = self.memory.observe_profile(profile) if profile is not None else ViewMatchResult(-1, 0.0)
+            self._save_new_view(result)
+            return result
         if frames is None or frames.blackout:
             return ViewMatchResult(view_id=-1, score=0.0)
         try:
@@ -332,12 +347,7 @@ class PerceptionHandler:
                 result = ViewMatchResult(view_id=self.memory.add(pano, profile), score=result.score, is_new_view=True)
         else:
             result = self.memory.observe(pano, profile=profile)
-        if result.is_new_view and self.config.state_dir is not None:
-            try:
-                save_views(self.memory, self.config.state_dir)
-            except OSError as exc:
-                raise ServiceFailure(describe_os_error(exc, f"cannot save the view memory to {self.config.state_dir}")
-                                     ) from exc
+        self._save_new_view(result)
         self._log_look(step, frames, pano, yaw_rad, result.view_id)
         return result
 

@@ -55,6 +55,10 @@ class ViewMemoryConfig(_Model):
     ``range_shift_slack_px`` columns. Two ranges agree within ``range_tolerance_m +
     range_tolerance_fraction * range``. Fewer than ``range_min_overlap`` of the bins known in both
     profiles, or a profile missing on either side, leaves the decision to the panorama alone.
+
+    A rig without cameras makes views of range profiles alone (``ViewMemory.observe_profile``): a
+    stored profile within the heading window that agrees on at least ``profile_view_threshold`` of
+    the bins known in both is the view, else the profile is a new one.
     """
 
     new_view_threshold: float = Field(default=0.7, ge=-1, le=1)
@@ -67,6 +71,7 @@ class ViewMemoryConfig(_Model):
     range_tolerance_fraction: float = Field(default=0.1, ge=0, le=1)
     range_min_overlap: float = Field(default=0.25, gt=0, le=1)
     range_shift_slack_px: int = Field(default=2, ge=0, le=64)
+    profile_view_threshold: float = Field(default=0.7, gt=0, le=1)
 
 
 class LookConfig(_Model):

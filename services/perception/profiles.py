@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from schemas.simulator import LaserScan
+from services.perception.config import ViewMemoryConfig
 from services.perception.errors import ScanError
 
 F32Array = npt.NDArray[np.float32]
@@ -170,3 +171,34 @@ def profile_agreements(query: npt.ArrayLike, stored: npt.ArrayLike, *, shifts_px
     rows = np.arange(s.shape[0])
     agreement = share[rows, best]
     return np.where(agreement >= 0, agreement, np.nan), np.where(agreement >= 0, shifts[rows, best], 0)
+
+
+def best_profile_match(query: npt.ArrayLike, stored: npt.ArrayLike, max_shift_px: int, config: ViewMemoryConfig
+                       ) -> tuple[int, float, int] | None:
+    """The stored profile that agrees best with ``query`` at any shift within ``+-max_shift_px``.
+
+    The views of a rig without cameras (``views.ViewMemory.match_profile``).
+
+    Args:
+        query: Shape (W,) range profile, metres, NaN unknown.
+        stored: Shape (k, W) range profiles.
+        max_shift_px: Largest column shift tried either way (the heading window).
+        config: ``range_tolerance_m``, ``range_tolerance_fraction``, ``range_min_overlap``.
+
+    Returns:
+        ``(index, agreement, shift_px)`` of the best (the first of equals), or None when no stored
+        profile can be compared (none, or too few bins known in both).
+    """
+    s = np.asarray(stored, dtype=np.float32)
+    if s.shape[0] == 0:
+        return None
+    window = np.arange(-max_shift_px, max_shift_px + 1)[None, :]
+    agreement, shifts = profile_agreements(query, s, shifts_px=np.repeat(window, s.shape[0], axis=0),
+                                           tolerance_m=config.range_tolerance_m,
+                                           tolerance_fraction=config.range_tolerance_fraction,
+                                           min_overlap=config.range_min_overlap)
+    known = np.where(np.isnan(agreement), -1.0, agreement)
+    best = int(np.argmax(known))
+    if known[best] < 0:
+        return None
+    return best, float(known[best]), int(shifts[best])

@@ -27,6 +27,10 @@ Matching runs in three stages; the prefilter keeps it fast with many views:
 
 A view without a profile (added without a scan, or restored from a format-1 file) and a query
 without one (no scan, ``ViewQuery`` images, ``match_strip``) are matched on appearance alone.
+A rig without cameras has views of range profiles alone (``observe_profile``: stored with a blank
+panorama, matched by the share of agreeing bins in the heading window). A rig whose cameras do
+not go all around gives partial panoramas (``panorama.project_rig`` fills the columns no camera
+sees along each row), matched like any other.
 
 A residual shift of ``s`` columns means ``roll(query, s, axis=1)`` matches the stored view: the
 odometry yaw now exceeds the yaw at which the view was stored by ``heading_offset_rad =
@@ -44,7 +48,7 @@ import numpy.typing as npt
 
 from services.perception.config import ViewMemoryConfig
 from services.perception.errors import ImageShapeError, ProfileShapeError
-from services.perception.profiles import profile_agreements
+from services.perception.profiles import best_profile_match, profile_agreements
 from services.perception.ssim import CROP_PX, ssim_from_stats, ssim_stats
 
 U8Array = npt.NDArray[np.uint8]
@@ -349,6 +353,42 @@ class ViewMemory:
         if result.view_id >= 0:
             return result
         new_id = self.add(panorama, profile)
+        return ViewMatchResult(view_id=new_id, score=result.score, is_new_view=True,
+                               best_view_id=result.best_view_id, range_agreement=result.range_agreement)
+
+    def match_profile(self, profile: npt.ArrayLike) -> ViewMatchResult:
+        """The stored view whose range profile best agrees with ``profile`` (a rig without cameras).
+
+        ``profiles.best_profile_match`` over the views that have a profile, within the heading
+        window; it matches at or above ``profile_view_threshold`` (``score``: the agreement).
+
+        Raises:
+            ProfileShapeError: on a profile of another length.
+        """
+        prof = self._check_profile(profile)
+        ids = np.flatnonzero(np.isfinite(self._profiles[: self._size]).any(axis=1))
+        found = None if prof is None else best_profile_match(prof, self._profiles[ids], self.max_shift_px, self.config)
+        if found is None:
+            return ViewMatchResult(view_id=-1, score=0.0)
+        index, score, shift = found
+        matched = int(ids[index]) if score >= self.config.profile_view_threshold else -1
+        return ViewMatchResult(view_id=matched, score=score, shift_px=shift, best_view_id=int(ids[index]),
+                               heading_offset_rad=shift_to_heading(shift, self.width_px), range_agreement=score)
+
+    def observe_profile(self, profile: npt.ArrayLike) -> ViewMatchResult:
+        """``match_profile``; a profile that matches no view becomes a new one (with a blank panorama).
+
+        Args:
+            profile: World-aligned (width_px,) range profile, metres, NaN unknown.
+
+        Returns:
+            The matched view, or the new one with ``is_new_view=True``; ``view_id`` -1 if the
+            profile has no known bin.
+        """
+        result = self.match_profile(profile)
+        if result.view_id >= 0 or self._check_profile(profile) is None:
+            return result
+        new_id = self.add(np.zeros((self.height_px, self.width_px), np.uint8), profile)
         return ViewMatchResult(view_id=new_id, score=result.score, is_new_view=True,
                                best_view_id=result.best_view_id, range_agreement=result.range_agreement)
 

@@ -39,7 +39,7 @@ def _shade(distance_m: np.ndarray) -> np.ndarray:
 
 
 class CameraRig:
-    """Renders the configured cameras from a robot pose.
+    """Renders the configured cameras from a robot pose (none at all for a rig without cameras).
 
     Args:
         world: The world; its tall band and labels are the scene.
@@ -80,16 +80,16 @@ class CameraRig:
             offsets.append(cam.yaw_rad + col_angle)
             ray_cos.append(np.cos(col_angle))
             self._ray_cam.extend([index] * w)
-        self._ray_offset = np.concatenate(offsets)
-        self._ray_cos = np.concatenate(ray_cos)
-        fx0 = np.array([i.fx_px for i in self.intrinsics])
+        self._ray_offset = np.concatenate(offsets) if offsets else np.zeros(0)
+        self._ray_cos = np.concatenate(ray_cos) if ray_cos else np.zeros(0)
+        fx0 = np.array([i.fx_px for i in self.intrinsics], dtype=np.float64)
         rows = np.arange(h) + 0.5
         # tan of each pixel row's elevation, per camera: shape (h, n_cameras).
         self._tan_elev = (self.cy_px - rows)[:, None] / fx0[None, :]
-        self._cam_z = np.array([c.z_m for c in config.cameras])
-        self._cam_xy = np.array([[c.x_m, c.y_m] for c in config.cameras])
+        self._cam_z = np.array([c.z_m for c in config.cameras], dtype=np.float64)
+        self._cam_xy = np.array([[c.x_m, c.y_m] for c in config.cameras], dtype=np.float64).reshape(-1, 2)
         # Pose-independent per-pixel geometry, shape (h, n_rays): float32 for speed.
-        self._ray_cam_arr = np.asarray(self._ray_cam)
+        self._ray_cam_arr = np.asarray(self._ray_cam, dtype=np.int64)
         self._tan_elev_rays = self._tan_elev[:, self._ray_cam_arr].astype(np.float32)
         self._cam_z_rays = self._cam_z[self._ray_cam_arr].astype(np.float32)
         self._below_horizon = self._tan_elev_rays < 0
@@ -182,6 +182,8 @@ class CameraRig:
 
     def _render(self, x_m: float, y_m: float, yaw_rad: float, *, rng: np.random.Generator | None
                 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        if not self.camera_count:  # a rig without cameras sees nothing
+            return [], []
         cfg = self.config
         w = cfg.width_px
         n = self._ray_offset.shape[0]

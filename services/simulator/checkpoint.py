@@ -21,6 +21,7 @@ from runtime.files import DamagedFile, read_verified, write_atomic, write_verifi
 from services.simulator.config import SimulatorConfig
 from services.simulator.coverage import Coverage, ceiling_key
 from services.simulator.errors import CheckpointError
+from services.simulator.lidar import Lidar
 from worlds.maps import World
 from worlds.visibility import CeilingBuilder
 
@@ -114,13 +115,14 @@ def ensure_ceiling(world: World, start_xy_m: tuple[float, float], config: Simula
         ``(key, ceiling)``: the cache name and the ceiling as a fraction of the reachable area.
     """
     lidar = config.lidar
+    beams = Lidar(lidar).full_circle_beams
     coverage = Coverage(world, lidar.range_max_m, start_xy_m=start_xy_m, radius_m=config.body.radius_m)
-    key = ceiling_key(world, coverage.reach, spacing_m=config.ceiling_spacing_m, beam_count=lidar.beam_count,
+    key = ceiling_key(world, coverage.reach, spacing_m=config.ceiling_spacing_m, beam_count=beams,
                       range_max_m=lidar.range_max_m)
     mask = load_ceiling(directory, key, world.shape)
     if mask is None:
         builder = CeilingBuilder(world, coverage.reach, spacing_m=config.ceiling_spacing_m,
-                                 beam_count=lidar.beam_count, range_max_m=lidar.range_max_m)
+                                 beam_count=beams, range_max_m=lidar.range_max_m)
         builder.advance()
         mask = builder.mask()
         save_ceiling(directory, key, mask)

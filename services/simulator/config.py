@@ -2,16 +2,20 @@
 
 Pure data (pydantic models, validated at the edge). The defaults are the paper's robot: a TurtleBot3
 Waffle (0.22 m disc, 0.26 m/s, 1.82 rad/s), a 360-beam 0.12-12 m lidar with 0.01 m noise and three
-2.0 rad cameras at 0.25 m (yaw 0 and +-120 degrees).
+2.0 rad cameras at 0.25 m (yaw 0 and +-120 degrees): the ``tb3`` rig.
+
+The lidar and cameras come from the robot's rig (``body.rig``, ``schemas.rig``): ``lidar`` and
+``camera`` start as the rig's, and keys given here explicitly (``--set lidar.noise_std_m=0``) win.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from schemas.rig import SensorRig
 from schemas.robot import RobotBody
 
 
@@ -29,9 +33,14 @@ class RobotConfig(_Model):
 
 
 class LidarConfig(_Model):
-    """The 2-D lidar; beams start at angle 0 (robot x axis) and turn counter-clockwise."""
+    """The 2-D lidar: its field of view, beams, range limits, noise and dropout.
 
-    beam_count: int = Field(default=360, gt=0, le=100_000)
+    Beams turn counter-clockwise (``schemas.rig``): a 360-degree lidar starts at the robot's x axis,
+    a narrower one spans ``-fov/2 .. fov/2`` with both edges included.
+    """
+
+    fov_rad: float = Field(default=2.0 * math.pi, gt=0.1, le=2.0 * math.pi + 1e-9)
+    beam_count: int = Field(default=360, gt=1, le=100_000)
     range_min_m: float = Field(default=0.12, ge=0)
     range_max_m: float = Field(default=12.0, gt=0)
     noise_std_m: float = Field(default=0.01, ge=0)
@@ -66,7 +75,7 @@ def _default_cameras() -> list[CameraConfig]:
 class CameraRigConfig(_Model):
     """The camera rig and the renderer's look (image size, lighting, wall height)."""
 
-    cameras: list[CameraConfig] = Field(default_factory=_default_cameras, min_length=1, max_length=16)
+    cameras: list[CameraConfig] = Field(default_factory=_default_cameras, min_length=0, max_length=16)
     width_px: int = Field(default=96, gt=1, le=2048)
     height_px: int = Field(default=64, gt=1, le=2048)
     gain: float = Field(default=1.0, gt=0, description="Lighting: pixel = gain * colour + offset.")
@@ -147,6 +156,37 @@ class SimulatorConfig(_Model):
     camera: CameraRigConfig = CameraRigConfig()
     odometry: OdometryConfig = OdometryConfig()
     interventions: InterventionConfig = InterventionConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_rig(cls, data: Any) -> Any:
+        """``lidar`` and ``camera`` start as ``body.rig``'s; their keys given explicitly win."""
+        if not isinstance(data, dict):
+            return data
+        body = data.get("body")
+        rig = (body if isinstance(body, RobotBody) else RobotBody.model_validate(body or {})).rig
+        out = dict(data)
+        out["lidar"] = {**rig_lidar(rig), **_given(data.get("lidar"))}
+        out["camera"] = {**rig_cameras(rig), **_given(data.get("camera"))}
+        return out
+
+
+def rig_lidar(rig: SensorRig) -> dict[str, Any]:
+    """The ``LidarConfig`` fields a rig sets."""
+    return rig.lidar.model_dump()
+
+
+def rig_cameras(rig: SensorRig) -> dict[str, Any]:
+    """The ``CameraRigConfig`` fields a rig sets (its cameras and image size)."""
+    return {"cameras": [c.model_dump() for c in rig.camera_list], "width_px": rig.width_px,
+            "height_px": rig.height_px}
+
+
+def _given(section: Any) -> dict[str, Any]:
+    """The keys of a sub-configuration that were given explicitly (a model's set fields, a table's keys)."""
+    if isinstance(section, BaseModel):
+        return section.model_dump(exclude_unset=True)
+    return dict(section) if isinstance(section, dict) else {}
 
 
 CONFIG_MODEL = SimulatorConfig

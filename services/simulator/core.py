@@ -286,7 +286,8 @@ class Simulator:
         if self.coverage is None:
             return
         x, y, yaw = self.physics.pose
-        self.coverage.add_scan(x, y, np.asarray(self.lidar.angles_rad + yaw, dtype=np.float64), self.true_ranges())
+        self.coverage.add_scan(x, y, np.asarray(self.lidar.angles_rad + yaw, dtype=np.float64), self.true_ranges(),
+                               fan=not self.lidar.full_circle)
 
     # --- coverage ceiling ------------------------------------------------------------------------
 
@@ -296,7 +297,7 @@ class Simulator:
             return None
         lidar = self.config.lidar
         return ceiling_key(self.world, self.coverage.reach, spacing_m=self.config.ceiling_spacing_m,
-                           beam_count=lidar.beam_count, range_max_m=lidar.range_max_m)
+                           beam_count=self.lidar.full_circle_beams, range_max_m=lidar.range_max_m)
 
     def ceiling_builder(self) -> CeilingBuilder | None:
         """A builder of the coverage ceiling (advance it, then ``set_ceiling(builder.mask())``).
@@ -307,7 +308,7 @@ class Simulator:
             return None
         lidar = self.config.lidar
         return CeilingBuilder(self.world, self.coverage.reach, spacing_m=self.config.ceiling_spacing_m,
-                              beam_count=lidar.beam_count, range_max_m=lidar.range_max_m)
+                              beam_count=self.lidar.full_circle_beams, range_max_m=lidar.range_max_m)
 
     def set_ceiling(self, mask: np.ndarray) -> None:
         """Report ``mask`` (cells a lattice scan saw, the map's shape) as the coverage ceiling from now on."""

@@ -89,7 +89,8 @@ class Coverage:
         self._ceiling_cells = int(np.count_nonzero(self.ceiling))
         self._recount()
 
-    def add_scan(self, x_m: float, y_m: float, angles_rad: FloatArray, true_ranges: FloatArray) -> None:
+    def add_scan(self, x_m: float, y_m: float, angles_rad: FloatArray, true_ranges: FloatArray, *,
+                 fan: bool = False) -> None:
         """Mark the region seen by one scan from ``(x, y)``.
 
         Args:
@@ -97,8 +98,13 @@ class Coverage:
             y_m: Lidar y, m.
             angles_rad: World-frame beam angles, shape (n,).
             true_ranges: Exact ranges, shape (n,), ``inf`` for no return (counted up to the range).
+            fan: The beams span less than a full turn: the polygon is closed through the lidar
+                (what lies behind it was not seen), not by a chord from the last beam to the first.
         """
         polygon = scan_polygon(self.world, x_m, y_m, angles_rad, true_ranges, self.range_max_m)
+        if fan:
+            apex = scan_polygon(self.world, x_m, y_m, np.zeros(1), np.zeros(1), self.range_max_m)
+            polygon = np.concatenate([apex, polygon])
         r0, c0, cells = polygon_window(self.seen.shape, polygon)
         if not cells.size:
             return

@@ -13,3 +13,7 @@ class PoseError(SimulatorError):
 
 class CheckpointError(SimulatorError):
     """A checkpoint exists but no intact generation of it can be read."""
+
+
+class NoCameraError(SimulatorError):
+    """A picture was asked of a rig without cameras."""

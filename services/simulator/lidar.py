@@ -1,7 +1,9 @@
 """The 2-D lidar: ray casts in the physics space, then range noise, limits and beam dropout.
 
-Beam ``i`` points at ``yaw + i * 2*pi / beam_count`` (counter-clockwise from the robot's x axis) and
-starts at the robot centre. A beam with no return within ``range_max_m`` reads ``range_max_m``; a
+A 360-degree lidar's beam ``i`` points at ``yaw + i * 2*pi / beam_count`` (counter-clockwise from the
+robot's x axis); a narrower one (``fov_rad`` < 2 pi) spans ``yaw - fov/2 .. yaw + fov/2`` with both
+edges included (``schemas.rig``). Every beam starts at the robot centre.
+A beam with no return within ``range_max_m`` reads ``range_max_m``; a
 dropped-out beam, or one closer than ``range_min_m``, reads 0.0 (the ``LaserScan`` convention).
 Lidar-invisible obstacles are filtered out of the ray casts by shape category.
 Pure: the caller passes the random generator.
@@ -22,17 +24,28 @@ from worlds.raycast import RayCaster
 
 
 class Lidar:
-    """A 360-degree lidar of ``config.beam_count`` beams.
+    """A lidar of ``config.beam_count`` beams over ``config.fov_rad``.
 
     Args:
-        config: Beam count, range limits, noise and dropout.
+        config: Field of view, beam count, range limits, noise and dropout.
     """
 
     def __init__(self, config: LidarConfig):
         self.config = config
-        self.angle_increment_rad = 2.0 * math.pi / config.beam_count
-        self.angles_rad = np.arange(config.beam_count) * self.angle_increment_rad
+        self.full_circle = config.fov_rad >= 2.0 * math.pi - 1e-9
+        if self.full_circle:
+            self.angle_min_rad = 0.0
+            self.angle_increment_rad = 2.0 * math.pi / config.beam_count
+        else:
+            self.angle_min_rad = -config.fov_rad / 2.0
+            self.angle_increment_rad = config.fov_rad / (config.beam_count - 1)
+        self.angles_rad = self.angle_min_rad + np.arange(config.beam_count) * self.angle_increment_rad
         self._casters: dict[int, RayCaster] = {}
+
+    @property
+    def full_circle_beams(self) -> int:
+        """Beams a 360-degree lidar of the same spacing has: what scans from a point see when the robot turns."""
+        return self.config.beam_count if self.full_circle else max(3, round(2.0 * math.pi / self.angle_increment_rad))
 
     def true_ranges(self, space: pymunk.Space, x_m: float, y_m: float, yaw_rad: float) -> FloatArray:
         """Exact distance to the first lidar-visible shape per beam, ``inf`` when none within range.
@@ -78,7 +91,7 @@ class Lidar:
     def message(self, tick: int, ranges: np.ndarray, *, stamp_ns: int) -> LaserScan:
         """The ``LaserScan`` of float32 ``ranges`` (shape (beam_count,))."""
         cfg = self.config
-        return LaserScan(stamp_ns=stamp_ns, tick=tick, angle_min_rad=0.0,
+        return LaserScan(stamp_ns=stamp_ns, tick=tick, angle_min_rad=self.angle_min_rad,
                          angle_increment_rad=self.angle_increment_rad, range_min_m=cfg.range_min_m,
                          range_max_m=cfg.range_max_m, beam_count=cfg.beam_count,
                          ranges_m=np.ascontiguousarray(ranges, dtype="<f4").tobytes())

@@ -14,11 +14,19 @@ import cv2
 import numpy as np
 
 from services.simulator.core import Simulator
+from services.simulator.errors import NoCameraError
+
+
+def _images(sim: Simulator) -> list[np.ndarray]:
+    images = sim.camera_images()
+    if not images:
+        raise NoCameraError("the robot's rig has no camera: there is no picture to take")
+    return images
 
 
 def rig_strip(sim: Simulator, width_px: int | None = None) -> np.ndarray:
     """The rig's images side by side, ordered by decreasing camera yaw, BGR uint8 (scaled to ``width_px``)."""
-    images = sim.camera_images()
+    images = _images(sim)
     order = sorted(range(len(images)), key=lambda i: -((sim.config.camera.cameras[i].yaw_rad + np.pi) % (2 * np.pi)))
     strip = np.hstack([images[i] for i in order])
     if width_px is None or width_px == strip.shape[1]:
@@ -29,7 +37,7 @@ def rig_strip(sim: Simulator, width_px: int | None = None) -> np.ndarray:
 
 def front_camera(sim: Simulator) -> np.ndarray:
     """The image of the rig camera looking most nearly ahead (mount yaw closest to 0), BGR uint8."""
-    images = sim.camera_images()
+    images = _images(sim)
     k = min(range(len(images)), key=lambda i: abs(math.remainder(sim.config.camera.cameras[i].yaw_rad, 2 * math.pi)))
     return images[k]
 
