@@ -23,6 +23,8 @@ import numpy as np
 
 from evaluation.pictures import PictureTruth, write_picture
 from schemas.errors import CogmapError
+from schemas.rig import rig_named
+from schemas.robot import RobotBody
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
 from services.simulator.pictures import goal_picture, rig_strip
@@ -98,10 +100,12 @@ def snapshot(sim: Simulator, *, scale: int | None = None) -> np.ndarray:
     if scale is None:
         scale = max(1, int(900 // max(sim.world.shape)))
     top = draw_map(sim, scale)
-    bottom = panorama(sim, top.shape[1])
     x, y, yaw = sim.true_pose
     caption = f"{sim.world.name}  tick {sim.tick}  pose ({x:.2f}, {y:.2f}, {yaw:.2f})"
     cv2.putText(top, caption, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    if not sim.cameras.camera_count:  # a rig without cameras: the map alone
+        return top
+    bottom = panorama(sim, top.shape[1])
     gap = np.full((6, top.shape[1], 3), 255, np.uint8)
     return np.vstack([top, gap, bottom])
 
@@ -118,6 +122,7 @@ def _parser() -> argparse.ArgumentParser:
     snap.add_argument("--out", type=Path, required=True, help="output PNG file")
     snap.add_argument("--scenario", default=None, help="scenario TOML (obstacles, faults) to apply")
     snap.add_argument("--seed", type=int, default=0, help="random seed (lidar noise)")
+    snap.add_argument("--rig", default="tb3", metavar="NAME", help="sensor rig: tb3 (default), forward, lidar_only")
     snap.add_argument("--scale", type=int, default=None, help="pixels per map cell (default: about 900 px)")
     cam = sub.add_parser("camera", help="save what the cameras see at a pose as a PNG (a goal picture)",
                          description="Save the front camera image (or the 360-degree panorama) at a pose as a "
@@ -131,6 +136,7 @@ def _parser() -> argparse.ArgumentParser:
     cam.add_argument("--out", type=Path, required=True, help="output PNG file (always PNG: the truth is a PNG chunk)")
     cam.add_argument("--scenario", default=None, help="scenario TOML (obstacles, faults) to apply")
     cam.add_argument("--seed", type=int, default=0, help="random seed (camera noise)")
+    cam.add_argument("--rig", default="tb3", metavar="NAME", help="sensor rig: tb3 (default), forward, lidar_only")
     return parser
 
 
@@ -138,20 +144,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``cogmap sim``; ``argv`` starts with the tool name (``snapshot`` or ``camera``)."""
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
-        config = SimulatorConfig(world=args.world, seed=args.seed, scenario=args.scenario)
+        config = SimulatorConfig(world=args.world, seed=args.seed, scenario=args.scenario,
+                                 body=RobotBody(rig=rig_named(args.rig)))
         sim = Simulator.from_world(args.world, seed=args.seed, start=args.pose, config=config,
                                    scenario=args.scenario)
-    except CogmapError as exc:
+        image = snapshot(sim, scale=args.scale) if args.tool == "snapshot" else goal_picture(sim, view=args.view)
+    except (CogmapError, ValueError) as exc:
         sys.stderr.write(f"cogmap sim {args.tool}: {exc}\n")
         return 2
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if args.tool == "snapshot":
-        image = snapshot(sim, scale=args.scale)
         if not cv2.imwrite(str(args.out), image):
             sys.stderr.write(f"cogmap sim {args.tool}: cannot write {args.out}\n")
             return 1
     else:
-        image = goal_picture(sim, view=args.view)
         x, y, yaw = sim.true_pose
         truth = PictureTruth(world=sim.world.name, x_m=round(x, 4), y_m=round(y, 4), yaw_rad=round(yaw, 4),
                              camera=args.view)

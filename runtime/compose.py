@@ -19,7 +19,7 @@ A compose file is TOML::
     enabled = true                    # per-service passwords and the router's access control
     tls = false                       # also a tls/ endpoint for remote modules
 
-    [robot]                           # optional: radius_m, step_m, sector_count for every service
+    [robot]                           # optional: radius_m, step_m, sector_count, rig for every service
     [services.simulator]              # module defaults to services.<name>
     [services.simulator.params]       # the service's configuration (its pydantic model)
     world = "warehouse_small"
