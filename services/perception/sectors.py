@@ -18,6 +18,11 @@ the robot plan through poles and door frames.
 Beam rules: a beam reading 0.0 or below ``range_min`` is dropped (ignored); NaN is dropped;
 infinity or anything at or above ``range_max`` is a no-return: it blocks nothing. A sector whose
 corridor holds no obstacle point is free to ``range_max``.
+
+A lidar narrower than 360 degrees (a rig's field of view) sends no beam into some sectors: their
+free distance here is ``range_max`` too, which means only that nothing was seen there. It is no
+evidence, and the belief takes none from it (``services/belief/sweep.py`` reads from the scan which
+sectors it covered); neighbouring sectors' corridor checks still use it.
 """
 
 from __future__ import annotations

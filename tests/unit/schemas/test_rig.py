@@ -80,3 +80,13 @@ def test_the_simulators_own_lidar_keys_win_over_the_rig():
     sim = SimulatorConfig.model_validate({"body": {"rig": "forward"}, "lidar": {"noise_std_m": 0.0}})
     assert sim.lidar.noise_std_m == 0.0 and sim.lidar.beam_count == 271
     assert SimulatorConfig().lidar.beam_count == 360 and len(SimulatorConfig().camera.cameras) == 3
+
+
+def test_camera_frames_of_a_rig_without_cameras_cross_the_wire():
+    from schemas.codec import decode, encode, encoding_for
+    from schemas.simulator import CameraFrames
+
+    empty = CameraFrames(tick=3, cameras=[])
+    payload, encoding = encode(empty)
+    assert encoding == encoding_for(CameraFrames)
+    assert decode(payload, encoding, CameraFrames) == empty
