@@ -115,6 +115,8 @@ class BeliefConfig(_Model):
             (``relocalise.global_match``).
         kidnap_fit_threshold: Share of the sweep's seen end points that must land on occupied cells
             near the believed pose (the strict fit of ``relocalise.scan_fit``).
+        kidnap_fan_fit_threshold: The same for a sweep narrower than a full turn (a rig's field of
+            view): a fan's end points see fewer directions, so true poses fit less (``relocalise``).
         kidnap_min_points: Seen end points needed for a verdict (fewer: new ground, no verdict).
         relocalise_fit: Share of the seen end points a re-localisation proposal must fit.
         relocalise_margin: How much better (fit times seen share) it must be than any pose farther
@@ -181,6 +183,7 @@ class BeliefConfig(_Model):
     frontier_depth_m: float = Field(default=1.0, ge=0.0)
     kidnap_check_enabled: bool = True
     kidnap_fit_threshold: float = Field(default=0.65, ge=0.0, le=1.0)
+    kidnap_fan_fit_threshold: float = Field(default=0.55, ge=0.0, le=1.0)
     kidnap_min_points: int = Field(default=30, ge=1)
     relocalise_fit: float = Field(default=0.9, ge=0.0, le=1.0)
     relocalise_margin: float = Field(default=0.1, ge=0.0, le=1.0)

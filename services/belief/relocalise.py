@@ -12,7 +12,10 @@ they fall on or next to (one cell) an occupied cell:
   of ``kidnap_min_points`` or more such points is lost. Measured on mapped warehouse_large and a
   generated office, with up to 0.1 m and 0.03 rad of drift: true poses fit at least 0.78 (1st
   percentile), poses 2-6 m off at any heading below 0.65 in 95 % of the cases (the dilated fit at
-  0.85: 88 % in the office).
+  0.85: 88 % in the office). A fan sees fewer directions: with the ``forward`` rig's 270-degree
+  lidar on warehouse_large (two runs, 142 localised steps), true poses fit at least 0.69 (1st
+  percentile; one fell to 0.63 and was taken for a kidnapping, then re-localised 8.9 m off), poses
+  2-6 m off below 0.55 in 97 % of the cases, so a fan is held to ``kidnap_fan_fit_threshold`` (0.55).
 - ``global_match``: every point of a ``relocalise_lattice_m`` lattice over the seen free cells at
   every heading (a coarse pass over ``relocalise_headings`` headings and ``relocalise_beams``
   beams), then the best few refined over ``relocalise_shift_m`` and a heading step with every
@@ -54,6 +57,7 @@ class Fit:
         fit: Share of the end points in seen cells that fall on or next to an occupied cell.
         seen: Share of the end points that fall in seen cells.
         points: End points in seen cells.
+        fan: The sweep covers less than a full turn (a lidar's field of view).
     """
 
     x_m: float
@@ -62,6 +66,7 @@ class Fit:
     fit: float
     seen: float
     points: int
+    fan: bool = False
 
 
 def _endpoints(scan: LaserScan, stride: int) -> tuple[FloatArray, FloatArray]:
@@ -117,8 +122,9 @@ def scan_fit(gf: GridFit, scan: LaserScan, x_m: float, y_m: float, yaw_rad: floa
              strict: bool = False) -> Fit:
     """The best fit of ``scan`` near a pose (within the scan matcher's window ``scan_match_shift_m``, ``_turn_rad``)."""
     ranges, angles = _endpoints(scan, config.scan_match_beam_stride)
+    fan = scan.beam_count * scan.angle_increment_rad < 2.0 * math.pi - 1e-6
     if ranges.size == 0:
-        return Fit(x_m, y_m, yaw_rad, 0.0, 0.0, 0)
+        return Fit(x_m, y_m, yaw_rad, 0.0, 0.0, 0, fan)
     step = config.scan_match_shift_step_m
     shifts = np.arange(-config.scan_match_shift_m, config.scan_match_shift_m + 1e-9, step)
     turns = np.arange(-config.scan_match_turn_rad, config.scan_match_turn_rad + 1e-9,
@@ -129,12 +135,16 @@ def scan_fit(gf: GridFit, scan: LaserScan, x_m: float, y_m: float, yaw_rad: floa
     k = int(np.argmax(fit))
     n = float(ranges.size)
     return Fit(float(x_m + dx.ravel()[k]), float(y_m + dy.ravel()[k]), float(yaw_rad + dt.ravel()[k]),
-               float(fit[k] / seen[k]) if seen[k] > 0 else 0.0, float(seen[k] / n), int(seen[k]))
+               float(fit[k] / seen[k]) if seen[k] > 0 else 0.0, float(seen[k] / n), int(seen[k]), fan)
 
 
 def is_kidnapped(fit: Fit, config: BeliefConfig) -> bool:
-    """Whether a localised belief's sweep contradicts the grid: too few of its seen end points fit (a strict fit)."""
-    return fit.points >= config.kidnap_min_points and fit.fit < config.kidnap_fit_threshold
+    """Whether a localised belief's sweep contradicts the grid: too few of its seen end points fit (a strict fit).
+
+    A fan (a lidar narrower than 360 degrees) is held to ``kidnap_fan_fit_threshold``.
+    """
+    threshold = config.kidnap_fan_fit_threshold if fit.fan else config.kidnap_fit_threshold
+    return fit.points >= config.kidnap_min_points and fit.fit < threshold
 
 
 def global_match(gf: GridFit, scan: LaserScan, config: BeliefConfig,

@@ -75,3 +75,29 @@ def test_a_full_lidar_grows_places_all_around():
     xy = belief.places.xy[1:]
     bearings = np.degrees(np.arctan2(xy[:, 1], xy[:, 0]))
     assert np.abs(bearings).max() > 165.0
+
+
+def test_a_fan_is_held_to_its_own_kidnap_threshold():
+    from services.belief.relocalise import Fit, is_kidnapped
+
+    config = BeliefConfig()
+    assert config.kidnap_fan_fit_threshold < config.kidnap_fit_threshold
+    between = (config.kidnap_fan_fit_threshold + config.kidnap_fit_threshold) / 2
+    assert is_kidnapped(Fit(0.0, 0.0, 0.0, between, 1.0, 100), config)
+    assert not is_kidnapped(Fit(0.0, 0.0, 0.0, between, 1.0, 100, fan=True), config)
+    assert is_kidnapped(Fit(0.0, 0.0, 0.0, config.kidnap_fan_fit_threshold - 0.05, 1.0, 100, fan=True), config)
+
+
+def test_a_fit_knows_whether_its_sweep_was_a_fan():
+    from services.belief.relocalise import GridFit, scan_fit
+    from services.belief.visibility import integrate_observation
+
+    config = BeliefConfig()
+    full = _fan(360, 360)
+    obs = Observation(step=0, view_id=0, match_score=1.0, is_new_view=True, view_count=1, sector_free_m=[3.0] * 12,
+                      odom=Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.0), tick=0, scan=full)
+    grid = integrate_observation(None, obs, 0.0, 0.0, 0.0, config)
+    assert grid is not None
+    gf = GridFit(grid)
+    assert not scan_fit(gf, full, 0.0, 0.0, 0.0, config).fan
+    assert scan_fit(gf, _fan(270, 271), 0.0, 0.0, 0.0, config).fan
