@@ -43,6 +43,7 @@ from services.belief.learning import learn_transitions, top_hypotheses
 from services.belief.novelty import estimate_novelty
 from services.belief.passage import passage
 from services.belief.relocalise import Fit, GridFit, global_match, is_kidnapped, scan_fit
+from services.belief.sweep import looked_sectors
 from services.belief.visibility import VisibilityGrid, integrate_observation, scan_correction
 
 
@@ -188,7 +189,8 @@ def _first_step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple
     free = np.asarray(obs.sector_free_m, dtype=np.float64)
     grid = integrate_observation(belief.grid, obs, bx, by, byaw, config)
     passable = passage(grid, radius_m=config.body.radius_m) if grid is not None else None
-    expand_sectors(editor, origin, bx, by, free, 1.0, config, passable)
+    expand_sectors(editor, origin, bx, by, free, 1.0, config, passable,
+                   looked_sectors(obs.scan, byaw, config.body.sector_count))
     links, floors = link_frontiers(editor, grid, bx, by, belief.frontier_links, config, passable=passable)
     places = editor.freeze()
     novelty, touched = estimate_novelty(grid, belief.novelty_m2, places, obs, bx, by, config, floors=floors)
@@ -263,7 +265,7 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
         grid = integrate_observation(grid, obs, float(bx), float(by), pyaw, config)
         passable = passage(grid, radius_m=config.body.radius_m) if grid is not None else None
         free = rotate_sectors(obs.sector_free_m, pyaw - obs.odom.yaw_rad)
-        expand_sectors(editor, place, bx, by, free, confidence, config, passable)
+        expand_sectors(editor, place, bx, by, free, confidence, config, passable, looked_sectors(obs.scan, pyaw, n))
         links, floors = link_frontiers(editor, grid, float(bx), float(by), links, config, passable=passable)
     places = editor.freeze()
     if localised:
