@@ -185,6 +185,10 @@ def _path_length_m(graph: PlaceGraph, path: list[int]) -> float:
     return float(np.hypot(np.diff(graph.x_m[idx]), np.diff(graph.y_m[idx])).sum())
 
 
+HOP_REACHED_M = 0.2
+"""A first hop whose place is this close to the believed pose is skipped (motion's tolerance is 0.15 m)."""
+
+
 def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg: goal_field.ConfidentGraph,
                       fields: Fields, gain: FloatArray, time_cost: float, w_e: float) -> Plan | None:
     """Explore by the best path policy: go to the place whose view is worth most, net of the way there.
@@ -260,6 +264,12 @@ def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg:
                 best_p, action = p, a
     if action < 0:
         return None
+    bx, by = ctx.belief.believed.x_m, ctx.belief.believed.y_m
+    if len(path) > 2 and math.hypot(graph.x_m[first] - bx, graph.y_m[first] - by) <= HOP_REACHED_M:
+        # the first hop's place is where the robot already stands: that move would end at once and the
+        # next decision choose it again (a generated house: 1,200 decisions of 0 m); aim at the next hop
+        first = path[-3]
+        action = sector_toward(graph.x_m[first] - bx, graph.y_m[first] - by, graph.action_count - 1)
     moves = one_step_values(graph, root, fields, w_p=0.0, w_e=w_e, config=config)
     probs = efe.softmax([v for _, _, v, _ in moves], config.mcts.precision)
     candidates = [

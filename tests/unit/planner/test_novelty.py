@@ -136,3 +136,20 @@ def test_without_path_policies_the_tree_search_chooses_the_move():
     plan = decide(PlanContext(g, belief_at(u, index[(0, 0)]), Goal("explore")), tree)
     assert plan.diagnostics.stage is DecisionStage.TREE_SEARCH and plan.diagnostics.simulations > 0
     assert list(cells)[plan.target_place_id][0] == -1
+
+
+def test_a_first_hop_where_the_robot_already_stands_is_skipped():
+    """The robot's place is 0 but it stands on place 1: a move to place 1 would end at once, again and again.
+
+    Measured in a generated house: 1,200 decisions of the same 0 m move. The waypoint is the next hop.
+    """
+    cells, u = _corridor()
+    index = {c: i for i, c in enumerate(cells)}
+    g = _with_novelty(u, {index[(5, 0)]: 20.0})
+    belief = belief_at(u, index[(0, 0)])
+    on_first = belief.model_copy(update={"believed": belief.believed.model_copy(update={"x_m": 0.6})})
+    plan = decide(PlanContext(g, on_first, Goal("explore")), CFG)
+    assert plan.diagnostics.stage is DecisionStage.EXPLORE_PATH
+    assert plan.target_place_id == index[(2, 0)] and plan.waypoints[0].x_m > 1.0
+    plan = decide(PlanContext(g, belief, Goal("explore")), CFG)
+    assert plan.target_place_id == index[(1, 0)], "from its own place the first hop is kept"
