@@ -54,9 +54,18 @@ def test_sigkill_at_random_moments_loses_no_acknowledged_step(tmp_path: Path) ->
         assert proc.stdout is not None
         restored_line = proc.stdout.readline()  # imports done, checkpoint restored
         assert restored_line.startswith("restored"), restored_line
-        time.sleep(rng.uniform(0.0, 1.5))
+        # kill after a few more acknowledged steps, then a random moment into the next one (so some
+        # kills land inside a journal write or a snapshot), however fast the machine is
+        early: list[str] = []
+        for _ in range(rng.randint(0, 3)):
+            line = proc.stdout.readline()
+            early.append(line)
+            if not line.startswith("step"):
+                break
+        time.sleep(rng.uniform(0.0, 0.08))
         proc.send_signal(signal.SIGKILL)
         out, _ = proc.communicate(timeout=30)
+        out = "".join(early) + out
         acknowledged = [int(line.split()[1]) for line in out.splitlines() if line.startswith("step")]
         if acknowledged:
             last = acknowledged[-1]
