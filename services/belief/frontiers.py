@@ -373,9 +373,7 @@ def chain_places(editor: MapEditor, source: int, target: int, path: FloatArray, 
     """Predicted transitions source -> target along a grid path (shape (k, 2), metres), a place every ``step_m``.
 
     A point of the path becomes the nearest place within the influence radius if the way to it is
-    passable (``passable``: not a place behind the wall the path runs along); a point with places
-    near but none reachable is skipped (places stay the influence radius apart); else it is a new
-    place.
+    passable (``passable``: not a place behind the wall the path runs along), else a new one.
     """
     n = config.body.sector_count
     rates = config.learning
@@ -388,11 +386,8 @@ def chain_places(editor: MapEditor, source: int, target: int, path: FloatArray, 
     for j in range(1, hops):
         k = min(int(np.searchsorted(along, total * j / hops)), len(path) - 1)
         x, y = float(path[k, 0]), float(path[k, 1])
-        near = editor.near(x, y, config.influence_radius_m)
-        close = [c for c in near
+        close = [c for c in editor.near(x, y, config.influence_radius_m)
                  if passable is None or passable.clear((x, y), (float(editor.xy[c, 0]), float(editor.xy[c, 1])))]
-        if not close and near:
-            continue
         node = close[0] if close else editor.add_place(x, y, visited=False)
         if node != nodes[-1] and node != target:
             nodes.append(node)

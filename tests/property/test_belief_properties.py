@@ -98,7 +98,18 @@ def check_map_invariants(b, config=CFG):
     assert np.all(np.isfinite(xy))
     gaps = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
     np.fill_diagonal(gaps, np.inf)
-    assert gaps.min() >= config.influence_radius_m - 1e-9, "two places closer than the influence radius"
+    # places closer than the influence radius must lie on two sides of something the body cannot pass
+    # (a chain merges only places connected through passable cells: issue 12, ``chain_places``)
+    close = np.argwhere(gaps < config.influence_radius_m - 1e-9)
+    if close.size and b.grid is not None:
+        from services.belief.passage import passage
+
+        ok = passage(b.grid, radius_m=config.body.radius_m)
+        for i, j in close:
+            assert not ok.clear((float(xy[i, 0]), float(xy[i, 1])), (float(xy[j, 0]), float(xy[j, 1]))), \
+                "two places closer than the influence radius with a passable way between them"
+    else:
+        assert not close.size, "two places closer than the influence radius"
     for rows in b.places.rows:
         for row in rows.values():
             assert all(c >= 0 and math.isfinite(c) for _, c in row)
