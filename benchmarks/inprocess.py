@@ -27,7 +27,7 @@ from typing import Any, TypeVar
 from evaluation.explore import add_run_args, build_compose
 from evaluation.harness import Limits
 from evaluation.preflight import world_of
-from evaluation.report import BeliefSample, DecisionSample, RunRecord, TruthSample, compute_metrics, write_report
+from evaluation.report import BeliefSample, RunRecord, TruthSample, compute_metrics, decision_sample, write_report
 from runtime.bus import Closeable, OnAlive, OnMessage, OnQuery, OnRaw, OnReject, Responder
 from runtime.service import ServiceSpec
 from runtime.settings import build_config, parse_value, set_dotted
@@ -212,13 +212,7 @@ class Recorder:
             case Decision() if self._new("decision", msg.step):
                 self.record.steps += 1
                 self.record.decision_ms.append(msg.latency_ms)
-                d = msg.diagnostics
-                self.record.decisions.append(DecisionSample(
-                    msg.step, t.sim_time_s if t else 0.0, t.distance_m if t else 0.0,
-                    t.coverage_fraction if t else 0.0, msg.mode.value, msg.action, msg.target_place_id,
-                    msg.latency_ms, msg.reason, stage=d.stage.value if d else "",
-                    goal_place_id=d.goal_place_id if d else -1, path_steps=d.path_steps if d else None,
-                    info_gain_nats=d.info_gain_nats if d else None, value_nats=d.value_nats if d else None))
+                self.record.decisions.append(decision_sample(msg, t))
                 if msg.done:
                     self.done_reason = "complete"
                 elif self.record.steps >= self.limits.max_steps:

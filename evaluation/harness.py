@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from evaluation.report import BeliefSample, DecisionSample, RunRecord, TruthSample, save_record
+from evaluation.report import BeliefSample, RunRecord, TruthSample, decision_sample, save_record
 from runtime.bus import Bus
 from runtime.files import describe_os_error
 from schemas.base import Message, Point2D
@@ -382,13 +382,7 @@ class Harness:
                 self._last_goal_id = max(self._last_goal_id, msg.goal_id)
                 self.record.decision_ms.append(msg.latency_ms)
                 t = self.truth
-                d = msg.diagnostics
-                self.record.decisions.append(DecisionSample(
-                    msg.step, t.sim_time_s if t else 0.0, t.distance_m if t else 0.0,
-                    t.coverage_fraction if t else 0.0, msg.mode.value, msg.action, msg.target_place_id,
-                    msg.latency_ms, msg.reason, stage=d.stage.value if d else "",
-                    goal_place_id=d.goal_place_id if d else -1, path_steps=d.path_steps if d else None,
-                    info_gain_nats=d.info_gain_nats if d else None, value_nats=d.value_nats if d else None))
+                self.record.decisions.append(decision_sample(msg, t))
                 if msg.done and msg.step > self._done_after_step:
                     self.done_reason = "complete"
                 elif self.record.steps >= self._step_limit:

@@ -25,6 +25,8 @@ import numpy as np
 from evaluation.export import write_cognitive_map, write_ros_map
 from runtime.files import DamagedFile, read_verified, write_atomic, write_json_atomic, write_text_atomic, write_verified
 from schemas.belief import MapSnapshot, OccupancyGrid
+from schemas.planner import Decision
+from schemas.simulator import TruthState
 from worlds.maps import World
 
 if TYPE_CHECKING:
@@ -129,6 +131,17 @@ class RunRecord:
     reachable_area_m2: float = 0.0
     last_mission_id: int = 0
     failure: str = ""
+
+
+def decision_sample(msg: Decision, truth: TruthState | None) -> DecisionSample:
+    """The record's sample of one ``Decision``, with the truth heard last (zeros before any)."""
+    t, d = truth, msg.diagnostics
+    return DecisionSample(
+        msg.step, t.sim_time_s if t else 0.0, t.distance_m if t else 0.0, t.coverage_fraction if t else 0.0,
+        msg.mode.value, msg.action, msg.target_place_id, msg.latency_ms, msg.reason,
+        stage=d.stage.value if d else "", goal_place_id=d.goal_place_id if d else -1,
+        path_steps=d.path_steps if d else None, info_gain_nats=d.info_gain_nats if d else None,
+        value_nats=d.value_nats if d else None)
 
 
 def save_record(path: Path, record: RunRecord) -> None:
