@@ -174,6 +174,10 @@ class Harness:
         if self.record.home_from_distance_m is None:
             self._follow(mission_kind, mission, wall_deadline=t0 + self.limits.max_wall_s)
             self.record.finished = self.done_reason
+            if not self.record.failure and not self.record.return_home:
+                # The last decision's move is under way when a limit ends the run: let it end, so that
+                # where the run stops (and a later reach starts) does not depend on the machine's load.
+                self._settle()
         if self.record.return_home and not self.record.failure:
             self._go_home()
         self.record.wall_s = self._wall_before + time.monotonic() - t0
