@@ -112,3 +112,23 @@ class Decision(Message):
     reason: str = Field(default="", max_length=200)
     believed_pose: Pose2D | None = None
     diagnostics: DecisionDiagnostics | None = None
+
+
+class Intent(Message):
+    """What one robot of a team is doing, for the other robots' planners (``cogmap/*/planner/intent``).
+
+    Published with every decision of a fleet's planner. Poses are in the team's common frame (the world
+    frame the robots' known start poses are given in; ``ARCHITECTURE.md``, "Several robots"): each
+    planner turns its believed frame into it with its own start pose.
+    ``stamp_ns`` is the simulated time of the observation the decision answered.
+    """
+
+    SERVICE = "planner"
+    TOPIC = "intent"
+
+    robot_id: str = Field(pattern=r"^[a-z0-9][a-z0-9_\-]*$", max_length=64)
+    step: Count
+    pose: Pose2D = Field(description="Believed pose, team frame.")
+    target: Point2D | None = Field(default=None, description="Where its exploration heads (the goal place of "
+                                   "its decision), team frame; None when it has none.")
+    done: bool = False

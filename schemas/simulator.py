@@ -147,6 +147,12 @@ class TruthState(Message):
         v1 (rev 2): ``reachable_area_m2`` (optional, default 0), ``coverage_ceiling`` (optional,
         default None) and ``interventions`` (optional, default 0); ``covered_m2`` and
         ``coverage_fraction`` count the reachable area only (before: every free cell of the map).
+        v1 (rev 3): a fleet's fields (all optional; one robot alone leaves them at their defaults):
+        ``robot_collisions``, ``robot_contacts``, ``team_covered_m2``, ``team_coverage_fraction``,
+        ``overlap_m2``.
+
+    In a fleet (several robots in one world) each robot's truth carries the team's coverage too: the
+    union of what every robot's lidar saw over the reachable area, and the part seen by two or more.
     """
 
     SERVICE = "sim"
@@ -171,6 +177,14 @@ class TruthState(Message):
                                      "(0: a rev-1 sender, coverage over all free cells).")
     coverage_ceiling: float | None = Field(default=None, ge=0, le=1, description="Share of the reachable area "
                                            "scans from every reachable point would see (None: not computed yet).")
+    robot_collisions: Count = Field(default=0, description="Times this robot began touching another robot.")
+    robot_contacts: Count = Field(default=0, description="Ticks in which it touched another robot.")
+    team_covered_m2: float | None = Field(default=None, ge=0, le=MAX_AREA_M2, description="A fleet: reachable "
+                                          "area some robot's lidar has seen, m² (None: one robot alone).")
+    team_coverage_fraction: float | None = Field(default=None, ge=0, le=1, description="A fleet: "
+                                                 "team_covered_m2 over the reachable area.")
+    overlap_m2: float | None = Field(default=None, ge=0, le=MAX_AREA_M2, description="A fleet: reachable "
+                                     "area seen by two robots or more, m².")
 
 
 class SimCommand(Message):

@@ -64,6 +64,9 @@ class Simulator:
             apply unless ``start``/``seed`` are given here.
         start: Initial true pose ``(x_m, y_m, yaw_rad)``; else config, scenario, then ``default_start``.
         seed: Random seed; else the scenario's, else the config's.
+        shared: A fleet: the other robot whose physics space (walls, obstacles, robots) this one joins
+            (``services.simulator.fleet``); None: a world of its own.
+        group: This robot's shape group in a shared space (>= 1 in a fleet, 0 alone).
 
     Raises:
         PoseError: the start pose is not in a free cell.
@@ -76,7 +79,8 @@ class Simulator:
     """
 
     def __init__(self, world: World, config: SimulatorConfig | None = None, *, scenario: Scenario | None = None,
-                 start: Pose | None = None, seed: int | None = None):
+                 start: Pose | None = None, seed: int | None = None, shared: Simulator | None = None,
+                 group: int = 0):
         config = config or SimulatorConfig()
         if scenario is not None and scenario.drift is not None:
             config = config.model_copy(update={"odometry": OdometryConfig(**scenario.drift.model_dump())})
@@ -94,8 +98,9 @@ class Simulator:
         start = (float(start[0]), float(start[1]), float(start[2]))
         self._check_pose(start)
         self.start_pose: Pose = start  # where the odom frame began (a viewer's believed -> world)
-        self.physics = Physics(world, config.robot, start, radius_m=config.body.radius_m)
-        self.lidar = Lidar(config.lidar)
+        self.physics = Physics(world, config.robot, start, radius_m=config.body.radius_m,
+                               shared=shared.physics if shared is not None else None, group=group)
+        self.lidar = Lidar(config.lidar, shape_filter=self.physics.lidar_filter)
         self.cameras = CameraRig(world, config.camera)
         self.odometry = WheelOdometry(config.odometry)
         self.coverage = Coverage(world, config.lidar.range_max_m, start_xy_m=start[:2],
@@ -103,6 +108,10 @@ class Simulator:
         self.tick = 0
         self.distance_m = 0.0
         self.contacts = 0
+        self.robot_contacts = 0  # ticks touching another robot (a fleet)
+        self.robot_collisions = 0  # times it began touching one
+        self._touching_robot = False
+        self.team: dict[str, float] | None = None  # a fleet's team coverage, set by the fleet each tick
         self.interventions = 0
         self.last_reached: Pose | None = None
         self._anchor: tuple[float, float, float] = (start[0], start[1], 0.0)  # x, y, sim time of progress
@@ -172,6 +181,15 @@ class Simulator:
         self._truth: TruthState | None = None
         self._frames: CameraFrames | None = None
 
+    def sensors_changed(self) -> None:
+        """Something else moved in this robot's world (another robot of a fleet): sense afresh."""
+        self._invalidate()
+
+    def set_team(self, team: dict[str, float]) -> None:
+        """A fleet's team coverage (``covered_m2``, ``fraction``, ``overlap_m2``) for this robot's truth."""
+        self.team = team
+        self._truth = None
+
     def _check_pose(self, pose: Pose) -> None:
         if not self.world.is_free(pose[0], pose[1]):
             raise PoseError(f"pose ({pose[0]:.3f}, {pose[1]:.3f}) is not in a free cell of {self.world.name}")
@@ -195,6 +213,11 @@ class Simulator:
         self.distance_m += math.hypot(x1 - x0, y1 - y0)
         if result.contact:
             self.contacts += 1
+        if result.robot_contact:
+            self.robot_contacts += 1
+            if not self._touching_robot:
+                self.robot_collisions += 1
+        self._touching_robot = result.robot_contact
         t0 = self.sim_time_s
         self.tick += 1
         self._invalidate()
@@ -411,8 +434,17 @@ class Simulator:
                 coverage_fraction=min(1.0, cov.fraction) if cov else 0.0, free_area_m2=self.world.free_area_m2,
                 contacts=self.contacts, start_x_m=self.start_pose[0], start_y_m=self.start_pose[1],
                 start_yaw_rad=self.start_pose[2], reachable_area_m2=cov.reachable_m2 if cov else 0.0,
-                coverage_ceiling=cov.ceiling_fraction if cov else None, interventions=self.interventions)
+                coverage_ceiling=cov.ceiling_fraction if cov else None, interventions=self.interventions,
+                **self._team_fields())
         return self._truth
+
+    def _team_fields(self) -> dict[str, float | int | None]:
+        """A fleet's fields of ``TruthState`` (nothing for one robot alone: its truth is as before)."""
+        if self.team is None:
+            return {}
+        return {"robot_collisions": self.robot_collisions, "robot_contacts": self.robot_contacts,
+                "team_covered_m2": self.team["covered_m2"], "team_coverage_fraction": self.team["fraction"],
+                "overlap_m2": self.team["overlap_m2"]}
 
     def tick_messages(self) -> list[LaserScan | Odometry | TruthState]:
         """What the service publishes for the current tick, in order: scan, odometry, truth."""

@@ -16,6 +16,7 @@ Pure.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 
 import numpy as np
 
@@ -46,6 +47,8 @@ class Coverage:
         self.ceiling: BoolArray | None = None
         self._ceiling_cells = 0
         self._beyond_ceiling = 0  # seen reachable cells the ceiling's lattice missed
+        self.on_new: Callable[[int, int, np.ndarray], None] | None = None
+        """Called with ``(row0, col0, cells)`` after each scan: the reachable cells it saw first (a fleet's union)."""
 
     def set_start(self, x_m: float, y_m: float) -> None:
         """Grow the reachable area from another start (a restored run); the ceiling is dropped."""
@@ -114,6 +117,8 @@ class Coverage:
         window |= cells
         new &= self._area[r0:r0 + h, c0:c0 + w]
         self.covered_cells += int(np.count_nonzero(new))
+        if self.on_new is not None:
+            self.on_new(r0, c0, new)
         if self.ceiling is not None:
             self._beyond_ceiling += int(np.count_nonzero(new & ~self.ceiling[r0:r0 + h, c0:c0 + w]))
 

@@ -28,10 +28,12 @@ class Lidar:
 
     Args:
         config: Field of view, beam count, range limits, noise and dropout.
+        shape_filter: What the beams meet (a fleet's robot: its own group skipped, the other robots met).
     """
 
-    def __init__(self, config: LidarConfig):
+    def __init__(self, config: LidarConfig, *, shape_filter: pymunk.ShapeFilter = LIDAR_FILTER):
         self.config = config
+        self.shape_filter = shape_filter
         self.full_circle = config.fov_rad >= 2.0 * math.pi - 1e-9
         if self.full_circle:
             self.angle_min_rad = 0.0
@@ -60,7 +62,7 @@ class Lidar:
         n = len(ex)
         caster = self._casters.get(id(space))
         if caster is None or caster.space is not space:
-            caster = self._casters[id(space)] = RayCaster(space, LIDAR_FILTER)
+            caster = self._casters[id(space)] = RayCaster(space, self.shape_filter)
         alpha, _, _, _ = caster.cast([x_m] * n, [y_m] * n, ex, ey)
         return alpha * rmax
 

@@ -9,6 +9,13 @@ and the body slides along walls it meets at an angle.
 
 Shape categories: ``CAT_LIDAR`` (walls, visible obstacles: lidar and robot meet them),
 ``CAT_INVISIBLE`` (lidar-invisible obstacles: only the robot meets them), ``CAT_ROBOT``.
+
+Several robots share one space (``Physics(..., shared=first, group=k)``, ``services.simulator.fleet``):
+each robot of a fleet is in its own shape group ``k >= 1`` (pymunk never matches a shape against a
+query of its own group, so a robot's lidar and push-out skip its own disc) and in ``CAT_LIDAR`` too,
+so the other robots' lidars and bodies meet it as a disc of its radius. A robot pushed out of
+another robot's disc has touched it (``StepResult.robot_contact``). One robot alone keeps group 0
+and the categories above, exactly as before.
 Pure: no files, no clock, no bus.
 """
 
@@ -44,6 +51,7 @@ class StepResult:
         wheel_distance_m: Signed distance the wheels rolled during the tick, m.
         wheel_turn_rad: Heading change the wheels commanded during the tick, rad.
         contact: Whether the robot touched geometry during the tick.
+        robot_contact: Whether it touched another robot's disc (a fleet in one space).
     """
 
     v_mps: float
@@ -51,6 +59,7 @@ class StepResult:
     wheel_distance_m: float
     wheel_turn_rad: float
     contact: bool
+    robot_contact: bool = False
 
 
 def _approach(current: float, target: float, max_delta: float) -> float:
@@ -65,26 +74,40 @@ class Physics:
         robot: Velocity and acceleration limits.
         start: Initial true pose ``(x_m, y_m, yaw_rad)``.
         radius_m: Radius of the robot disc, metres.
+        shared: Another robot's physics whose space (walls, obstacles) this robot joins; None: a new space.
+        group: The robot's shape group in a shared space (>= 1 for every robot of a fleet; 0: alone).
     """
 
     def __init__(self, world: World, robot: RobotConfig, start: tuple[float, float, float], *,
-                 radius_m: float = RobotBody().radius_m):
+                 radius_m: float = RobotBody().radius_m, shared: Physics | None = None, group: int = 0):
         self.robot_config = robot
-        self.space = pymunk.Space()
-        segments, _ = boundary_segments(world.solid, res=world.resolution_m,
-                                        origin=(world.origin_x_m, world.origin_y_m))
-        self.static_shape_count = len(segments)
-        lidar_filter = pymunk.ShapeFilter(categories=CAT_LIDAR)
-        statics = []
-        for x0, y0, x1, y1 in segments.tolist():
-            seg = pymunk.Segment(self.space.static_body, (x0, y0), (x1, y1), 0.0)
-            seg.filter = lidar_filter
-            seg.friction = 0.0
-            statics.append(seg)
-        self.space.add(*statics)
+        self.group = group
+        if shared is not None:
+            self.space = shared.space
+            self.static_shape_count = shared.static_shape_count
+        else:
+            self.space = pymunk.Space()
+            segments, _ = boundary_segments(world.solid, res=world.resolution_m,
+                                            origin=(world.origin_x_m, world.origin_y_m))
+            self.static_shape_count = len(segments)
+            lidar_filter = pymunk.ShapeFilter(categories=CAT_LIDAR)
+            statics = []
+            for x0, y0, x1, y1 in segments.tolist():
+                seg = pymunk.Segment(self.space.static_body, (x0, y0), (x1, y1), 0.0)
+                seg.filter = lidar_filter
+                seg.friction = 0.0
+                statics.append(seg)
+            self.space.add(*statics)
         self.body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         self.shape = pymunk.Circle(self.body, radius_m)
-        self.shape.filter = _ROBOT_FILTER
+        if group:
+            # pymunk's filter test is symmetric: the mask has CAT_ROBOT so that other robots' lidars meet it
+            self.shape.filter = pymunk.ShapeFilter(group=group, categories=CAT_ROBOT | CAT_LIDAR,
+                                                   mask=CAT_LIDAR | CAT_INVISIBLE | CAT_ROBOT)
+            self.lidar_filter = pymunk.ShapeFilter(group=group, categories=CAT_ROBOT, mask=CAT_LIDAR)
+        else:
+            self.shape.filter = _ROBOT_FILTER
+            self.lidar_filter = LIDAR_FILTER
         self.shape.friction = 0.0
         self.space.add(self.body, self.shape)
         self._obstacles: dict[str, list[pymunk.Shape]] = {}
@@ -135,7 +158,7 @@ class Physics:
         v_target = max(-cfg.max_v_mps, min(cfg.max_v_mps, v_mps))
         w_target = max(-cfg.max_w_radps, min(cfg.max_w_radps, w_radps))
         h = dt_s / substeps
-        contact = False
+        contact = robot_contact = False
         distance = 0.0
         turn = 0.0
         body = self.body
@@ -147,25 +170,33 @@ class Physics:
             step = self.v_mps * h
             body.position = (x + step * math.cos(mid_yaw), y + step * math.sin(mid_yaw))
             self.space.reindex_shapes_for_body(body)
-            if self._push_out():
+            touched = self._push_out()
+            if touched:
                 contact = True
+                robot_contact = robot_contact or touched == 2
             self.yaw_rad += self.w_radps * h
             distance += step
             turn += self.w_radps * h
         return StepResult(v_mps=self.v_mps, w_radps=self.w_radps, wheel_distance_m=distance,
-                          wheel_turn_rad=turn, contact=contact)
+                          wheel_turn_rad=turn, contact=contact, robot_contact=robot_contact)
 
-    def _push_out(self) -> bool:
-        """Move the robot out of every overlap along the contact normals; True if there was one."""
-        touched = False
+    def _push_out(self) -> int:
+        """Move the robot out of every overlap along the contact normals.
+
+        Returns:
+            0 without an overlap, 2 if one was another robot's disc, else 1.
+        """
+        touched = 0
         body = self.body
         for _ in range(_PUSH_PASSES):
             hits = self.space.shape_query(self.shape)
             if not hits:
                 break
-            touched = True
+            touched = max(touched, 1)
             dx = dy = 0.0
             for info in hits:
+                if self.group and info.shape is not None and info.shape.filter.categories & CAT_ROBOT:
+                    touched = 2
                 points = info.contact_point_set.points
                 if not points:
                     continue

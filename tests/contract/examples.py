@@ -36,7 +36,15 @@ from schemas.perception import (
     ViewMatch,
     ViewQuery,
 )
-from schemas.planner import CandidateTerms, Decision, DecisionDiagnostics, DecisionStage, MoveTo, PlannerMode
+from schemas.planner import (
+    CandidateTerms,
+    Decision,
+    DecisionDiagnostics,
+    DecisionStage,
+    Intent,
+    MoveTo,
+    PlannerMode,
+)
 from schemas.simulator import (
     CameraExtrinsics,
     CameraFrames,
@@ -77,7 +85,8 @@ EXAMPLES: dict[type[Message], Message] = {
                            true_yaw_rad=0.5, distance_m=0.026, covered_m2=40.5, coverage_fraction=0.17,
                            free_area_m2=237.5, contacts=0, start_x_m=0.5,
                            start_y_m=1.5, start_yaw_rad=0.25, reachable_area_m2=227.25, coverage_ceiling=0.995,
-                           interventions=1),
+                           interventions=1, robot_collisions=1, robot_contacts=3, team_covered_m2=60.25,
+                           team_coverage_fraction=0.26, overlap_m2=8.5),
     SimCommand: SimCommand(command_id=1, kind="teleport", true_x_m=1.0, true_y_m=2.0, true_yaw_rad=0.0),
     Twist: Twist(stamp_ns=100_000_000, tick=1, v_mps=0.2, w_radps=-0.3),
     MoveResult: _RESULT,
@@ -115,6 +124,8 @@ EXAMPLES: dict[type[Message], Message] = {
                              top_places=[PlaceProbability(place_id=0, probability=0.97)], confidence=0.97,
                              entropy_nats=0.15, believed=Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.7), localised=True,
                              place_count=2, view_count=3, move_goal_id=3, mission_id=1),
+    Intent: Intent(stamp_ns=3_200_000_000, robot_id="r1", step=4, pose=Pose2D(x_m=1.5, y_m=-2.0, yaw_rad=0.3),
+                   target=Point2D(x_m=4.0, y_m=-2.5)),
     Mission: Mission(mission_id=1, kind=MissionKind.REACH, goal_view_id=2, preference_weight=5.0),
     Health: Health(service="planner", pid=1234, uptime_s=12.5, handled=40, published=80, rejected_total=1,
                    rejected={"cogmap/tb3/belief/state/v1|decode": 1}, dropped=0, handler_errors=0,
