@@ -59,10 +59,11 @@ class Bus(Protocol):
         ...
 
     def subscribe(self, cls: type[Message], on_message: OnMessage, on_reject: OnReject, *,
-                  service: str | None = None) -> Closeable:
+                  service: str | None = None, robot: str | None = None) -> Closeable:
         """Deliver every valid ``cls`` message; report every rejected payload.
 
-        ``service`` replaces the producing service's key segment (``"*"``: every service's ``Health``).
+        ``service`` replaces the producing service's key segment (``"*"``: every service's ``Health``);
+        ``robot="*"`` hears every robot's ``cls`` (a fleet), not only this bus's robot's.
         """
         ...
 
@@ -128,6 +129,10 @@ class ZenohBus:
         self.session = session
         self.robot_id = robot_id
 
+    def for_robot(self, robot_id: str) -> ZenohBus:
+        """A bus of another robot over the same session (a process that serves several robots)."""
+        return ZenohBus(self.session, robot_id=robot_id)
+
     @classmethod
     @contextmanager
     def open(cls, settings: ZenohSettings, *, robot_id: str) -> Iterator[ZenohBus]:
@@ -159,9 +164,11 @@ class ZenohBus:
         self.session.put(key, payload, encoding=encoding, congestion_control=zenoh.CongestionControl.BLOCK)
 
     def subscribe(self, cls: type[Message], on_message: OnMessage, on_reject: OnReject, *,
-                  service: str | None = None) -> Closeable:
-        """Subscribe to ``cls``'s key (``service`` selects whose ``Health``; ``*`` for all)."""
+                  service: str | None = None, robot: str | None = None) -> Closeable:
+        """Subscribe to ``cls``'s key (``service``: whose ``Health``, ``*`` all; ``robot="*"``: every robot's)."""
         key = cls.key(self.robot_id, service=service) if service != "*" else self._wild_key(cls)
+        if robot == "*":
+            key = "cogmap/*/" + key.split("/", 2)[2]
 
         def listener(sample: zenoh.Sample) -> None:
             k = str(sample.key_expr)

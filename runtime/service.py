@@ -19,6 +19,12 @@ Adapters implement ``Handler``: ``handle(msg)`` returns the messages to publish.
 ``serve(request) -> reply`` for queryables, ``on_idle(now_s)`` called at least every
 ``idle_period_s`` (timers, realtime clocks), ``on_alive(service, alive)`` for liveliness changes,
 ``on_start()`` and ``on_stop()``.
+
+One process may serve several robots (a fleet's simulator hosts every robot of one world): its
+handler's ``lanes()`` hook returns one ``Lane`` (robot id, spec, handler) per further robot, and
+``run_lanes`` runs each lane's loop in its own thread on a bus of that robot over the same session,
+so each robot's keys, queryables, tokens and ``Health`` are what a service of its own would have.
+All lanes stop together.
 """
 
 from __future__ import annotations
@@ -71,6 +77,8 @@ class ServiceSpec:
             once it is back. Their consumers must be idempotent (they skip a goal id or step they handled).
         republish_period_s: Quiet time before a republish.
         handler_budget_s: A handler call running longer than this is logged with its input.
+        subscribes_all_robots: Message classes delivered from every robot's key (``cogmap/*/...``), for
+            a fleet's robots to hear each other (a planner, the other planners' ``Intent``).
     """
 
     name: str
@@ -83,6 +91,16 @@ class ServiceSpec:
     republish: tuple[type[Message], ...] = ()
     republish_period_s: float = 2.0
     handler_budget_s: float = 5.0
+    subscribes_all_robots: tuple[type[Message], ...] = ()
+
+
+@dataclass(frozen=True)
+class Lane:
+    """One more robot a multi-robot process serves: its id, what it speaks, its handler."""
+
+    robot_id: str
+    spec: ServiceSpec
+    handler: Handler
 
 
 @dataclass
@@ -305,6 +323,8 @@ def run_service(
     declared: list[Closeable] = []
     for cls in spec.subscribes:
         declared.append(bus.subscribe(cls, inbox.put_message, on_reject))
+    for cls in spec.subscribes_all_robots:
+        declared.append(bus.subscribe(cls, inbox.put_message, on_reject, robot="*"))
     serve = getattr(handler, "serve", None)
     for request_cls, _reply_cls in spec.serves:
         if serve is None:
@@ -423,3 +443,43 @@ def _answer(name: str, serve: Any, item: _QueryItem, counters: Counters) -> None
         item.responder.reply_error(f"{type(exc).__name__}: {exc}")
         return
     item.responder.reply(reply)
+
+
+def run_lanes(bus: Bus, spec: ServiceSpec, handler: Handler, lanes: Sequence[Lane],
+              lane_bus: Callable[[str], Bus], *, stop: threading.Event | None = None) -> Counters:
+    """Run ``handler`` on ``bus`` and every lane on its robot's bus, each loop in its own thread.
+
+    Args:
+        bus: The first robot's bus.
+        spec: The first robot's spec.
+        handler: The first robot's handler.
+        lanes: The other robots.
+        lane_bus: A bus of the given robot id over the same session.
+        stop: Ends every loop; a new one bound to SIGTERM/SIGINT if None.
+
+    Returns:
+        The first robot's counters, or the counters of the first lane that failed (``failure`` set).
+    """
+    if stop is None:
+        stop = threading.Event()
+        install_stop_signals(stop)
+    results: dict[str, Counters] = {}
+
+    def run_lane(lane: Lane) -> None:
+        try:
+            results[lane.robot_id] = run_service(lane_bus(lane.robot_id), lane.spec, lane.handler, stop=stop)
+        finally:
+            stop.set()  # one robot's loop ended (a failure): the process stops, the supervisor decides
+
+    threads = [threading.Thread(target=run_lane, args=(lane,), name=f"{spec.name}-{lane.robot_id}", daemon=True)
+               for lane in lanes]
+    for thread in threads:
+        thread.start()
+    try:
+        counters = run_service(bus, spec, handler, stop=stop)
+    finally:
+        stop.set()
+        for thread in threads:
+            thread.join(10.0)
+    failed = [c for c in results.values() if c.failure]
+    return counters if counters.failure or not failed else failed[0]

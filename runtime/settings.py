@@ -19,7 +19,7 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 
 from runtime.bus import Bus, ZenohBus
-from runtime.service import Handler, ServiceSpec, run_service
+from runtime.service import Handler, ServiceSpec, run_lanes, run_service
 from runtime.zconfig import ZenohSettings
 from schemas.errors import EXIT_CONFIG, EXIT_FAILED, CogmapError, ConfigError, describe_validation_error
 from schemas.health import Health
@@ -148,7 +148,12 @@ def service_main(
             spec, handler = build(config, bus)
         except CogmapError as exc:
             return _fail_at_start(bus, name, str(exc))
-        counters = run_service(bus, spec, handler)
+        lanes = getattr(handler, "lanes", None)
+        extra = lanes() if lanes is not None else []
+        if extra:
+            counters = run_lanes(bus, spec, handler, extra, bus.for_robot)
+        else:
+            counters = run_service(bus, spec, handler)
     return EXIT_FAILED if counters.failure else 0
 
 

@@ -20,6 +20,10 @@ carries two moves at once (``max_skipped_states`` in a row, and it decides anywa
 step is far beyond the last one is refused (``InputRejected``), a new mission re-reads the belief's
 step, and a map that disagrees with the belief's state (place count at the same ``map_seq``) or a
 decision that fails is followed by a fresh snapshot.
+
+A fleet (``team.enabled``): every decision also publishes this robot's ``Intent`` (pose and target in
+the team frame), and the other robots' intents (``cogmap/*/planner/intent``) are kept
+(``team.TeamState``) and given to each decision as ``PlanContext.team``.
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ from schemas.errors import InputRejected, ServiceFailure
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus
 from schemas.perception import ViewMatch, ViewQuery
-from schemas.planner import Decision, MoveTo
+from schemas.planner import Decision, Intent, MoveTo
 from schemas.simulator import LaserScan, Odometry
 from services.planner.config import PlannerConfig
 from services.planner.core import decide
@@ -48,6 +52,7 @@ from services.planner.frontier import FrontierState
 from services.planner.graph import PlaceGraph
 from services.planner.picture import PictureGoal, update
 from services.planner.plan import Goal, Plan, PlanContext
+from services.planner.team import TeamState, make_intent
 
 log = logging.getLogger(__name__)
 
@@ -84,6 +89,7 @@ class PlannerHandler:
         self._restore_goal_id()
         self._latest_step = -1  # step of the latest BeliefState received
         self._skipped = 0
+        self.team = TeamState(bus.robot_id) if config.team.enabled else None
 
     def _restore_goal_id(self) -> None:
         if self._goals_file is None:
@@ -126,6 +132,9 @@ class PlannerHandler:
                     return self._on_belief(belief)
             case MoveResult():
                 self._on_move_result(msg)
+            case Intent():
+                if self.team is not None:
+                    self.team.observe(msg)
         return []
 
     def _on_map_update(self, update: MapUpdate) -> None:
@@ -222,7 +231,9 @@ class PlannerHandler:
         graph = self.graph or PlaceGraph(DEFAULT_ACTION_COUNT, step_m=self.config.body.step_m)
         self._look_for_picture(belief, graph)
         try:
-            plan = decide(PlanContext(graph, belief, self.goal, self.frontier, self._goal_place), self.config)
+            team = self.team.view(belief.stamp_ns, self.config.team.origin) if self.team is not None else None
+            plan = decide(PlanContext(graph, belief, self.goal, self.frontier, self._goal_place, team=team),
+                          self.config)
         except Exception:
             self.map_gap = True  # whatever went wrong, the next decision starts from the belief's own map
             raise
@@ -283,9 +294,26 @@ class PlannerHandler:
         if plan.done:
             self.active = False
             log.info("planner: step %d done: %s", belief.step, plan.reason)
+        if self.team is not None:
+            out.append(self._intent(plan, belief))
         return [decision, *out]
+
+    def _intent(self, plan: Plan, belief: BeliefState) -> Intent:
+        """This robot's ``Intent`` for the team: its pose and where its exploration heads."""
+        graph = self.graph
+        target = None
+        for place in (plan.goal_place_id, plan.target_place_id):
+            if graph is not None and place >= 0 and graph.has_place(place):
+                i = graph.index_of(place)
+                target = (float(graph.x_m[i]), float(graph.y_m[i]))
+                break
+        return make_intent(self.bus.robot_id, self.config.team.origin, step=belief.step, stamp_ns=belief.stamp_ns,
+                           pose=belief.believed, target=target, done=plan.done)
 
 
 def build(config: PlannerConfig, bus: Bus) -> tuple[ServiceSpec, Handler]:
     """The planner's spec and handler (for ``service_main``)."""
-    return SPEC, PlannerHandler(config, bus)
+    spec = SPEC
+    if config.team.enabled:
+        spec = replace(SPEC, publishes=(*SPEC.publishes, Intent), subscribes_all_robots=(Intent,))
+    return spec, PlannerHandler(config, bus)

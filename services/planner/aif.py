@@ -18,7 +18,7 @@ import numpy as np
 from schemas.base import Point2D
 from schemas.belief import BeliefState
 from schemas.planner import CandidateTerms, DecisionDiagnostics, DecisionStage, PlannerMode
-from services.planner import efe, goal_field, picture
+from services.planner import efe, goal_field, picture, team
 from services.planner.config import PlannerConfig
 from services.planner.efe import UNKNOWN, choose_action
 from services.planner.fields import Fields, compute_fields, goal_scores
@@ -224,12 +224,34 @@ def _explore(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
     if lidar:
         gain = np.where(fields.info_gain >= bound, w_e * fields.info_gain, -np.inf)
         if config.efe.explore_by_path:
-            plan = plan_explore_path(ctx, config, root=root, cg=cg, fields=fields, gain=gain,
-                                     time_cost=time_cost, w_e=w_e)
+            plan = _team_explore_path(ctx, config, root=root, cg=cg, fields=fields, gain=gain,
+                                      time_cost=time_cost, w_e=w_e)
+            if plan is None:
+                plan = plan_explore_path(ctx, config, root=root, cg=cg, fields=fields, gain=gain,
+                                         time_cost=time_cost, w_e=w_e)
             if plan is not None:
                 return plan
         goal_place = best_target(cg, root, gain, time_cost)
     return Route(PlannerMode.EXPLORE, cg, fields, w_e=w_e, w_p=0.0, time_cost=time_cost, goal_place=goal_place)
+
+
+def _team_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg: goal_field.ConfidentGraph,
+                       fields: Fields, gain: FloatArray, time_cost: float, w_e: float) -> Plan | None:
+    """A fleet's path policy: the best place once the other robots' claims are discounted (``team``).
+
+    None (the undiscounted choice decides) alone, when nothing is claimed, or when the discounted gains
+    leave nothing worth the way: the robot then goes on for the undiscounted best rather than stop.
+    """
+    cfg = config.team
+    if ctx.team is None or ctx.team.empty or cfg.novelty_discount <= 0:
+        return None
+    mask = team.claimed(ctx.graph, ctx.team, target_radius_m=cfg.target_radius_m,
+                        trail_radius_m=cfg.trail_radius_m)
+    if not mask.any():
+        return None
+    plan = plan_explore_path(ctx, config, root=root, cg=cg, fields=fields,
+                             gain=team.discounted(gain, mask, cfg.novelty_discount), time_cost=time_cost, w_e=w_e)
+    return None if plan is None or plan.done else plan
 
 
 def _tree_decision(ctx: PlanContext, config: PlannerConfig, *, root: int, route: Route,

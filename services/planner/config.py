@@ -200,6 +200,26 @@ class FrontierConfig(_Section):
     max_path_m: float = Field(default=3.0, gt=0)
 
 
+class TeamConfig(_Section):
+    """A fleet: this robot explores with others (``services.planner.team``).
+
+    Attributes:
+        enabled: Publish an ``Intent`` with every decision and hear the other robots' (off: one robot).
+        origin: This robot's start pose ``[x_m, y_m, yaw_rad]`` in the team's common frame (where its
+            believed frame begins).
+        novelty_discount: Share of a claimed place's information gain taken away (1: counted as seen;
+            0: the robots ignore each other).
+        target_radius_m: Places this close to another robot's current target are claimed.
+        trail_radius_m: Places this close to where another robot has been are claimed.
+    """
+
+    enabled: bool = False
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    novelty_discount: float = Field(default=1.0, ge=0, le=1)
+    target_radius_m: float = Field(default=3.0, ge=0, le=100)
+    trail_radius_m: float = Field(default=2.0, ge=0, le=100)
+
+
 class PlannerConfig(_Section):
     """The planner service configuration.
 
@@ -226,6 +246,7 @@ class PlannerConfig(_Section):
         relocalise: Re-localisation mode.
         picture: Goals given as a picture.
         frontier: Frontier baseline.
+        team: Exploring with other robots (a fleet).
     """
 
     strategy: Literal["aif", "frontier"] = "aif"
@@ -245,6 +266,7 @@ class PlannerConfig(_Section):
     relocalise: RelocaliseConfig = RelocaliseConfig()
     picture: PictureConfig = PictureConfig()
     frontier: FrontierConfig = FrontierConfig()
+    team: TeamConfig = TeamConfig()
 
     @model_validator(mode="before")
     @classmethod

@@ -14,6 +14,7 @@ from schemas.planner import CandidateTerms, DecisionDiagnostics, PlannerMode
 from services.planner.config import PlannerConfig
 from services.planner.graph import PlaceGraph
 from services.planner.picture import PictureGoal
+from services.planner.team import TeamView
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +83,7 @@ class PlanContext:
 
     ``previous_goal_place_id`` is the ``Plan.goal_place_id`` of the previous decision (-1 if none):
     the planner stays committed to it (``efe.novelty_commit_nats``) while it still promises novelty.
+    ``team`` is what the other robots of a fleet said (``services.planner.team``), None alone.
     """
 
     graph: PlaceGraph
@@ -89,6 +91,7 @@ class PlanContext:
     goal: Goal
     frontier: object | None = None
     previous_goal_place_id: int = -1
+    team: TeamView | None = None
 
 
 class PlanningStrategy(Protocol):

@@ -8,12 +8,21 @@ wall clock (``tick_s / speed_factor``) with the latest ``Twist``, zero after ``c
 silence. ``SimCommand`` teleports (tick unchanged, tick ``k`` re-published). A ``MoveResult`` that
 reached its goal marks where an intervention (``config.interventions``) carries the robot back to.
 No domain logic here.
+
+A fleet (``config.fleet``: several robots in one world, ``services.simulator.fleet``) runs one
+``FleetLane`` per robot, each on its robot's bus (``runtime.service.run_lanes``): the lane takes its
+robot's ``Twist``, ``SimCommand`` and ``MoveResult``, serves its cameras, and publishes its tick; the
+lane whose command completes a tick publishes every robot's next tick. A lane also hears its robot's
+``Decision`` and ``Mission``: a decision that says done, or a STOP mission, parks the robot (it no
+longer holds the shared clock); a new explore or reach mission un-parks it. The first lane computes
+the coverage ceilings. A fleet keeps no checkpoint (a fleet's run cannot be resumed yet).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
+import threading
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -22,15 +31,18 @@ import numpy as np
 
 from runtime.bus import Bus
 from runtime.files import describe_os_error
-from runtime.service import ServiceSpec
+from runtime.service import Lane, ServiceSpec
 from schemas.base import Message
 from schemas.errors import ServiceFailure
+from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus, Twist
+from schemas.planner import Decision
 from schemas.simulator import CameraFrames, CameraRequest, LaserScan, Odometry, SimCommand, TruthState
 from services.simulator import checkpoint
 from services.simulator.config import SimulatorConfig
 from services.simulator.core import Simulator
 from services.simulator.errors import CheckpointError, PoseError
+from services.simulator.fleet import Fleet
 from worlds.visibility import CeilingBuilder
 
 log = logging.getLogger(__name__)
@@ -208,8 +220,182 @@ class SimulatorAdapter:
         return out
 
 
-def build(config: SimulatorConfig, bus: Bus) -> tuple[ServiceSpec, SimulatorAdapter]:
+FLEET_SPEC = dataclasses.replace(SPEC, subscribes=(Twist, SimCommand, MoveResult, Decision, Mission),
+                                 latest_only=())
+
+
+class FleetLane:
+    """One robot of a fleet: its commands, its camera queryable, its tick messages.
+
+    Args:
+        fleet: The shared fleet core.
+        robot_id: This lane's robot.
+        config: The service configuration.
+        lock: Guards ``fleet`` (every lane runs in its own thread).
+        buses: Every robot's bus, to publish the others' ticks when this lane's command steps the world.
+        lanes: Every robot's lane (the ceiling leader sets the ceilings of all).
+    """
+
+    def __init__(self, fleet: Fleet, robot_id: str, config: SimulatorConfig, *, lock: threading.Lock,
+                 buses: dict[str, Bus], lanes: dict[str, FleetLane]):
+        self.fleet = fleet
+        self.robot_id = robot_id
+        self.sim = fleet.sims[robot_id]
+        self.config = config
+        self.lock = lock
+        self.buses = buses
+        self.all_lanes = lanes
+        self.last_publish_s: float | None = None
+        self.ignored_twists = 0
+        self._seen_commands: set[int] = set()
+        self._missions: set[int] = set()
+        self._ceilings: list[tuple[str, CeilingBuilder]] = []
+        self.cache_dir = Path(config.ceiling_cache_dir) if config.ceiling_cache_dir else None
+
+    def lanes(self) -> list[Lane]:
+        """The other robots' lanes (``runtime.service.run_lanes``); only the first robot's lane has them."""
+        if self.robot_id != self.fleet.ids[0]:
+            return []
+        return [Lane(rid, FLEET_SPEC, self.all_lanes[rid]) for rid in self.fleet.ids[1:]]
+
+    def prepare_ceilings(self) -> None:
+        """Load every robot's coverage ceiling from the cache, else queue it for ``on_idle`` (first lane)."""
+        if not self.config.ceiling_enabled:
+            return
+        todo: dict[str, list[str]] = {}
+        for rid, sim in self.fleet.sims.items():
+            key = sim.ceiling_key()
+            if key is not None:
+                todo.setdefault(key, []).append(rid)
+        for key, rids in todo.items():
+            sim = self.fleet.sims[rids[0]]
+            mask = checkpoint.load_ceiling(self.cache_dir, key, sim.world.shape) if self.cache_dir else None
+            if mask is not None:
+                for rid in rids:
+                    self.fleet.sims[rid].set_ceiling(mask)
+                continue
+            builder = sim.ceiling_builder()
+            if builder is not None:
+                self._ceilings.append((key, builder))
+
+    def _advance_ceilings(self) -> None:
+        if not self._ceilings:
+            return
+        key, builder = self._ceilings[0]
+        deadline = time.perf_counter() + self.config.ceiling_budget_ms / 1000.0
+        while not builder.advance(4) and time.perf_counter() < deadline:
+            pass
+        if not builder.done:
+            return
+        mask = builder.mask()
+        self._ceilings.pop(0)
+        with self.lock:
+            for sim in self.fleet.sims.values():
+                if sim.ceiling_key() == key:
+                    sim.set_ceiling(mask)
+        if self.cache_dir is not None:
+            try:
+                checkpoint.save_ceiling(self.cache_dir, key, mask)
+            except OSError as exc:
+                log.error("simulator: could not keep the coverage ceiling in %s: %s", self.cache_dir, exc)
+
+    def _own_tick(self) -> list[Message]:
+        self.last_publish_s = time.monotonic()
+        return list(self.sim.tick_messages())
+
+    def _stepped(self) -> list[Message]:
+        """The world stepped: publish every other robot's new tick, return this robot's."""
+        for rid, lane in self.all_lanes.items():
+            if rid != self.robot_id:
+                lane.last_publish_s = time.monotonic()
+                for msg in lane.sim.tick_messages():
+                    self.buses[rid].publish(msg)
+        return self._own_tick()
+
+    def on_start(self) -> list[Message]:
+        """Publish tick 0 of this robot."""
+        log.info("simulator: robot %s of %d in %s, start pose %s", self.robot_id, len(self.fleet.ids),
+                 self.sim.world.name, tuple(round(v, 3) for v in self.sim.true_pose))
+        with self.lock:
+            return self._own_tick()
+
+    def handle(self, msg: Message) -> Iterable[Message]:
+        """A command steps the world when it completes the tick; done decisions and missions park and un-park."""
+        with self.lock:
+            match msg:
+                case Twist():
+                    if self.fleet.submit(self.robot_id, msg.tick, msg.v_mps, msg.w_radps):
+                        return self._stepped()
+                    if msg.tick != self.fleet.tick:
+                        self.ignored_twists += 1
+                    return []
+                case Decision():
+                    if msg.done and self.fleet.park(self.robot_id):
+                        return self._stepped()
+                    return []
+                case Mission():
+                    if msg.mission_id in self._missions:
+                        return []
+                    self._missions.add(msg.mission_id)
+                    if msg.kind is MissionKind.STOP:
+                        if self.fleet.park(self.robot_id):
+                            return self._stepped()
+                    else:
+                        self.fleet.unpark(self.robot_id)
+                    return []
+                case MoveResult():
+                    if msg.status is MoveStatus.REACHED:
+                        self.sim.mark_reached()
+                    return []
+                case SimCommand():
+                    if msg.command_id in self._seen_commands:
+                        return []
+                    self._seen_commands.add(msg.command_id)
+                    try:
+                        self.fleet.teleport(self.robot_id, msg.true_x_m, msg.true_y_m, msg.true_yaw_rad,
+                                            move_odometry=msg.move_odometry)
+                    except PoseError as exc:
+                        log.warning("SimCommand %d refused: %s", msg.command_id, exc)
+                        return []
+                    return self._stepped()
+        return []
+
+    def serve(self, request: Message) -> Message:
+        """This robot's ``CameraFrames`` (the other robots in view)."""
+        with self.lock:
+            return self.fleet.camera_frames(self.robot_id)
+
+    def on_idle(self, now_s: float) -> Iterable[Message]:
+        """Re-publish this robot's tick once per period; the first lane advances the ceilings."""
+        self._advance_ceilings()
+        if self.last_publish_s is None or now_s - self.last_publish_s >= self.config.republish_period_s:
+            with self.lock:
+                return self._own_tick()
+        return []
+
+
+def build_fleet(config: SimulatorConfig, bus: Bus) -> tuple[ServiceSpec, FleetLane]:
+    """The first robot's spec and lane of a fleet; its ``lanes()`` are the others'."""
+    fleet = Fleet.from_config(config)
+    if config.clock == "realtime":
+        raise ServiceFailure("a fleet runs in lockstep only")
+    if config.state_dir is not None:
+        log.info("simulator: a fleet keeps no checkpoint (state_dir %s unused)", config.state_dir)
+    lock = threading.Lock()
+    for_robot = getattr(bus, "for_robot", None)
+    buses = {rid: (for_robot(rid) if for_robot is not None else bus) for rid in fleet.ids}
+    lanes: dict[str, FleetLane] = {}
+    for rid in fleet.ids:
+        lanes[rid] = FleetLane(fleet, rid, config, lock=lock, buses=buses, lanes=lanes)
+    first = lanes[fleet.ids[0]]
+    first.prepare_ceilings()
+    return FLEET_SPEC, first
+
+
+def build(config: SimulatorConfig, bus: Bus) -> tuple[ServiceSpec, SimulatorAdapter | FleetLane]:
     """Make the service spec and adapter from the configuration (loads world and scenario files)."""
+    if config.fleet:
+        return build_fleet(config, bus)
     sim = Simulator.from_config(config)
     if config.state_dir is not None:
         try:

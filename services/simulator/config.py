@@ -115,6 +115,19 @@ class InterventionConfig(_Model):
     progress_m: float = Field(default=0.5, gt=0)
 
 
+class FleetRobotConfig(_Model):
+    """One robot of a fleet the simulator hosts: its id, where it starts, its body and rig.
+
+    ``start`` ``[x_m, y_m, yaw_rad]`` overrides ``start_index`` (into the world's starts); ``body`` None:
+    the simulator's own.
+    """
+
+    robot_id: str = Field(pattern=r"^[a-z0-9][a-z0-9_\-]*$", max_length=64)
+    start: tuple[float, float, float] | None = None
+    start_index: int = Field(default=0, ge=0)
+    body: RobotBody | None = None
+
+
 class SimulatorConfig(_Model):
     """Configuration of the simulator service (``--set lidar.noise_std_m=0`` etc.).
 
@@ -156,6 +169,9 @@ class SimulatorConfig(_Model):
     camera: CameraRigConfig = CameraRigConfig()
     odometry: OdometryConfig = OdometryConfig()
     interventions: InterventionConfig = InterventionConfig()
+    fleet: list[FleetRobotConfig] = Field(default_factory=list, max_length=16, description="Several robots in "
+                                          "this one world (services.simulator.fleet), each under its own robot "
+                                          "id; empty: one robot, under the service's own id.")
 
     @model_validator(mode="before")
     @classmethod
@@ -169,6 +185,22 @@ class SimulatorConfig(_Model):
         out["lidar"] = {**rig_lidar(rig), **_given(data.get("lidar"))}
         out["camera"] = {**rig_cameras(rig), **_given(data.get("camera"))}
         return out
+
+
+def member_config(config: SimulatorConfig, robot: FleetRobotConfig) -> SimulatorConfig:
+    """The configuration of one fleet robot: the simulator's, with the robot's body (its rig's sensors).
+
+    A robot of another rig than the simulator's gets that rig's lidar and cameras (the simulator's
+    explicit ``lidar``/``camera`` keys then do not apply to it).
+    """
+    data = config.model_dump()
+    data["fleet"] = []
+    if robot.body is not None and robot.body != config.body:
+        data["body"] = robot.body.model_dump()
+        if robot.body.rig != config.body.rig:
+            data.pop("lidar")
+            data.pop("camera")
+    return SimulatorConfig.model_validate(data)
 
 
 def rig_lidar(rig: SensorRig) -> dict[str, Any]:

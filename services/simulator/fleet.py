@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from schemas.simulator import CameraFrames
-from services.simulator.config import SimulatorConfig
+from services.simulator.config import SimulatorConfig, member_config
 from services.simulator.core import Simulator
-from services.simulator.errors import PoseError
-from worlds.maps import Pose, World
+from services.simulator.errors import PoseError, SimulatorError
+from worlds.maps import Pose, World, default_start, load_world
 
 ROBOT_COLOUR_BGR = (40, 40, 40)
 """How a robot looks in the other robots' cameras."""
@@ -104,6 +104,28 @@ class Fleet:
                 self._absorb(0, 0, (sim.coverage.seen != 0) & sim.coverage.reach.area)
                 sim.coverage.on_new = self._absorb
         self._publish_team()
+
+    @classmethod
+    def from_config(cls, config: SimulatorConfig) -> Fleet:
+        """The fleet of ``config.fleet`` in ``config``'s world (``map_path`` else ``world``).
+
+        Raises:
+            SimulatorError: a scenario was given (scenarios move one robot's world), or no robot.
+            PoseError: a start is not free or two robots would overlap.
+        """
+        if config.scenario:
+            raise SimulatorError("a scenario is for one robot: a fleet runs in the plain world")
+        if not config.fleet:
+            raise SimulatorError("the fleet has no robot")
+        world = load_world(config.map_path or config.world)
+        members = []
+        for robot in config.fleet:
+            start = robot.start
+            if start is None:
+                start = world.starts[robot.start_index % len(world.starts)] if world.starts else default_start(world)
+            members.append(FleetMember(robot.robot_id, member_config(config, robot),
+                                       (float(start[0]), float(start[1]), float(start[2]))))
+        return cls(world, members, seed=config.seed)
 
     # --- team coverage ------------------------------------------------------------------------
 
