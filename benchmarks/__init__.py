@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 NAMES = ("transport", "sim", "perception", "recognition", "motion", "belief", "planner", "explore", "reach",
-         "chaos", "runtime", "determinism", "inprocess", "split")
+         "chaos", "runtime", "determinism", "inprocess", "split", "fleet")
 
 
 def main(argv: Sequence[str]) -> int:

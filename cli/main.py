@@ -26,7 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("cli.sim", "simulator tools: 'cogmap sim snapshot' draws what the robot sees"),
     "world": ("cli.world", "worlds: 'cogmap world generate' writes an office, house or warehouse, 'show' draws one"),
     "bench": ("benchmarks", "benchmarks that print JSON: transport, sim, perception, motion, belief, planner, "
-                            "explore, chaos, determinism, split"),
+                            "explore, chaos, determinism, split, fleet"),
 }
 
 

@@ -82,8 +82,8 @@ def _guides(ax: Axes, guides: Sequence[float]) -> None:
 
 def coverage_figure(curves: Sequence[Curve], *, title: str, x_max: float | None = None,
                     guides: Sequence[float] = GUIDES, mark_guides: bool = False,
-                    marks: Sequence[tuple[float, str]] = (), ylabel: str = "lidar coverage of the reachable area"
-                    ) -> Figure:
+                    marks: Sequence[tuple[float, str]] = (), ylabel: str = "lidar coverage of the reachable area",
+                    xlabel: str = "distance travelled (m)", unit: str = "m") -> Figure:
     """Coverage against distance travelled (the paper's Fig. 6), one line per curve.
 
     The legend sits outside the axes, right of them, so it never covers a curve.
@@ -96,6 +96,8 @@ def coverage_figure(curves: Sequence[Curve], *, title: str, x_max: float | None 
         mark_guides: Mark where the first labelled curve first reaches each guide (legend says where).
         marks: Vertical lines ``(distance_m, label)``, e.g. where the way home began.
         ylabel: Label of the coverage axis.
+        xlabel: Label of the other axis (a team's coverage is drawn against simulated time).
+        unit: Unit of the other axis in the guide marks' legend.
     """
     figure = new_figure()
     ax = figure.add_subplot()
@@ -111,14 +113,14 @@ def coverage_figure(curves: Sequence[Curve], *, title: str, x_max: float | None 
             at = first_reached(labelled, level)
             if at is not None:
                 ax.plot([at], [level], marker="o", markersize=5, color=labelled.colour, linestyle="none", zorder=4,
-                        label=f"{level * 100:.0f} % at {at:.1f} m")
+                        label=f"{level * 100:.0f} % at {at:.1f} {unit}")
     for distance, label in marks:
         ax.axvline(distance, color="0.3", linestyle="--", linewidth=1.0, label=label, zorder=2)
     longest = max((float(c.distance_m[-1]) for c in curves if len(c.distance_m)), default=1.0)
     ax.set_xlim(0.0, x_max if x_max is not None else max(longest, 1.0))
     ax.set_ylim(0.0, 1.02)
     ax.yaxis.set_major_formatter(PercentFormatter(xmax=1.0))
-    ax.set_xlabel("distance travelled (m)")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, color="0.92", zorder=0)

@@ -111,6 +111,14 @@ def add_run_args(parser: argparse.ArgumentParser) -> None:
                         "tcp/ROBOT_HOST:7447 that another host's router links to; repeatable")
     parser.add_argument("--router-connect", action="append", default=[], metavar="ENDPOINT",
                         help="link the run's router to another host's router, router to router; repeatable")
+    parser.add_argument("--robots", type=int, default=None, metavar="K",
+                        help="K robots explore the world together (r0, r1, ...): one simulator hosts them all, "
+                        "each has its own perception, belief, planner and motion, they start at K distinct starts "
+                        "of the world (from --start-index on) and coordinate through the bus; the report has each "
+                        "robot's and the team's (default: one robot, as without the flag)")
+    parser.add_argument("--rigs", default=None, metavar="A,B,...",
+                        help="with --robots: each robot's sensor rig, one per robot (e.g. tb3,forward,lidar_only; "
+                        "default: every robot has --rig's, else the compose file's)")
     parser.add_argument("--cache", type=Path, default=None, metavar="DIR",
                         help="folder of computed coverage ceilings shared by runs (default $COGMAP_CACHE_DIR, "
                         "else ~/.cache/cogmap)")
@@ -170,8 +178,11 @@ def build_compose(args: argparse.Namespace, out: Path, *, name: str) -> Compose:
 
 @contextmanager
 def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]] | None = None,
-                startup_s: float = STARTUP_S) -> Iterator[tuple[Supervisor, ZenohBus]]:
+                startup_s: float = STARTUP_S, robots: Sequence[str] | None = None
+                ) -> Iterator[tuple[Supervisor, ZenohBus]]:
     """Run ``compose`` under a supervisor (logs in ``out/logs``) and open a bus to it as the operator.
+
+    ``robots``: a fleet's robot ids, each of which must have its five services up (default: the composition's).
 
     Raises:
         ConfigError: a service did not come up within ``startup_s``.
@@ -189,7 +200,14 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
     try:
         with ZenohBus.open(supervisor.client_settings(), robot_id=compose.robot_id) as bus:
             deadline = time.monotonic() + startup_s
-            while (missing := set(AGENT_SERVICES) - bus.alive_services()) and time.monotonic() < deadline:
+            buses = [bus.for_robot(rid) for rid in robots] if robots else [bus]
+
+            def missing_services() -> set[str]:
+                if len(buses) == 1:
+                    return set(AGENT_SERVICES) - buses[0].alive_services()
+                return {f"{b.robot_id}/{name}" for b in buses for name in set(AGENT_SERVICES) - b.alive_services()}
+
+            while (missing := missing_services()) and time.monotonic() < deadline:
                 if (failed := supervisor.failure()) is not None:
                     raise RunFailed(failed)
                 time.sleep(0.1)
@@ -270,6 +288,22 @@ def _interrupt(*_: object) -> None:
     raise KeyboardInterrupt
 
 
+def _report_fleet(args: argparse.Namespace, out: Path) -> int:
+    """Run a fleet (``--robots K``) and say what the team did."""
+    from evaluation.fleet import run_fleet
+
+    metrics = run_fleet(args, out, show_progress=not args.quiet)
+    if args.json:
+        sys.stdout.write(json.dumps(metrics, indent=1) + "\n")
+    else:
+        robots = ", ".join(f"{rid} {r['distance_m']:.1f} m" for rid, r in metrics["robots"].items())
+        sys.stderr.write(f"team report written to {out}/ ({metrics['robot_count']} robots: team coverage "
+                         f"{metrics['team_coverage_fraction'] * 100:.1f}% in {metrics['sim_time_s']:.0f} s simulated, "
+                         f"{robots}; overlap {metrics['overlap_fraction'] * 100:.0f}%, {metrics['robot_collisions']} "
+                         f"collisions, {metrics['interventions']} interventions)\n")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``cogmap explore``."""
     parser = argparse.ArgumentParser(prog="cogmap explore", description=__doc__,
@@ -296,8 +330,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--resume {out}: no checkpoints in {out / 'state'}")
     if args.planner == "oracle" and args.return_home:
         parser.error("--return-home needs a planner that reaches goals: the oracle only explores")
+    if args.rigs is not None and args.robots is None:
+        return fail("cogmap explore", "--rigs is for several robots: give --robots K too")
     signal.signal(signal.SIGTERM, _interrupt)
     try:
+        if args.robots is not None:
+            return _report_fleet(args, out)
         metrics = run_exploration(args, out, show_progress=not args.quiet, resume=args.resume is not None,
                                   record_run=args.record)
     except CogmapError as exc:
