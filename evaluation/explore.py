@@ -204,7 +204,7 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
 
             def missing_services() -> set[str]:
                 if len(buses) == 1:
-                    return set(AGENT_SERVICES) - buses[0].alive_services()
+                    return {str(name) for name in set(AGENT_SERVICES) - buses[0].alive_services()}
                 return {f"{b.robot_id}/{name}" for b in buses for name in set(AGENT_SERVICES) - b.alive_services()}
 
             while (missing := missing_services()) and time.monotonic() < deadline:

@@ -135,4 +135,6 @@ def claimed(graph: PlaceGraph, team: TeamView, *, target_radius_m: float, trail_
 def discounted(gain: FloatArray, mask: np.ndarray, discount: float) -> FloatArray:
     """``gain`` with the claimed places' (finite, positive) gains multiplied by ``1 - discount``."""
     keep = mask & np.isfinite(gain) & (gain > 0)
-    return np.where(keep, gain * (1.0 - discount), gain)
+    out = np.array(gain, dtype=np.float64, copy=True)
+    out[keep] *= 1.0 - discount
+    return out

@@ -428,6 +428,7 @@ class Simulator:
         if self._truth is None:
             x, y, yaw = self.physics.pose
             cov = self.coverage
+            team = self.team  # a fleet's (None alone: those fields keep their defaults)
             self._truth = TruthState(
                 stamp_ns=self.stamp_ns, tick=self.tick, sim_time_s=self.sim_time_s, true_x_m=x, true_y_m=y,
                 true_yaw_rad=yaw, distance_m=self.distance_m, covered_m2=cov.covered_m2 if cov else 0.0,
@@ -435,16 +436,11 @@ class Simulator:
                 contacts=self.contacts, start_x_m=self.start_pose[0], start_y_m=self.start_pose[1],
                 start_yaw_rad=self.start_pose[2], reachable_area_m2=cov.reachable_m2 if cov else 0.0,
                 coverage_ceiling=cov.ceiling_fraction if cov else None, interventions=self.interventions,
-                **self._team_fields())
+                robot_collisions=self.robot_collisions, robot_contacts=self.robot_contacts,
+                team_covered_m2=team["covered_m2"] if team else None,
+                team_coverage_fraction=team["fraction"] if team else None,
+                overlap_m2=team["overlap_m2"] if team else None)
         return self._truth
-
-    def _team_fields(self) -> dict[str, float | int | None]:
-        """A fleet's fields of ``TruthState`` (nothing for one robot alone: its truth is as before)."""
-        if self.team is None:
-            return {}
-        return {"robot_collisions": self.robot_collisions, "robot_contacts": self.robot_contacts,
-                "team_covered_m2": self.team["covered_m2"], "team_coverage_fraction": self.team["fraction"],
-                "overlap_m2": self.team["overlap_m2"]}
 
     def tick_messages(self) -> list[LaserScan | Odometry | TruthState]:
         """What the service publishes for the current tick, in order: scan, odometry, truth."""

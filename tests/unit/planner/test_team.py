@@ -65,3 +65,32 @@ def test_places_near_a_target_or_a_trail_are_claimed_and_discounted() -> None:
     gain = np.array([4.0, 2.0, -np.inf, 1.0])
     assert discounted(gain, mask, 1.0).tolist() == [0.0, 2.0, -np.inf, 1.0]
     assert discounted(gain, mask, 0.5).tolist() == [2.0, 2.0, -np.inf, 1.0]
+
+
+def _corridor_plan(team_view, previous: int = -1):
+    from services.planner.config import PlannerConfig
+    from services.planner.core import decide
+    from services.planner.plan import Goal, PlanContext
+    from tests.unit.planner.maps import belief_at
+    from tests.unit.planner.test_novelty import _corridor, _with_novelty
+
+    cells, u = _corridor()
+    here = list(cells).index((0, 0))
+    east, west = list(cells).index((3, 0)), list(cells).index((-4, 0))
+    g = _with_novelty(u, {east: 10.0, west: 9.0})
+    plan = decide(PlanContext(g, belief_at(u, here), Goal("explore"), team=team_view), PlannerConfig())
+    return plan, g, east, west
+
+
+def test_a_robot_leaves_the_place_another_robot_heads_for_and_goes_on_when_only_that_is_left() -> None:
+    alone, g, east, west = _corridor_plan(None)
+    assert alone.goal_place_id == east
+    state = TeamState("r0")
+    ex, ey = float(g.x_m[g.index_of(east)]), float(g.y_m[g.index_of(east)])
+    state.observe(intent("r1", 1, 1.0, pose=(40.0, 40.0), target=(ex, ey)))
+    plan, *_ = _corridor_plan(state.view(round(5e9), (0.0, 0.0, 0.0)))
+    assert plan.goal_place_id == west and not plan.done  # east is the other robot's: west is left to this one
+    wx, wy = float(g.x_m[g.index_of(west)]), float(g.y_m[g.index_of(west)])
+    state.observe(intent("r2", 1, 1.0, pose=(40.0, 40.0), target=(wx, wy)))
+    both, *_ = _corridor_plan(state.view(round(5e9), (0.0, 0.0, 0.0)))
+    assert not both.done and both.goal_place_id == east  # everything claimed: the undiscounted best, never a stop
