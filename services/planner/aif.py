@@ -237,21 +237,28 @@ def _explore(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
 
 def _team_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg: goal_field.ConfidentGraph,
                        fields: Fields, gain: FloatArray, time_cost: float, w_e: float) -> Plan | None:
-    """A fleet's path policy: the best place once the other robots' claims are discounted (``team``).
+    """A fleet's path policy: the other robots' claims discounted (``services.planner.team``).
 
-    None (the undiscounted choice decides) alone, when nothing is claimed, or when the discounted gains
-    leave nothing worth the way: the robot then goes on for the undiscounted best rather than stop.
+    What another robot has seen (its trail) is discounted for the choice and the stop rule; what it
+    is about to see (its target) for the choice only: when that leaves nothing worth the way, the
+    choice is made without it. None (the undiscounted choice decides) alone or when nothing is claimed.
     """
     cfg = config.team
     if ctx.team is None or ctx.team.empty or cfg.novelty_discount <= 0:
         return None
-    mask = team.claimed(ctx.graph, ctx.team, target_radius_m=cfg.target_radius_m,
-                        trail_radius_m=cfg.trail_radius_m)
-    if not mask.any():
+    about, seen = team.claimed(ctx.graph, ctx.team, target_radius_m=cfg.target_radius_m,
+                               trail_radius_m=cfg.trail_radius_m)
+    if not about.any() and not seen.any():
         return None
-    plan = plan_explore_path(ctx, config, root=root, cg=cg, fields=fields,
-                             gain=team.discounted(gain, mask, cfg.novelty_discount), time_cost=time_cost, w_e=w_e)
-    return None if plan is None or plan.done else plan
+    left = team.discounted(gain, seen, cfg.novelty_discount)
+
+    def choose(g: FloatArray) -> Plan | None:
+        return plan_explore_path(ctx, config, root=root, cg=cg, fields=fields, gain=g, time_cost=time_cost, w_e=w_e)
+
+    plan = choose(team.discounted(left, about, cfg.novelty_discount)) if about.any() else None
+    if plan is None or plan.done:
+        plan = choose(left)
+    return plan
 
 
 def _tree_decision(ctx: PlanContext, config: PlannerConfig, *, root: int, route: Route,

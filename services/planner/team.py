@@ -4,12 +4,13 @@ Each planner of a fleet publishes an ``Intent`` with every decision (its believe
 its exploration heads for, in the team's common frame) and hears the others' (``cogmap/*/planner/
 intent``). Nothing else is shared: no map, no grid.
 
-The rule (``ARCHITECTURE.md``, "Several robots"): novelty another robot is about to see, or has
-seen, counts as already seen. A candidate place within ``target_radius_m`` of another robot's
-current target, or within ``trail_radius_m`` of anywhere another robot has been, has its
-information gain multiplied by ``1 - novelty_discount`` when the planner picks where to go. The
-stop rule still uses the undiscounted gain: when the discounted gains leave nothing worth the way,
-the robot goes on for the undiscounted best (it helps rather than stops while another is busy).
+The rule (``ARCHITECTURE.md``, "Several robots"): novelty another robot has seen, or is about to
+see, counts as already seen. A place within ``trail_radius_m`` of anywhere another robot has been
+is *seen*: its information gain is multiplied by ``1 - novelty_discount``, for the choice of where
+to go and for the stop rule (the team has seen it). A place within ``target_radius_m`` of another
+robot's current target is *about to be seen*: discounted likewise for the choice only; when that
+leaves nothing worth the way, the robot goes for the best of those (it helps rather than stops
+while another is still on its way).
 
 Frames: every belief keeps its own frame (the odometry frame of its first observation, which is the
 robot's start); the planner is given its start pose in the team frame (``TeamConfig.origin``, the
@@ -112,23 +113,26 @@ class TeamView:
         return not len(self.targets) and not len(self.trail)
 
 
-def claimed(graph: PlaceGraph, team: TeamView, *, target_radius_m: float, trail_radius_m: float) -> np.ndarray:
-    """Which places another robot is about to see (near its target) or has seen (near its trail).
+def claimed(graph: PlaceGraph, team: TeamView, *, target_radius_m: float, trail_radius_m: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Which places another robot is about to see (near its target) and has seen (near its trail).
 
     Returns:
-        Bool, one per place of ``graph``.
+        ``(about_to_see, seen)``: bool, one per place of ``graph`` each.
     """
+    return (near(graph, team.targets, target_radius_m), near(graph, team.trail, trail_radius_m))
+
+
+def near(graph: PlaceGraph, points: FloatArray, radius_m: float) -> np.ndarray:
+    """Which places of ``graph`` lie within ``radius_m`` of one of ``points`` (shape (n, 2))."""
     out = np.zeros(graph.size, dtype=bool)
-    if not graph.size:
+    if not graph.size or not len(points) or radius_m <= 0:
         return out
     xy = np.stack([np.asarray(graph.x_m[:graph.size]), np.asarray(graph.y_m[:graph.size])], axis=1)
-    for points, radius in ((team.targets, target_radius_m), (team.trail, trail_radius_m)):
-        if not len(points) or radius <= 0:
-            continue
-        for start in range(0, len(points), 512):  # bounded memory: places x 512 distances at a time
-            chunk = points[start:start + 512]
-            d2 = ((xy[:, None, :] - chunk[None, :, :]) ** 2).sum(axis=2)
-            out |= (d2 <= radius * radius).any(axis=1)
+    for start in range(0, len(points), 512):  # bounded memory: places x 512 distances at a time
+        chunk = points[start:start + 512]
+        d2 = ((xy[:, None, :] - chunk[None, :, :]) ** 2).sum(axis=2)
+        out |= (d2 <= radius_m * radius_m).any(axis=1)
     return out
 
 

@@ -231,6 +231,14 @@ class Simulator:
         """A move reached its goal here: an intervention carries the robot back to this pose."""
         self.last_reached = self.physics.pose
 
+    def hold_progress(self) -> None:
+        """The robot is meant to stand still now (a fleet's robot that is done): no intervention for it.
+
+        Its progress is measured afresh from here and now, at every tick it holds.
+        """
+        x, y, _ = self.physics.pose
+        self._anchor = (x, y, self.sim_time_s)
+
     def _watch_progress(self) -> None:
         """The person's rule (``config.interventions``), in simulated time."""
         rule = self.config.interventions

@@ -12,7 +12,8 @@ once, in the fleet's order (robot 0 first). A robot holds the clock until it is 
 exploration is over (its planner said done, or its mission is STOP). While a robot thinks (no
 command for the tick yet) the whole world waits, as one robot's world does, so what is decided
 never depends on how fast a process is: same seed, same run. A parked robot stands still (zero
-command) and no longer holds the others up; a new mission un-parks it.
+command), no longer holds the others up and is not carried back for standing still (the
+intervention rule is about robots that should move); a new mission un-parks it.
 
 Team coverage: the union over robots of the reachable cells some robot's lidar has seen, and the
 *overlap* (cells seen by two robots or more), kept incrementally from each robot's new cells
@@ -183,8 +184,10 @@ class Fleet:
         return self._maybe_step()
 
     def unpark(self, robot_id: str) -> None:
-        """Robot ``robot_id`` holds the clock again (a new mission)."""
-        self.parked.discard(robot_id)
+        """Robot ``robot_id`` holds the clock again (a new mission); its progress is watched from now."""
+        if robot_id in self.parked:
+            self.parked.discard(robot_id)
+            self.sims[robot_id].hold_progress()
 
     def _maybe_step(self) -> bool:
         if not self._commands or self.holding():
@@ -192,7 +195,10 @@ class Fleet:
         commands, self._commands = self._commands, {}
         for rid in self.ids:
             v, w = commands.get(rid, (0.0, 0.0))
-            self.sims[rid].step(v, w)
+            sim = self.sims[rid]
+            if rid in self.parked:
+                sim.hold_progress()  # a robot that is done stands still: nobody carries it back for that
+            sim.step(v, w)
         self.tick += 1
         for sim in self.sims.values():  # what each robot senses now includes the others where they ended
             sim.sensors_changed()

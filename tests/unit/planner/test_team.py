@@ -60,8 +60,9 @@ def test_places_near_a_target_or_a_trail_are_claimed_and_discounted() -> None:
     state.observe(intent("r1", 1, 1.0, pose=(0.0, 10.0), target=(5.0, 0.0)))
     view = state.view(round(5e9), (0.0, 0.0, 0.0))
     graph = Graph([5.5, 8.5, 0.5, 20.0], [0.0, 0.0, 9.0, 20.0])
-    mask = claimed(graph, view, target_radius_m=3.0, trail_radius_m=2.0)  # type: ignore[arg-type]
-    assert mask.tolist() == [True, False, True, False]
+    about, seen = claimed(graph, view, target_radius_m=3.0, trail_radius_m=2.0)  # type: ignore[arg-type]
+    assert about.tolist() == [True, False, False, False] and seen.tolist() == [False, False, True, False]
+    mask = about | seen
     gain = np.array([4.0, 2.0, -np.inf, 1.0])
     assert discounted(gain, mask, 1.0).tolist() == [0.0, 2.0, -np.inf, 1.0]
     assert discounted(gain, mask, 0.5).tolist() == [2.0, 2.0, -np.inf, 1.0]
@@ -93,4 +94,9 @@ def test_a_robot_leaves_the_place_another_robot_heads_for_and_goes_on_when_only_
     wx, wy = float(g.x_m[g.index_of(west)]), float(g.y_m[g.index_of(west)])
     state.observe(intent("r2", 1, 1.0, pose=(40.0, 40.0), target=(wx, wy)))
     both, *_ = _corridor_plan(state.view(round(5e9), (0.0, 0.0, 0.0)))
-    assert not both.done and both.goal_place_id == east  # everything claimed: the undiscounted best, never a stop
+    assert not both.done and both.goal_place_id == east  # both about to be seen: the best of them, not a stop
+    trail = TeamState("r0")
+    for k, (x, y) in enumerate([(ex, ey), (wx, wy)]):
+        trail.observe(intent("r1", k + 1, 1.0 + k, pose=(x, y), target=None))
+    seen, *_ = _corridor_plan(trail.view(round(5e9), (0.0, 0.0, 0.0)))
+    assert seen.done  # another robot has been at both: the team has seen them, nothing is left

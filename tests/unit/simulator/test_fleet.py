@@ -99,3 +99,16 @@ def test_cameras_see_the_other_robot() -> None:
     with_robot = fleet.camera_frames("r0").cameras[0].image.data
     alone = solo.camera_frames("r0").cameras[0].image.data
     assert with_robot != alone
+
+
+def test_a_parked_robot_standing_still_is_never_carried_back() -> None:
+    from services.simulator.config import InterventionConfig
+
+    config = quiet_config(interventions=InterventionConfig(enabled=True, no_progress_s=2.0))
+    fleet = Fleet(room_world(80, 60), [FleetMember("r0", config, (1.0, 0.8, 0.0)),
+                                       FleetMember("r1", config, (3.0, 2.4, 0.0))], seed=1)
+    fleet.park("r1")
+    for tick in range(100):  # 10 s: r0 turns in place (no progress: carried back), r1 is done
+        fleet.submit("r0", tick, 0.0, 0.5)
+    assert fleet.sims["r0"].interventions >= 1
+    assert fleet.sims["r1"].interventions == 0
