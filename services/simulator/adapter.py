@@ -14,7 +14,11 @@ A fleet (``config.fleet``: several robots in one world, ``services.simulator.fle
 robot's ``Twist``, ``SimCommand`` and ``MoveResult``, serves its cameras, and publishes its tick; the
 lane whose command completes a tick publishes every robot's next tick. A lane also hears its robot's
 ``Decision`` and ``Mission``: a decision that says done, or a STOP mission, parks the robot (it no
-longer holds the shared clock); a new explore or reach mission un-parks it. The first lane computes
+longer holds the shared clock); a new explore or reach mission un-parks it. A STOP that comes while
+the latest decision's move is under way parks the robot when that move's ``MoveResult`` comes (motion
+follows a result with a zero command), so where the robot stops never depends on when the STOP
+arrived. The lane hears the decision before the harness's STOP that answers it: both reach it
+through the same router, the STOP one hop later. The first lane computes
 the coverage ceilings. A fleet keeps no checkpoint (a fleet's run cannot be resumed yet).
 """
 
@@ -249,6 +253,8 @@ class FleetLane:
         self.ignored_twists = 0
         self._seen_commands: set[int] = set()
         self._missions: set[int] = set()
+        self._moving_goal = -1  # the goal id of its latest decision's move until its result (-1: none)
+        self._park_after_move = False
         self._ceilings: list[tuple[str, CeilingBuilder]] = []
         self.cache_dir = Path(config.ceiling_cache_dir) if config.ceiling_cache_dir else None
 
@@ -330,6 +336,8 @@ class FleetLane:
                         self.ignored_twists += 1
                     return []
                 case Decision():
+                    if msg.goal_id >= 0 and not msg.done:
+                        self._moving_goal = max(self._moving_goal, msg.goal_id)
                     if msg.done and self.fleet.park(self.robot_id):
                         return self._stepped()
                     return []
@@ -337,15 +345,23 @@ class FleetLane:
                     if msg.mission_id in self._missions:
                         return []
                     self._missions.add(msg.mission_id)
-                    if msg.kind is MissionKind.STOP:
-                        if self.fleet.park(self.robot_id):
-                            return self._stepped()
-                    else:
+                    if msg.kind is not MissionKind.STOP:
+                        self._park_after_move = False
                         self.fleet.unpark(self.robot_id)
+                    elif self._moving_goal >= 0:
+                        self._park_after_move = True  # parked when the move ends: at a tick fixed by the run
+                    elif self.fleet.park(self.robot_id):
+                        return self._stepped()
                     return []
                 case MoveResult():
                     if msg.status is MoveStatus.REACHED:
                         self.sim.mark_reached()
+                    if 0 <= self._moving_goal <= msg.goal_id:
+                        self._moving_goal = -1
+                        if self._park_after_move:
+                            self._park_after_move = False
+                            if self.fleet.park(self.robot_id):  # its last command, after the result, is a stop
+                                return self._stepped()
                     return []
                 case SimCommand():
                     if msg.command_id in self._seen_commands:

@@ -14,16 +14,21 @@ from tests.conftest import REPO
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(170)]
 
 
+def explore(tmp_path, out, robots: int, steps: int) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "cli.main", "explore", "--world", "warehouse_mini", "--robots",
+                           str(robots), "--max-steps", str(steps), "--out", str(out), "--json", "--quiet",
+                           "--max-wall-s", "110"],
+                          cwd=REPO, capture_output=True, text=True, timeout=160,
+                          env={**os.environ, "COGMAP_STATE_DIR": str(tmp_path / "state"),
+                               "COGMAP_CACHE_DIR": str(tmp_path / "cache")})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
+
+
 def test_two_robots_explore_one_world_and_write_the_team_report(tmp_path):
     out = tmp_path / "run"
     env_state = tmp_path / "state"
-    proc = subprocess.run([sys.executable, "-m", "cli.main", "explore", "--world", "warehouse_mini", "--robots", "2",
-                           "--max-steps", "10", "--out", str(out), "--json", "--quiet", "--max-wall-s", "110"],
-                          cwd=REPO, capture_output=True, text=True, timeout=160,
-                          env={**os.environ, "COGMAP_STATE_DIR": str(env_state),
-                               "COGMAP_CACHE_DIR": str(tmp_path / "cache")})
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    metrics = json.loads(proc.stdout)
+    metrics = explore(tmp_path, out, 2, 10)
     assert metrics == json.loads((out / "metrics.json").read_text())
     assert set(metrics["robots"]) == {"r0", "r1"} and metrics["robot_count"] == 2
     starts = [metrics["robots"][r]["start"] for r in ("r0", "r1")]
@@ -48,3 +53,17 @@ def test_two_robots_explore_one_world_and_write_the_team_report(tmp_path):
         image = cv2.imread(str(out / name))
         assert image is not None and image.shape[0] > 200, name
     assert not list(env_state.glob("*.json")), "the composition's state file should be gone after the run"
+
+
+@pytest.mark.timeout(170)
+def test_same_seed_same_team_run(tmp_path):
+    """Three robots on one clock: every robot's decisions and true path are the same in two runs."""
+    runs = [tmp_path / "a", tmp_path / "b"]
+    for out in runs:
+        explore(tmp_path, out, 3, 8)
+    for rid in ("r0", "r1", "r2"):
+        decisions = [[row.split(",")[:9] for row in (out / rid / "decisions.csv").read_text().splitlines()]
+                     for out in runs]
+        assert decisions[0] == decisions[1] and len(decisions[0]) > 1, rid
+        paths = [(out / rid / "coverage.csv").read_text() for out in runs]
+        assert paths[0] == paths[1], rid

@@ -59,3 +59,19 @@ def test_each_lane_serves_its_own_robots_cameras() -> None:
     a = lanes["r0"].serve(CameraRequest())
     b = lanes["r1"].serve(CameraRequest())
     assert a.cameras[0].image.data != b.cameras[0].image.data
+
+
+def test_a_stop_during_a_move_parks_the_robot_when_the_move_ends() -> None:
+    from schemas.base import Pose2D
+    from schemas.motion import MoveResult, MoveStatus
+
+    _, lanes, _ = fleet(2)
+    lanes["r1"].handle(Decision(step=4, mode=PlannerMode.EXPLORE, action=2, target_place_id=3, goal_id=9,
+                                latency_ms=1.0))
+    lanes["r1"].handle(Mission(mission_id=5, kind=MissionKind.STOP))
+    lanes["r0"].handle(Twist(tick=0, v_mps=0.2, w_radps=0.0))
+    assert lanes["r0"].sim.tick == 0  # r1 is still driving its move: the world waits for it
+    result = MoveResult(goal_id=9, status=MoveStatus.REACHED, action=2, target_place_id=3,
+                        start_odom=Pose2D(x_m=0.0, y_m=0.0), final_odom=Pose2D(x_m=0.0, y_m=0.0), believed_dx_m=0.0,
+                        believed_dy_m=0.0, believed_dyaw_rad=0.0, distance_m=0.0, duration_s=0.0, tick=0)
+    assert ticks(lanes["r1"].handle(result)) == [1]  # the move ended: parked, tick 0 completes
