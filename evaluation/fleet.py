@@ -240,9 +240,31 @@ class FleetHarness:
             if self.progress is not None and now >= next_progress:
                 self.progress(self.status(now - t0))
                 next_progress = now + 0.5
+        if not self.failure:
+            self._settle()
         if self.progress is not None:
             self.progress(self.status(time.monotonic() - t0))
         self._finish()
+
+    def _settle(self, *, timeout_s: float = 20.0, quiet_s: float = 1.0) -> None:
+        """Let the last moves end: a robot ended by a limit parks when its move does, and the world stops.
+
+        Returns once no robot's tick has advanced for ``quiet_s`` (every robot parked: simulated time
+        stands still), or after ``timeout_s``; the records then end at the same tick in every run.
+        """
+        deadline = time.monotonic() + timeout_s
+        quiet_since = time.monotonic()
+        last = -1
+        while time.monotonic() < deadline:
+            for h in self.harnesses.values():
+                h._drain(0.02)
+            self._sample_team()
+            tick = max((h.truth.tick for h in self.harnesses.values() if h.truth is not None), default=-1)
+            if tick != last:
+                last, quiet_since = tick, time.monotonic()
+            elif time.monotonic() - quiet_since >= quiet_s:
+                return
+        log.warning("the robots' last moves did not end within %.0f s; going on", timeout_s)
 
     def _finish(self) -> None:
         for h in self.harnesses.values():
