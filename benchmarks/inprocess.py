@@ -27,7 +27,7 @@ from typing import Any, TypeVar
 from evaluation.explore import add_run_args, build_compose
 from evaluation.harness import Limits
 from evaluation.preflight import world_of
-from evaluation.report import BeliefSample, RunRecord, TruthSample, compute_metrics, decision_sample, write_report
+from evaluation.report import RunRecord, TruthSample, belief_sample, compute_metrics, decision_sample, write_report
 from runtime.bus import Closeable, OnAlive, OnMessage, OnQuery, OnRaw, OnReject, Responder
 from runtime.service import ServiceSpec
 from runtime.settings import build_config, parse_value, set_dotted
@@ -204,11 +204,11 @@ class Recorder:
                                                          msg.covered_m2))
                     if msg.distance_m >= self.limits.max_distance_m:
                         self.done_reason = "max_distance_m"
-            case BeliefState() if t is not None and self._new("belief", msg.step):
+            case BeliefState() if self._new("belief", msg.step):
                 self.record.places, self.record.views = msg.place_count, msg.view_count
-                self.record.beliefs.append(BeliefSample(
-                    msg.step, t.tick, t.sim_time_s, t.true_x_m, t.true_y_m, t.true_yaw_rad, msg.believed.x_m,
-                    msg.believed.y_m, msg.believed.yaw_rad, msg.current_place_id, msg.localised, msg.confidence))
+                sample = belief_sample(msg, self.record.truth)
+                if sample is not None:
+                    self.record.beliefs.append(sample)
             case Decision() if self._new("decision", msg.step):
                 self.record.steps += 1
                 self.record.decision_ms.append(msg.latency_ms)

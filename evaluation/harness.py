@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from evaluation.report import BeliefSample, RunRecord, TruthSample, decision_sample, save_record
+from evaluation.report import RunRecord, TruthSample, belief_sample, decision_sample, save_record
 from runtime.bus import Bus
 from runtime.files import describe_os_error
 from schemas.base import Message, Point2D
@@ -423,22 +423,9 @@ class Harness:
         self.belief = b
         self.record.places = b.place_count
         self.record.views = b.view_count
-        t = self._truth_at(b.stamp_ns / 1e9)
-        if t is not None:
-            self.record.beliefs.append(BeliefSample(
-                b.step, t.tick, t.sim_time_s, t.x_m, t.y_m, t.yaw_rad, b.believed.x_m,
-                b.believed.y_m, b.believed.yaw_rad, b.current_place_id, b.localised, b.confidence))
-
-    def _truth_at(self, sim_time_s: float) -> TruthSample | None:
-        """The truth when the belief's observation was made (its sensors' time), else the latest.
-
-        A belief state answers an observation whose scan is of an earlier tick than the truth heard
-        last; judging it against the later truth would blame it for a teleport it could not have seen.
-        """
-        for t in reversed(self.record.truth[-200:]):
-            if t.sim_time_s <= sim_time_s + 1e-6:
-                return t
-        return self.record.truth[-1] if self.record.truth else None
+        sample = belief_sample(b, self.record.truth)
+        if sample is not None:
+            self.record.beliefs.append(sample)
 
     def close(self) -> None:
         """Undeclare the harness's subscriptions."""

@@ -24,7 +24,7 @@ import numpy as np
 
 from evaluation.export import write_cognitive_map, write_ros_map
 from runtime.files import DamagedFile, read_verified, write_atomic, write_json_atomic, write_text_atomic, write_verified
-from schemas.belief import MapSnapshot, OccupancyGrid
+from schemas.belief import BeliefState, MapSnapshot, OccupancyGrid
 from schemas.planner import Decision
 from schemas.simulator import TruthState
 from worlds.maps import World
@@ -142,6 +142,28 @@ def decision_sample(msg: Decision, truth: TruthState | None) -> DecisionSample:
         stage=d.stage.value if d else "", goal_place_id=d.goal_place_id if d else -1,
         path_steps=d.path_steps if d else None, info_gain_nats=d.info_gain_nats if d else None,
         value_nats=d.value_nats if d else None)
+
+
+def truth_at(truths: list[TruthSample], sim_time_s: float) -> TruthSample | None:
+    """The truth when a message stamped ``sim_time_s`` was made (the sensors' time), else the latest.
+
+    A belief state answers an observation whose scan is of an earlier tick than the truth heard
+    last; judging it against the later truth would blame it for a teleport it could not have seen.
+    Searches the last 200 samples (a few seconds of simulated time).
+    """
+    for t in reversed(truths[-200:]):
+        if t.sim_time_s <= sim_time_s + 1e-6:
+            return t
+    return truths[-1] if truths else None
+
+
+def belief_sample(msg: BeliefState, truths: list[TruthSample]) -> BeliefSample | None:
+    """The record's sample of one ``BeliefState``, paired with the truth at its observation's time."""
+    t = truth_at(truths, msg.stamp_ns / 1e9)
+    if t is None:
+        return None
+    return BeliefSample(msg.step, t.tick, t.sim_time_s, t.x_m, t.y_m, t.yaw_rad, msg.believed.x_m,
+                        msg.believed.y_m, msg.believed.yaw_rad, msg.current_place_id, msg.localised, msg.confidence)
 
 
 def save_record(path: Path, record: RunRecord) -> None:
