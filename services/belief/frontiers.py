@@ -61,7 +61,7 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     """Clusters of reachable free cells that border unseen space (where a new view would reveal most).
 
     A cell is *passable* when the robot's disc fits there (``passage``: seen, not occupied, the
-    robot's clearance from every occupied cell by an exact distance transform); the robot reaches
+    robot's clearance from every occupied cell, exact Euclidean distance); the robot reaches
     the passable cells 8-connected to its own (or to the nearest passable cell within two clearances
     of it), so a frontier is never behind a wall. A *frontier* cell is a reachable cell with an
     unseen cell within ``2 ceil(clearance / cell) + 2`` 4-connected steps over seen-free cells (a

@@ -1,15 +1,15 @@
 """Where the robot's body fits, on the visibility grid: seen free cells with the robot's clearance.
 
-Pure: numpy and scipy only. The place graph's transitions and the frontier links must agree with the
-building's real openings: a 0.8 m door, or any gap the body fits through with a few centimetres to
-spare. The sector free distances (one number per 30-degree wedge) cannot resolve a door seen at an
-angle, so the grid decides: a cell is *passable* when it was seen, is not occupied, and its centre
-is at least ``radius + spare - cell / 2`` from the centre of every occupied cell (an exact
-Euclidean distance transform; the half cell is the rasterisation's uncertainty: a wall's cell
-centre lies up to half a cell behind or in front of the surface the beam hit). With the defaults
-(0.22 m radius, 0.04 m spare, 0.05 m cells) every gap of 0.52 m or more is passable and none
-narrower than about 0.47 m (the motion controller needs about 0.49 m). A segment is clear when
-every sample along it, every half cell, is passable.
+Pure: numpy and OpenCV only. The place graph's transitions and the frontier links must agree with
+the building's real openings: a 0.8 m door, or any gap the body fits through with a few centimetres
+to spare. The sector free distances (one number per 30-degree wedge) cannot resolve a door seen at
+an angle, so the grid decides: a cell is *passable* when it was seen, is not occupied, and its
+centre is at least ``radius + spare - cell / 2`` from the centre of every occupied cell (the exact
+Euclidean distance, by a dilation with the disc of the nearer offsets; the half cell is the
+rasterisation's uncertainty: a wall's cell centre lies up to half a cell behind or in front of the
+surface the beam hit). With the defaults (0.22 m radius, 0.04 m spare, 0.05 m cells) every gap of
+0.52 m or more is passable and none narrower than about 0.47 m (the motion controller needs about
+0.49 m). A segment is clear when every sample along it, every half cell, is passable.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from services.belief.graph import BoolArray, FloatArray
 from services.belief.visibility import VisibilityGrid
@@ -108,6 +108,21 @@ def passage(grid: VisibilityGrid, *, radius_m: float, spare_m: float = 0.04) -> 
     occupied = grid.occ[r0:r1, c0:c1] > 0
     free = seen & ~occupied
     if occupied.any():
-        clearance = np.asarray(ndimage.distance_transform_edt(~occupied), dtype=np.float64) * grid.cell_m
-        free &= clearance >= radius_m + spare_m - 0.5 * grid.cell_m
+        free &= ~_near_occupied(occupied, radius_m + spare_m - 0.5 * grid.cell_m, grid.cell_m)
     return Passage(free, r0, c0, grid.origin_x_m, grid.origin_y_m, grid.cell_m)
+
+
+def _near_occupied(occupied: BoolArray, clearance_m: float, cell_m: float) -> BoolArray:
+    """Cells whose centre is closer than ``clearance_m`` to the centre of an occupied cell.
+
+    ``distance_transform_edt(~occupied) * cell_m < clearance_m``, computed as a dilation by the disc of
+    the offsets closer than the clearance (the same float comparison, so the same cells): OpenCV's
+    dilation is about ten times faster than the exact transform on the windows of a big building.
+    """
+    k = max(0, int(math.ceil(clearance_m / cell_m)))
+    d = np.arange(-k, k + 1, dtype=np.float64)
+    disc = np.sqrt(d[:, None] ** 2 + d[None, :] ** 2) * cell_m < clearance_m
+    if not disc.any():
+        return np.zeros_like(occupied)
+    return cv2.dilate(occupied.astype(np.uint8), disc.astype(np.uint8), borderType=cv2.BORDER_CONSTANT,
+                      borderValue=0).astype(bool)

@@ -60,7 +60,7 @@ def test_scan_match_scores_are_unchanged(beliefs: list[Belief]) -> None:
 
 @pytest.mark.timeout(600)
 def test_frontier_regions_lie_where_the_body_fits(beliefs: list[Belief]) -> None:
-    """Since issue 12 the frontiers use ``passage`` (the body's clearance by a distance transform), no longer
+    """Since issue 12 the frontiers use ``passage`` (the body's clearance, exact Euclidean distance), no longer
     the legacy disc dilation: the reachable cells are passable ones, and every frontier lies on one."""
     from services.belief.passage import passage
 
@@ -77,6 +77,24 @@ def test_frontier_regions_lie_where_the_body_fits(beliefs: list[Belief]) -> None
             cols = np.floor((new.points[:, 0] - b.grid.origin_x_m) / b.grid.cell_m).astype(int) - new.col0
             assert len(new.sizes) == len(new.points) and (new.sizes >= cfg.frontier_min_cells).all()
             assert ok.ok.shape[0] > rows.max() >= 0 and ok.ok.shape[1] > cols.max() >= 0
+
+
+@pytest.mark.timeout(600)
+def test_the_clearance_dilation_is_the_exact_distance_transform(beliefs: list[Belief]) -> None:
+    """``passage`` dilates by a disc instead of the scipy transform: the same cells, on real and random grids."""
+    from scipy import ndimage
+
+    from services.belief.passage import _near_occupied
+
+    cases = [(b.grid.occ > 0, b.grid.cell_m) for b in beliefs[::3] if b.grid is not None]
+    rng = np.random.default_rng(0)
+    cases += [(rng.random((int(h), int(w))) < 0.03, 0.05) for h, w in rng.integers(1, 120, (10, 2))]
+    for occupied, cell_m in cases:
+        for clearance_m in (0.235, 0.25, 0.2, 0.01):
+            exact = np.asarray(ndimage.distance_transform_edt(~occupied)) * cell_m < clearance_m
+            if not occupied.any():
+                exact[:] = False
+            np.testing.assert_array_equal(_near_occupied(occupied, clearance_m, cell_m), exact)
 
 
 @pytest.mark.timeout(600)
