@@ -20,7 +20,7 @@ from schemas.geometry import reverse_action, sector_of
 from services.belief.config import BeliefConfig
 from services.belief.graph import BLOCKED, BoolArray, FloatArray, IntArray, MapEditor
 from services.belief.passage import Passage, passage
-from services.belief.visibility import VisibilityGrid
+from services.belief.visibility import VisibilityGrid, block_max
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,7 +90,7 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     seen = grid.seen[r0:r1, c0:c1]
     occupied = grid.occ[r0:r1, c0:c1] > 0
     k = int(math.ceil(clearance_m / grid.cell_m))
-    labels = _label8(passable.ok)
+    labels = _components8(passable.ok)  # only which component the robot is in matters: any numbering
     rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
     if not inside[0]:
         return empty
@@ -107,20 +107,19 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     unseen = ~seen
     grown = _geodesic_dilation(unseen, unseen | ~occupied, iterations=2 * k + 2)
     frontier = reachable & grown
-    flabels = _label8(frontier)
-    fcount = int(flabels.max()) if flabels.size else 0
+    fr, fc, lab, fcount = _clusters8(frontier)
     if fcount == 0:
         return Frontiers(empty.points, empty.sizes, reachable, r0, c0)
-    sizes = np.bincount(flabels.reshape(-1), minlength=fcount + 1)
-    fr, fc = np.nonzero(flabels)
-    lab = flabels[fr, fc]
+    sizes = np.bincount(lab, minlength=fcount + 1)
     cy = np.bincount(lab, weights=fr, minlength=fcount + 1)
     cx = np.bincount(lab, weights=fc, minlength=fcount + 1)
+    by_label = np.argsort(lab, kind="stable")  # each cluster's cells together, in raster order
+    starts = np.searchsorted(lab[by_label], np.arange(fcount + 2))
     points, kept = [], []
     for j in np.argsort(-sizes[1:], kind="stable") + 1:
         if sizes[j] < min_cells:
             break
-        members = lab == j
+        members = by_label[starts[j]:starts[j + 1]]
         mr, mc = fr[members], fc[members]
         best = int(np.argmin((mr - cy[j] / sizes[j]) ** 2 + (mc - cx[j] / sizes[j]) ** 2))
         points.append((grid.origin_x_m + (mc[best] + c0 + 0.5) * grid.cell_m,
@@ -149,21 +148,30 @@ def _geodesic_dilation(seed: BoolArray, mask: BoolArray, *, iterations: int) -> 
     return grown.astype(bool)
 
 
-def _label8(mask: BoolArray) -> IntArray:
-    """8-connected components numbered in the order of their first cell (raster order): ``ndimage.label``'s labels."""
+def _components8(mask: BoolArray) -> npt.NDArray[np.int32]:
+    """8-connected components of ``mask`` (0: not in it), numbered as OpenCV does."""
     if mask.size == 0:
-        return np.zeros(mask.shape, dtype=np.int64)
-    count, raw = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8, ltype=cv2.CV_32S)
-    labels = np.asarray(raw, dtype=np.int64)
-    if count <= 2:
-        return labels
-    flat = labels.reshape(-1)
-    cells = np.flatnonzero(flat)
-    _, first = np.unique(flat[cells], return_index=True)
-    order = np.argsort(first, kind="stable")  # label order -> rank of its first cell
-    remap = np.zeros(count, dtype=np.int64)
-    remap[np.arange(1, count)[order]] = np.arange(1, count)
-    return remap[labels]
+        return np.zeros(mask.shape, dtype=np.int32)
+    _, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    return np.asarray(labels, dtype=np.int32)
+
+
+def _clusters8(mask: BoolArray) -> tuple[IntArray, IntArray, IntArray, int]:
+    """The 8-connected clusters of ``mask``: ``(rows, cols, labels, count)`` of its cells, in raster order.
+
+    Labels run from 1 to ``count`` in the order of each cluster's first cell (``ndimage.label``'s
+    numbering, so ties between clusters of one size break the same way whatever the labeller).
+    Only the mask's cells are renumbered, not the whole window.
+    """
+    raw = _components8(mask)
+    rows, cols = np.nonzero(raw)
+    if rows.size == 0:
+        return rows, cols, np.zeros(0, dtype=np.int64), 0
+    lab = raw[rows, cols].astype(np.int64)
+    uniq, first = np.unique(lab, return_index=True)
+    remap = np.zeros(int(uniq[-1]) + 1, dtype=np.int64)
+    remap[uniq[np.argsort(first, kind="stable")]] = np.arange(1, uniq.size + 1)
+    return rows, cols, remap[lab], int(uniq.size)
 
 
 _FORWARD = ((0, 1, 1.0), (1, -1, math.sqrt(2.0)), (1, 0, 1.0), (1, 1, math.sqrt(2.0)))
@@ -225,17 +233,28 @@ def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, 
         ``limit_m`` or the target's (or every source's) cell is not reachable.
     """
     h, w = fr.reachable.shape
+    sources_xy = np.asarray(sources_xy, dtype=np.float64).reshape(-1, 2)
+    targets_xy = np.asarray(targets_xy, dtype=np.float64).reshape(-1, 2)
     out: list[tuple[int, FloatArray] | None] = [None] * len(targets_xy)
     if h == 0 or len(sources_xy) == 0 or len(targets_xy) == 0:
         return out
     f = max(1, int(GEODESIC_CELL_M / grid.cell_m + 1e-9))
-    reach: BoolArray = fr.reachable
-    if f > 1:  # search on coarse cells: any reachable fine cell makes its coarse cell reachable
-        ph, pw = (-h) % f, (-w) % f
-        blocks = np.pad(reach, ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f)
-        reach = np.asarray(blocks.any(axis=(1, 3)), dtype=bool)
-    ch, cw = int(reach.shape[0]), int(reach.shape[1])
     cell_m = grid.cell_m * f
+    # A path no longer than the limit stays within the limit of its target: search that box only.
+    tr, tc, t_in = grid.cells(targets_xy[:, 0], targets_xy[:, 1])
+    if not t_in.any():
+        return out
+    margin = int(math.ceil(limit_m / cell_m)) + 2
+    b0 = max(0, int((tr[t_in] - fr.row0).min()) // f - margin)
+    b1 = min(-(-h // f), int((tr[t_in] - fr.row0).max()) // f + margin + 1)
+    a0 = max(0, int((tc[t_in] - fr.col0).min()) // f - margin)
+    a1 = min(-(-w // f), int((tc[t_in] - fr.col0).max()) // f + margin + 1)
+    if b1 <= b0 or a1 <= a0:
+        return out
+    reach: BoolArray = fr.reachable[b0 * f:b1 * f, a0 * f:a1 * f]
+    if f > 1:  # search on coarse cells: any reachable fine cell makes its coarse cell reachable
+        reach = block_max(reach, f)
+    ch, cw = int(reach.shape[0]), int(reach.shape[1])
     idx = np.full(ch * cw, -1, dtype=np.int64)
     flat = np.flatnonzero(reach.reshape(-1))
     idx[flat] = np.arange(flat.size)
@@ -246,18 +265,20 @@ def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, 
         r, c, inside = grid.cells(xy[:, 0], xy[:, 1])
         r, c = r - fr.row0, c - fr.col0
         ok = inside & (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        r, c = r // f - b0, c // f - a0
+        ok &= (r >= 0) & (r < ch) & (c >= 0) & (c < cw)
         n = np.full(len(xy), -1, dtype=np.int64)
-        n[ok] = idx[(r[ok] // f) * cw + c[ok] // f]
+        n[ok] = idx[r[ok] * cw + c[ok]]
         return n
 
-    src_nodes = node(np.asarray(sources_xy, dtype=np.float64).reshape(-1, 2))
+    src_nodes = node(sources_xy)
     usable = np.flatnonzero(src_nodes >= 0)
     if usable.size == 0:
         return out
     dist, pred, origin = dijkstra(graph, directed=False, indices=src_nodes[usable], return_predecessors=True,
                                   min_only=True, limit=limit_m)
     first_source = {int(n): int(i) for i, n in zip(usable[::-1], src_nodes[usable][::-1], strict=True)}
-    for t, tn in enumerate(node(np.asarray(targets_xy, dtype=np.float64).reshape(-1, 2))):
+    for t, tn in enumerate(node(targets_xy)):
         if tn < 0 or not np.isfinite(dist[tn]):
             continue
         chain = [int(tn)]
@@ -265,8 +286,8 @@ def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, 
             chain.append(int(pred[chain[-1]]))
         cells = flat[np.array(chain[::-1])]
         pr, pc = np.divmod(cells, cw)
-        pts = np.stack([grid.origin_x_m + fr.col0 * grid.cell_m + (pc + 0.5) * cell_m,
-                        grid.origin_y_m + fr.row0 * grid.cell_m + (pr + 0.5) * cell_m], axis=1)
+        pts = np.stack([grid.origin_x_m + fr.col0 * grid.cell_m + (pc + a0 + 0.5) * cell_m,
+                        grid.origin_y_m + fr.row0 * grid.cell_m + (pr + b0 + 0.5) * cell_m], axis=1)
         out[t] = (first_source[int(origin[tn])], pts)
     return out
 

@@ -40,7 +40,7 @@ from scipy import ndimage
 
 from schemas.simulator import LaserScan
 from services.belief.config import BeliefConfig
-from services.belief.visibility import VisibilityGrid, scan_angles
+from services.belief.visibility import VisibilityGrid, block_max, scan_angles
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -95,11 +95,8 @@ def coarsened(grid: VisibilityGrid, cell_m: float) -> VisibilityGrid:
                               scans=grid.scans)
     r0, c0 = (int(rows[0]) // f) * f, (int(cols[0]) // f) * f  # the seen window, on the coarse lattice
     r1, c1 = int(rows[-1]) + 1, int(cols[-1]) + 1
-    h, w = r1 - r0, c1 - c0
-    ph, pw = (-h) % f, (-w) % f
     window = (slice(r0, r1), slice(c0, c1))
-    seen = np.pad(grid.seen[window], ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).any(axis=(1, 3))
-    occ = np.pad(grid.occ[window], ((0, ph), (0, pw))).reshape((h + ph) // f, f, (w + pw) // f, f).max(axis=(1, 3))
+    seen, occ = block_max(grid.seen[window], f), block_max(grid.occ[window], f)
     return VisibilityGrid(seen=np.asarray(seen, dtype=bool), occ=np.asarray(occ, dtype=np.int8),
                           origin_x_m=grid.origin_x_m + c0 * grid.cell_m, origin_y_m=grid.origin_y_m + r0 * grid.cell_m,
                           cell_m=grid.cell_m * f, scans=grid.scans)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -90,6 +91,29 @@ class VisibilityGrid:
 
 
 _NEIGHBOURS = tuple((dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1))
+
+
+def block_max(a: npt.NDArray[Any], f: int) -> npt.NDArray[Any]:
+    """The maximum of each ``f`` x ``f`` block of the 2-D ``a`` (of a bool array: whether any cell is set).
+
+    The last blocks are padded with zeros. Strided maxima: numpy's ``reshape(...).any(axis=(1, 3))``
+    is about thirty times slower on a building's grid.
+
+    Examples:
+        >>> block_max(np.array([[0, 1, 0], [0, 0, 0], [2, 0, 0]], dtype=np.int8), 2).tolist()
+        [[1, 0], [2, 0]]
+    """
+    h, w = a.shape
+    ph, pw = (-h) % f, (-w) % f
+    if ph or pw:
+        a = np.pad(a, ((0, ph), (0, pw)))
+    rows = a[0::f].copy()
+    for k in range(1, f):
+        np.maximum(rows, a[k::f], out=rows)
+    out = rows[:, 0::f].copy()
+    for k in range(1, f):
+        np.maximum(out, rows[:, k::f], out=out)
+    return out
 
 
 def dilate_occupied(occupied: BoolArray) -> BoolArray:

@@ -124,7 +124,10 @@ def test_opencv_morphology_equals_scipy_on_random_masks(seed: int) -> None:
     mask = rng.random(shape) < rng.uniform(0.05, 0.7)
     allowed = mask | (rng.random(shape) < 0.5)
     labels, _ = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
-    np.testing.assert_array_equal(frontiers._label8(mask), labels)
+    rows, cols, lab, count = frontiers._clusters8(mask)
+    np.testing.assert_array_equal(np.stack([rows, cols]), np.nonzero(labels))
+    np.testing.assert_array_equal(lab, labels[rows, cols])
+    assert count == labels.max()
     disc = np.array([[0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [1, 1, 1, 1, 1], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0]], dtype=bool)
     np.testing.assert_array_equal(frontiers._dilate(mask, disc), ndimage.binary_dilation(mask, structure=disc))
     seed_cells = mask & allowed
