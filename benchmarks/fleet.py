@@ -1,7 +1,7 @@
 """``cogmap bench fleet``: how much faster K robots explore a building than one.
 
 For each world (a generated office and a generated warehouse, ``worlds.generate``; 1,500 m² by
-default, 300 m² with ``--quick``) and each of the first ``--starts`` starts, one robot explores
+default, 300 m² with ``--quick``) and each of ``--starts`` starts from ``--start-index`` on, one robot explores
 from that start (``cogmap explore``) and a team of ``--robots`` robots from that start and the next
 ones (``cogmap explore --robots K``). A run's time is the simulated time at which coverage (the
 team's: the union of every robot's lidar) first reached 95 % of the coverage ceiling; the robots
@@ -88,7 +88,7 @@ def bench_world(base: argparse.Namespace, kind: str, out: Path) -> dict[str, Any
     config = SimulatorConfig.model_validate(compose.params_of("simulator"))
     ensure_ceiling(world, world.starts[0][:2], config, cache / "ceilings")
     runs = []
-    for start in range(base.starts):
+    for start in range(base.start_index, base.start_index + base.starts):
         run_dir = out / world.name / f"start{start}"
         entry: dict[str, Any] = {"start_index": start}
         try:
@@ -137,8 +137,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.area_m2 = args.area_m2 or (300.0 if args.quick else 1500.0)
     args.starts = args.starts or (1 if args.quick else 3)
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
-    if not 1 <= args.starts <= 5:
-        parser.error(f"--starts must be 1 to 5, got {args.starts}")
+    if not 1 <= args.starts or args.start_index + args.starts > 5:
+        parser.error(f"--start-index {args.start_index} and --starts {args.starts}: the worlds have starts 0 to 4")
     if args.robots is None or args.robots < 2:
         parser.error("--robots must be 2 or more")
     worlds = []
