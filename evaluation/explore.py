@@ -10,6 +10,9 @@ cognitive map (``cogmap.json``: places in both frames, views, transitions). With
 robot then drives back to its start.
 Checkpoints (the belief's map, perception's views) live in ``OUT/state/`` so ``--resume OUT``
 continues a stopped or crashed run.
+With ``--robots K`` K robots explore the world together (``evaluation/fleet.py``): each robot's report
+goes into ``OUT/r0/``, ``OUT/r1/``, ..., the team's into ``OUT`` (``metrics.json`` per robot and for the
+team, ``team_coverage.csv``/``.png``, ``map.png`` with each robot's path in its colour).
 """
 
 from __future__ import annotations
