@@ -98,3 +98,34 @@ def test_a_visited_frontier_place_is_left_to_the_ray_casting():
     editor.add_place(3.7, 1.2, visited=True)
     links, floors = link_frontiers(editor, g, 1.0, 1.2, frozenset(), cfg)
     assert not links and not floors
+
+
+def _room_with_holey_walls(*, door: bool) -> VisibilityGrid:
+    """A seen 4 m x 3 m room on 0.05 m cells whose walls the beams hit with a one-cell hole every 4 cells.
+
+    Unseen space all around; with ``door``, the east wall has a 0.8 m opening into it.
+    """
+    cell = 0.05
+    seen = np.zeros((100, 120), dtype=bool)
+    occ = np.zeros((100, 120), dtype=np.int8)
+    seen[20:81, 20:101] = True
+    for r, c in [(20, slice(20, 101)), (80, slice(20, 101)), (slice(20, 81), 20), (slice(20, 81), 100)]:
+        occ[r, c] = 2
+    occ[20, 22::4] = occ[80, 22::4] = 0  # the holes: seen free cells between two beams' hits
+    occ[22::4, 20] = occ[22::4, 100] = 0
+    if door:
+        occ[40:56, 100] = 0
+    return VisibilityGrid(seen=seen, occ=occ, origin_x_m=0.0, origin_y_m=0.0, cell_m=cell)
+
+
+def test_unseen_space_does_not_leak_through_the_holes_of_a_wall():
+    """Beams hit a wall every few centimetres; the unseen space behind it is no frontier (issue 12)."""
+    fr = frontier_regions(_room_with_holey_walls(door=False), 2.5, 2.5, clearance_m=0.22, min_cells=3)
+    assert len(fr.points) == 0
+
+
+def test_a_door_in_a_holey_wall_is_a_frontier():
+    fr = frontier_regions(_room_with_holey_walls(door=True), 2.5, 2.5, clearance_m=0.22, min_cells=3)
+    assert len(fr.points) == 1
+    x, y = fr.points[0]
+    assert 4.3 < x < 5.05 and 1.9 < y < 2.9
