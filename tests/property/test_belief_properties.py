@@ -89,8 +89,13 @@ def lidar_fingerprint(b):
                                        grid.scans))
 
 
-def check_map_invariants(b, config=CFG):
-    """The posterior, the map's geometry and counts, and the novelty: what every step must leave true."""
+def check_map_invariants(b, config=CFG, *, created_from=0):
+    """The posterior, the map's geometry and counts, and the novelty: what every step must leave true.
+
+    ``created_from``: the place count before this step. A place is made on the grid of its step, so
+    the spacing rule is checked for the places this step made, on this step's grid (a later sweep
+    may show a way between two places that none of the earlier sweeps had seen).
+    """
     assert np.all(np.isfinite(b.q_probs)) and np.all(b.q_probs >= 0)
     assert abs(b.q_probs.sum() - 1.0) < 1e-9
     assert 0 <= b.current_place_id < b.places.place_count
@@ -101,6 +106,7 @@ def check_map_invariants(b, config=CFG):
     # places closer than the influence radius must lie on two sides of something the body cannot pass
     # (a chain merges only places connected through passable cells: issue 12, ``chain_places``)
     close = np.argwhere(gaps < config.influence_radius_m - 1e-9)
+    close = close[close.max(axis=1) >= created_from]
     if close.size and b.grid is not None:
         from services.belief.passage import passage
 
@@ -131,8 +137,9 @@ def test_steps_with_scans_keep_the_posterior_the_map_and_the_novelty_valid(case)
     run = LidarRun.start(start_index=start, seed=seed)
     check_map_invariants(run.belief)
     for action in actions:
+        before = run.belief.places.place_count
         run.believe(run.move_and_observe(run.sector_move(action)))
-        check_map_invariants(run.belief)
+        check_map_invariants(run.belief, created_from=before)
     assert all(o.scan is not None and len(o.sector_free_m) == CFG.body.sector_count for o in run.observations)
 
 
