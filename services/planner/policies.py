@@ -231,7 +231,20 @@ def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg:
     dist, pred = dijkstra(length.matrix, directed=True, indices=root, return_predecessors=True)
     reach = np.isfinite(dist) & np.isfinite(gain)
     reach[root] = False
+    bx, by = ctx.belief.believed.x_m, ctx.belief.believed.y_m
+    n = graph.size
+    # a place where the robot already stands is its place's look, not a goal: the move there would end
+    # at once with nothing seen and the next decision choose it again (warehouse_mini, a picture
+    # search: 340 decisions of 0 m toward a place 0.07 m away)
+    here = np.zeros(reach.shape, dtype=bool)
+    here[:n] = reach[:n] & (np.hypot(graph.x_m[:n] - bx, graph.y_m[:n] - by) <= HOP_REACHED_M)
+    reach &= ~here
     if not reach.any():
+        if here.any():
+            return Plan(PlannerMode.EXPLORE, -1, -1, done=True,
+                        reason=f"{'goal not found: ' if ctx.goal.kind == 'reach' else ''}exploration complete: "
+                               "what is left is where the robot stands",
+                        diagnostics=DecisionDiagnostics(stage=DecisionStage.EXPLORE_COMPLETE))
         return None
     stop_cost = config.efe.explore_stop_cost_nats
     if stop_cost > 0:
@@ -264,7 +277,6 @@ def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg:
                 best_p, action = p, a
     if action < 0:
         return None
-    bx, by = ctx.belief.believed.x_m, ctx.belief.believed.y_m
     if len(path) > 2 and math.hypot(graph.x_m[first] - bx, graph.y_m[first] - by) <= HOP_REACHED_M:
         # the first hop's place is where the robot already stands: that move would end at once and the
         # next decision choose it again (a generated house: 1,200 decisions of 0 m); aim at the next hop

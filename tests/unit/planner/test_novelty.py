@@ -153,3 +153,19 @@ def test_a_first_hop_where_the_robot_already_stands_is_skipped():
     assert plan.target_place_id == index[(2, 0)] and plan.waypoints[0].x_m > 1.0
     plan = decide(PlanContext(g, belief, Goal("explore")), CFG)
     assert plan.target_place_id == index[(1, 0)], "from its own place the first hop is kept"
+
+
+def test_a_goal_where_the_robot_already_stands_is_no_goal():
+    """The only gain is at place 1 and the robot stands on it (its place is 0): no move of 0 m is asked for.
+
+    Measured in CI on warehouse_mini (a picture search): 340 decisions of 0 m toward a place 0.07 m away.
+    """
+    cells, u = _corridor()
+    index = {c: i for i, c in enumerate(cells)}
+    g = _with_novelty(u, {index[(1, 0)]: 5.0})
+    belief = belief_at(u, index[(0, 0)])
+    on_it = belief.model_copy(update={"believed": belief.believed.model_copy(update={"x_m": 0.6})})
+    plan = decide(PlanContext(g, on_it, Goal("explore")), CFG)
+    assert plan.done and plan.diagnostics.stage is DecisionStage.EXPLORE_COMPLETE
+    plan = decide(PlanContext(g, belief, Goal("explore")), CFG)
+    assert not plan.done and plan.target_place_id == index[(1, 0)], "from its own place it goes"
