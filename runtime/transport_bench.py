@@ -2,7 +2,7 @@
 
 The topology is the composition's: a router process, a "ping" process (this one) and a "pong"
 process, both zenoh clients. Messages are real cogmap messages, encoded and decoded at both ends
-(``TruthState`` of about 320 B for small, ``CameraFrames`` of 64 KB for large).
+(``TruthState`` of about 410 B for small, ``CameraFrames`` of 64 KB for large).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ DONE = "cogmap/bench/done"
 
 
 def small_message(i: int) -> TruthState:
-    """About 200 B of msgpack (a ``TruthState``)."""
+    """About 410 B of msgpack (a ``TruthState``, with the fleet fields of rev 3 empty)."""
     return TruthState(stamp_ns=1_000_000_000 + i, tick=i, sim_time_s=0.1 * i, true_x_m=1.234567, true_y_m=-2.3456,
                       true_yaw_rad=0.1234, distance_m=12.5, covered_m2=40.25, coverage_fraction=0.17,
                       free_area_m2=237.5, contacts=0)

@@ -17,4 +17,4 @@ def test_bench_transport_prints_its_json():
     for key in ("rtt_small_p50_ms", "rtt_small_p99_ms", "rtt_large_p50_ms", "throughput_msgs_per_s"):
         assert result[key] > 0
     assert result["throughput_lost"] == 0
-    assert 150 <= result["small_payload_b"] <= 400
+    assert 150 <= result["small_payload_b"] <= 500  # a TruthState (rev 3: 408 B)
