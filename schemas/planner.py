@@ -47,6 +47,7 @@ class DecisionStage(StrEnum):
     RELOCALISE = "relocalise"
     GOAL_REACHED = "goal_reached"
     GOAL_POSE = "goal_pose"
+    GOAL_PROBE = "goal_probe"
     ISLAND_EXIT = "island_exit"
     KNOWN_PATH = "known_path"
     EXPLORE_PATH = "explore_path"

@@ -83,10 +83,15 @@ class LookConfig(_Model):
     which a score falls to 1/e. ``distinct_m``: looks farther apart are different places (the gap
     of a score is taken against them). ``front_calibration`` / ``panorama_calibration``: logistic
     ``(a, b, c)`` mapping a score and its gap to the probability that the look was taken within 1 m
-    of the picture, measured by ``cogmap bench recognition --fit`` on the looks of explorations
-    (warehouse_large twice, warehouse_small, bookstore: 400 pictures per kind, half of them far
-    from any look). ``max_looks``: no more looks are logged beyond it (a bound on memory: 49 KB a
-    look).
+    of the picture, measured by ``cogmap bench recognition --fit`` with the rival floors (lattice
+    looks 0.8 m apart on warehouse_large, warehouse_small, bookstore and warehouse_mini, 240
+    pictures per kind, half of them far from any look; reliability within 0.03 in every bin, AUC
+    0.85 front, 0.93 panorama). ``front_rival_floor`` / ``panorama_rival_floor``: a gap is taken
+    against at least this rival score, the median of the best rival's score (the best look
+    farther than ``distinct_m`` from the picture) on whole-building logs (``--dump``, warehouse_mini
+    and warehouse_small: 0.65 front, 0.32 panorama): a log covering a part of the building sees
+    fewer rivals than the calibration did. ``max_looks``: no more looks are logged beyond it (a
+    bound on memory: 49 KB a look).
     """
 
     top_k: int = Field(default=24, ge=1, le=200)
@@ -96,8 +101,10 @@ class LookConfig(_Model):
     chroma_gain: float = Field(default=3.0, ge=0, le=10)
     signature_scale: float = Field(default=40.0, gt=0)
     distinct_m: float = Field(default=2.0, gt=0, le=20)
-    front_calibration: tuple[float, float, float] = (-1.86, 0.99, 11.39)
-    panorama_calibration: tuple[float, float, float] = (-1.66, 0.64, 15.8)
+    front_calibration: tuple[float, float, float] = (4.31, -6.1, 17.37)
+    panorama_calibration: tuple[float, float, float] = (-0.71, -0.01, 17.82)
+    front_rival_floor: float = Field(default=0.65, ge=0, le=1)
+    panorama_rival_floor: float = Field(default=0.32, ge=0, le=1)
     max_looks: int = Field(default=20_000, ge=0)
 
 

@@ -20,7 +20,12 @@ distance grows with the distance (RMS 2.4 for the same spot at another heading, 
 1.6 m, 88-130 in the neighbouring look-alike aisles). The score of a look is
 ``exp(-distance / signature_scale)`` at the best heading. A score alone says little (a front
 picture of a rack face matches every rack face): what tells is how much better a look matches than
-the best look farther than ``distinct_m`` from it (the *gap*). The score and the gap are mapped to
+the best look farther than ``distinct_m`` from it (the *gap*), that best look's score taken as at
+least ``LookConfig.*_rival_floor``: the calibration was measured on logs covering a whole building,
+whose best rival is typically that good (the median), while a log covering a part of it (a short
+exploration, a goal not seen yet) has few rivals and would make gaps too large (measured on
+warehouse_mini after two steps: a panorama scored 0.32 at 1.3 m from its spot against rivals of
+0.12, a gap of 0.20 and a probability of 0.85). The score and the gap are mapped to
 the probability that the look was taken within 1 m of the picture by a logistic
 ``1 / (1 + exp(-(a + b * score + c * gap)))`` measured by ``cogmap bench recognition``
 (``LookConfig.*_calibration``). One candidate per place (its best look).
@@ -133,16 +138,19 @@ def calibrated(score: float, gap: float, coefficients: tuple[float, float, float
     return float(1.0 / (1.0 + math.exp(-z))) if z > -50 else 0.0
 
 
-def gaps(scores: npt.ArrayLike, xy: npt.ArrayLike, *, distinct_m: float) -> npt.NDArray[np.float64]:
-    """Each score minus the best score of a look farther than ``distinct_m`` from it.
+def gaps(scores: npt.ArrayLike, xy: npt.ArrayLike, *, distinct_m: float,
+         rival_floor: float = 0.0) -> npt.NDArray[np.float64]:
+    """Each score minus the best score of a look farther than ``distinct_m`` from it (at least ``rival_floor``).
 
     Args:
         scores: Shape (k,), the candidates' scores.
         xy: Shape (k, 2), their positions (NaN: unknown, far from every other).
         distinct_m: Two looks farther apart than this are distinct places.
+        rival_floor: The rival's score is taken as at least this (``LookConfig.*_rival_floor``).
 
     Returns:
-        Shape (k,); where no look is that far, the score minus (the lowest score - 0.05).
+        Shape (k,); where no look is that far, the score minus (the lowest score - 0.05), or minus
+        ``rival_floor`` if that is higher.
     """
     s = np.asarray(scores, dtype=np.float64)
     p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -154,7 +162,7 @@ def gaps(scores: npt.ArrayLike, xy: npt.ArrayLike, *, distinct_m: float) -> npt.
     np.fill_diagonal(far, False)
     rival = np.where(far, s[None, :], -np.inf).max(axis=1)
     floor = s.min() - 0.05
-    return s - np.where(np.isfinite(rival), rival, floor)
+    return s - np.maximum(np.where(np.isfinite(rival), rival, floor), rival_floor)
 
 
 class LookLog:
@@ -245,6 +253,10 @@ class LookLog:
         """The calibration of a picture kind (``front`` or ``panorama``)."""
         return self.config.front_calibration if kind == "front" else self.config.panorama_calibration
 
+    def rival_floor(self, kind: str) -> float:
+        """The lowest rival score a gap is taken against for a picture kind (``LookConfig``)."""
+        return self.config.front_rival_floor if kind == "front" else self.config.panorama_rival_floor
+
     def match(self, picture: GoalPicture, *, kind: str) -> list[LookMatch]:
         """The looks that best match a goal picture, one per place (looks without a place each stand alone).
 
@@ -261,7 +273,8 @@ class LookLog:
         score = self.scores(picture)
         order = np.argsort(-score, kind="stable")[: self.config.top_k]
         top = [(int(i), float(score[i])) for i in order]
-        all_gaps = gaps([t for _, t in top], [self.xy[i] for i, _ in top], distinct_m=self.config.distinct_m)
+        all_gaps = gaps([t for _, t in top], [self.xy[i] for i, _ in top], distinct_m=self.config.distinct_m,
+                        rival_floor=self.rival_floor(kind))
         coefficients = self.coefficients(kind)
         out: list[LookMatch] = []
         seen: set[int] = set()
@@ -285,14 +298,15 @@ class LookLog:
             index: The look.
             kind: ``"front"`` or ``"panorama"``.
             rivals: The picture's matches (``match``): the gap is taken against those farther than
-                ``distinct_m`` from the look (none: against nothing, a gap of 0.05).
+                ``distinct_m`` from the look (none: against nothing, a gap of 0.05), and at least
+                against the kind's ``rival_floor``.
         """
         if not 0 <= index < len(self):
             raise IndexError(f"look {index} does not exist ({len(self)} looks)")
         value = float(self.scores(picture, np.array([index]))[0])
         others = [m for m in rivals or [] if m.index != index]
         gap = float(gaps([value, *[m.score for m in others]], [self.xy[index], *[self.xy[m.index] for m in others]],
-                         distinct_m=self.config.distinct_m)[0]) if others else 0.05
+                         distinct_m=self.config.distinct_m, rival_floor=self.rival_floor(kind))[0])
         return LookMatch(index=index, step=self.steps[index], place_id=self.place_ids[index],
                          view_id=self.view_ids[index], score=value, gap=gap,
                          probability=calibrated(value, gap, self.coefficients(kind)))

@@ -196,9 +196,13 @@ class PlannerHandler:
         if match is None:
             log.warning("planner: no answer from perception about the goal picture at step %d", belief.step)
         seen = update(goal.picture, match, graph, place_id=belief.current_place_id, step=belief.step,
-                      localised=belief.localised, config=self.config.picture)
+                      localised=belief.localised, config=self.config.picture,
+                      xy=(belief.believed.x_m, belief.believed.y_m))
         if seen.rejected != goal.picture.rejected:
             log.info("planner: step %d: the fresh look at place %d does not show the goal (p %.2f): dropped",
+                     belief.step, belief.current_place_id, seen.here_probability)
+        if seen.probe is not None and goal.picture.probe is None:
+            log.info("planner: step %d: the fresh look at place %d may show the goal (p %.2f): looking closer",
                      belief.step, belief.current_place_id, seen.here_probability)
         self.goal = replace(goal, picture=seen)
 

@@ -78,10 +78,11 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
     """Decide by expected free energy on the belief's map, stage by stage.
 
     Stages, in order (``Plan.diagnostics.stage``): NOT_IN_MAP (stay and look); RELOCALISE while not
-    localised; GOAL_REACHED / GOAL_POSE at the goal; ISLAND_EXIT when no transition leads on;
-    KNOWN_PATH toward a known goal (exploration weight ``goal_exploration_weight``, 0 by default);
-    EXPLORE_COMPLETE when no reachable place offers information gain above the bound; EXPLORE_PATH
-    while the lidar estimates novelty; else TREE_SEARCH.
+    localised; GOAL_REACHED / GOAL_PROBE (a picture goal's look closer) / GOAL_POSE at the goal;
+    ISLAND_EXIT when no transition leads on; KNOWN_PATH toward a known goal (exploration weight
+    ``goal_exploration_weight``, 0 by default); EXPLORE_COMPLETE when no reachable place offers
+    information gain above the bound; EXPLORE_PATH while the lidar estimates novelty; else
+    TREE_SEARCH.
 
     Args:
         ctx: Map, belief state and goal.
@@ -117,7 +118,7 @@ def plan_aif(ctx: PlanContext, config: PlannerConfig) -> Plan:
 
 
 def _at_goal(ctx: PlanContext, config: PlannerConfig, *, root: int, score: FloatArray) -> Plan | FloatArray:
-    """GOAL_REACHED and GOAL_POSE: a plan at the goal, else the goal scores to plan with.
+    """GOAL_REACHED, GOAL_PROBE and GOAL_POSE: a plan at the goal, else the goal scores to plan with.
 
     A pose goal with no place close enough to score as the goal gets a stand-in place
     (``policies.snap_pose_goal``); at the stand-in, the robot drives to the pose itself.
@@ -132,6 +133,9 @@ def _at_goal(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
                         reason=f"goal reached at place {belief.current_place_id}: the fresh look matches the picture "
                                f"(p {seen.here_probability:.2f}, posterior {seen.posterior:.2f})",
                         diagnostics=DecisionDiagnostics(stage=DecisionStage.GOAL_REACHED, path_steps=0.0))
+        probe = seen.probe
+        if probe is not None and probe.target is not None and belief.localised:
+            return probe_move(belief, probe, tolerance_m=config.move_tolerance_m)
         return score
     known = goal.kind == "reach" and bool(np.any(score >= cfg.goal_reached_score))
     if known and score[root] >= cfg.goal_reached_score and belief.localised:
@@ -152,6 +156,28 @@ def _at_goal(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
     return direct_move(graph, belief, (gx, gy), belief.current_place_id, stage=DecisionStage.GOAL_POSE,
                        reason=f"goal: from place {belief.current_place_id}, the nearest to the goal pose, "
                               f"{gap:.2f} m to the pose")
+
+
+PROBE_ACTION = -1
+
+
+def probe_move(belief: BeliefState, probe: picture.Probe, *, tolerance_m: float) -> Plan:
+    """GOAL_PROBE: drive to the next look of a picture goal's local search (no action: no transition to learn).
+
+    The waypoint lies ``tolerance_m`` beyond the look's point on the line from the robot: a move
+    ends as soon as the robot is within its tolerance, so the robot stops about at the point.
+    """
+    assert probe.target is not None
+    x, y = probe.target
+    gap = math.hypot(x - belief.believed.x_m, y - belief.believed.y_m)
+    if gap > 1e-6:
+        x += (x - belief.believed.x_m) * tolerance_m / gap
+        y += (y - belief.believed.y_m) * tolerance_m / gap
+    return Plan(PlannerMode.GOAL, PROBE_ACTION, belief.current_place_id, waypoints=[point(x, y)],
+                reason=f"goal picture: look closer, {gap:.2f} m from here (best score {probe.best_score:.2f}, "
+                       f"{probe.left} looks left)",
+                diagnostics=DecisionDiagnostics(stage=DecisionStage.GOAL_PROBE, goal_place_id=belief.current_place_id,
+                                                path_length_m=gap))
 
 
 def _route_to_goal(ctx: PlanContext, config: PlannerConfig, *, root: int, score: FloatArray) -> Route | Plan | None:

@@ -133,9 +133,22 @@ class PictureConfig(_Section):
         distinct_m: Candidate places closer than this are one hypothesis.
         min_candidate_probability: Candidates below this are ignored.
         approach_odds_share: Hypotheses with at least this share of the best one's odds are driven to.
-        search_nats: Information gain added, times the posterior, to unvisited places near a
-            hypothesis while exploring for the goal.
+        search_nats: Information gain added, times the probability that the goal is seen from
+            there, to unvisited places while exploring for the goal (``picture.search_bonus``): the
+            goal's preference, ``efe.preference_weight`` times the 1-nat span of lnC.
         search_min_posterior: Hypotheses less likely than this draw no search.
+        refine_probability: A fresh look at least this likely (not accepted) starts a local search
+            for the picture's spot (``picture.Probe``: look closer).
+        refine_looks: Looks a local search takes at most (0: no local search).
+        refine_step_m: A look of a local search farther than half this from the point it aimed
+            at marks the point unreachable; the search's samples are the places' looks within
+            five times this of where it started.
+        refine_radius_m: No local search starts this close to where one ended.
+        refine_max_m: A local search's next look is at most this far from its best look.
+        spot_search_m: The spot of a local search is looked for within this of where it started.
+        spot_rise: Score of a look at the spot above that of a look that does not show it
+            (``picture.spot_estimate``; warehouse_mini, a panorama: 0.87 against 0.17).
+        spot_decay_m: Distance over which that rise falls by 1/e (0.18 m: the same measurement).
     """
 
     accept_probability: float = Field(default=0.8, gt=0, le=1)
@@ -143,8 +156,16 @@ class PictureConfig(_Section):
     distinct_m: float = Field(default=2.0, gt=0)
     min_candidate_probability: float = Field(default=0.05, ge=0, le=1)
     approach_odds_share: float = Field(default=0.5, gt=0, le=1)
-    search_nats: float = Field(default=1.0, ge=0)
+    search_nats: float = Field(default=5.0, ge=0)
     search_min_posterior: float = Field(default=0.1, ge=0, le=1)
+    refine_probability: float = Field(default=0.45, ge=0, le=1)
+    refine_looks: int = Field(default=10, ge=0, le=100)
+    refine_step_m: float = Field(default=0.3, gt=0.05, le=2.0)
+    refine_radius_m: float = Field(default=1.0, ge=0)
+    refine_max_m: float = Field(default=0.6, gt=0)
+    spot_search_m: float = Field(default=1.2, gt=0, le=5)
+    spot_rise: float = Field(default=0.7, gt=0, le=1)
+    spot_decay_m: float = Field(default=0.18, gt=0.01, le=5)
 
 
 class FrontierConfig(_Section):

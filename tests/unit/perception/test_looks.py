@@ -84,3 +84,22 @@ def test_a_fresh_look_compares_the_picture_with_one_look(aisles):
     here = log.compare(picture, matches[0].index, kind="front", rivals=matches)
     assert here.score == pytest.approx(matches[0].score) and here.probability == pytest.approx(matches[0].probability)
     assert isinstance(picture, GoalPicture) and not picture.is_panorama
+
+
+def test_a_partial_log_takes_the_gap_against_the_rival_floor():
+    """A log covering a part of the building sees few rivals: the gap is taken against at least the floor.
+
+    Measured on warehouse_mini after two steps: a panorama scored 0.32 at 1.3 m from its spot
+    against rivals of 0.12; against them alone the gap was 0.20 and the probability 0.85 (a false
+    reach); the calibration was measured on whole-building logs, whose best rival is rarely that low.
+    """
+    scores, xy = [0.32, 0.12], [(0.0, 0.0), (3.0, 0.0)]
+    assert gaps(scores, xy, distinct_m=2.0)[0] == pytest.approx(0.20)
+    assert gaps(scores, xy, distinct_m=2.0, rival_floor=0.32)[0] == pytest.approx(0.0)
+    assert gaps(scores, xy, distinct_m=2.0, rival_floor=0.1)[0] == pytest.approx(0.20), "a better rival counts"
+    assert gaps([0.8], [(0.0, 0.0)], distinct_m=2.0, rival_floor=0.6)[0] == pytest.approx(0.05)
+    assert gaps([0.8], [(0.0, 0.0)], distinct_m=2.0, rival_floor=0.78)[0] == pytest.approx(0.02)
+    looks = LookConfig()
+    p = calibrated(0.32, float(gaps(scores, xy, distinct_m=2.0, rival_floor=looks.panorama_rival_floor)[0]),
+                   looks.panorama_calibration)
+    assert p < 0.5, "no claim from a weak look of a partial log"

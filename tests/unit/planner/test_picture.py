@@ -1,9 +1,22 @@
 """The belief over the places a goal picture shows: hypotheses, verification by a fresh look, rejection."""
 
+import math
+
+import pytest
+
 from schemas.perception import LookCandidate, ViewMatch
+from schemas.planner import DecisionStage
 from services.planner.config import PictureConfig
 from services.planner.graph import PlaceGraph
-from services.planner.picture import PictureGoal, goal_scores, hypotheses, posterior_of, search_bonus, update
+from services.planner.picture import (
+    PictureGoal,
+    goal_scores,
+    hypotheses,
+    posterior_of,
+    search_bonus,
+    spot_estimate,
+    update,
+)
 from tests.unit.planner.maps import lattice_map
 
 CFG = PictureConfig()
@@ -66,5 +79,123 @@ def test_the_search_looks_near_weak_candidates_from_unvisited_places():
     g = _graph(visited=lambda i: i < 6)
     goal = PictureGoal(candidates=((5, 0.3),))
     bonus = search_bonus(g, goal, CFG)
-    assert bonus[6] > 0 and bonus[7] > 0 and bonus[5] == 0, "only unvisited places near the candidate"
-    assert bonus[11] == 0
+    assert bonus[6] > 0 and bonus[7] > 0 and bonus[5] == 0, "unvisited places near the candidate"
+    assert 0 < bonus[11] < bonus[7], "elsewhere, an even share of 'no look shows the goal'"
+    assert not bonus[:5].any(), "visited places are looked from already"
+
+
+def _here(place, p, step, score=0.5):
+    here = LookCandidate(place_id=place, view_id=-1, step=step, score=score, gap=0.1, probability=p)
+    return ViewMatch(view_id=-1, match_score=0.5, view_count=1, look_count=20,
+                     candidates=[here], here=here)
+
+
+def test_a_fresh_look_is_verified_wherever_it_is_taken():
+    """A look on the way (at a place no candidate pointed to) that shows the goal ends the mission.
+
+    Before, only a fresh look at a goal place was judged: exploring for a goal not seen yet, the
+    place the robot just reached is never a goal place yet, so the look that saw it was ignored.
+    """
+    g = _graph()
+    goal = PictureGoal(candidates=((10, 0.3),))
+    match = ViewMatch(view_id=-1, match_score=0.9, view_count=1, look_count=20,
+                      candidates=[LookCandidate(place_id=10, view_id=-1, step=0, score=0.3, gap=0.0, probability=0.3)],
+                      here=LookCandidate(place_id=-1, view_id=-1, step=7, score=0.9, gap=0.4, probability=0.97))
+    seen = update(goal, match, g, place_id=2, step=7, localised=True, config=CFG)
+    assert seen.accepted_place_id == 2 and seen.accepted_step == 7
+
+
+def test_a_promising_look_starts_a_local_search_toward_the_spot():
+    g = _graph()
+    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG,
+                  xy=(3 * 0.65, 0.0))
+    probe = goal.probe
+    assert goal.accepted_place_id == -1 and probe is not None and probe.target is not None
+    assert probe.left == CFG.refine_looks and probe.best_xy == (3 * 0.65, 0.0)
+    assert 0 < math.dist(probe.target, probe.best_xy) <= CFG.refine_max_m + 1e-9
+    weak = update(PictureGoal(), _here(3, 0.2, 4), g, place_id=3, step=4, localised=True, config=CFG, xy=(1.95, 0.0))
+    assert weak.probe is None, "a weak look starts no search"
+    off = update(PictureGoal(), _here(3, 0.5, 4), g, place_id=3, step=4, localised=True,
+                 config=CFG.model_copy(update={"refine_looks": 0}), xy=(1.95, 0.0))
+    assert off.probe is None
+
+
+def test_the_spot_is_where_the_model_of_the_score_fits_the_looks():
+    spot = (0.4, -0.3)
+
+    def score(x, y):
+        return 0.17 + CFG.spot_rise * math.exp(-math.dist((x, y), spot) / CFG.spot_decay_m)
+
+    samples = tuple((x, y, score(x, y)) for x, y in [(0.0, 0.0), (0.6, 0.0), (0.0, -0.6), (-0.6, 0.0), (0.6, -0.6)])
+    x, y = spot_estimate(samples, (0.0, 0.0), CFG)
+    assert math.dist((x, y), spot) <= 0.08
+    assert spot_estimate((), (0.0, 0.0), CFG) is None
+
+
+def test_a_local_search_climbs_to_the_spot_and_ends_when_the_spot_is_where_it_looked():
+    """Looks that score by the model around a spot 0.5 m away: the search walks there and accepts."""
+    g = _graph()
+    spot = (2.0, 0.5)
+
+    def look(xy, step):
+        d = math.dist(xy, spot)
+        s = 0.17 + CFG.spot_rise * math.exp(-d / CFG.spot_decay_m)
+        p = 0.97 if d < 0.15 else (0.5 if d < 0.8 else 0.1)
+        return _here(3, p, step, score=s)
+
+    xy, goal = (2.0, 0.0), PictureGoal()
+    for step in range(4, 4 + CFG.refine_looks):
+        goal = update(goal, look(xy, step), g, place_id=3, step=step, localised=True, config=CFG, xy=xy)
+        if goal.accepted_place_id >= 0:
+            break
+        assert goal.probe is not None and goal.probe.target is not None
+        xy = goal.probe.target  # the move ends where it aimed
+    assert goal.accepted_place_id == 3 and math.dist(xy, spot) < 0.15 and step <= 7
+
+
+def test_a_local_search_ends_at_a_point_it_cannot_reach_and_is_not_started_again_there():
+    g = _graph()
+    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG,
+                  xy=(1.95, 0.0))
+    for step in range(5, 5 + CFG.refine_looks + 1):
+        if goal.probe is None:
+            break
+        goal = update(goal, _here(3, 0.5, step, score=0.3), g, place_id=3, step=step, localised=True, config=CFG,
+                      xy=(1.95, 0.0))  # every move ends where it started (blocked)
+    assert goal.probe is None and goal.probed and goal.accepted_place_id == -1
+    again = update(goal, _here(3, 0.5, 30, score=0.3), g, place_id=3, step=30, localised=True, config=CFG,
+                   xy=(2.0, 0.1))
+    assert again.probe is None, "no second search where one ended"
+
+
+def test_a_look_that_cannot_be_placed_costs_the_search_a_look():
+    g = _graph()
+    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG,
+                  xy=(1.95, 0.0))
+    lost = update(goal, _here(3, 0.5, 5, score=0.9), g, place_id=3, step=5, localised=False, config=CFG,
+                  xy=(9.0, 9.0))
+    assert lost.probe is not None and lost.probe.left == goal.probe.left - 1
+    assert lost.probe.samples == goal.probe.samples and lost.accepted_place_id == -1
+
+
+def test_the_planner_drives_to_the_next_look_of_a_search_without_an_action():
+    """GOAL_PROBE: one waypoint beyond the search's point by the move tolerance, no action (no transition)."""
+    from services.planner.config import PlannerConfig
+    from services.planner.core import decide
+    from services.planner.plan import Goal, PlanContext
+    from tests.unit.planner.maps import belief_at
+
+    u = lattice_map({(i, 0): (True, i) for i in range(12)}, diagonal=False)
+    g = PlaceGraph(u.action_count, step_m=0.65)
+    g.apply_update(u)
+    belief = belief_at(u, 3, step=4)
+    xy = (belief.believed.x_m, belief.believed.y_m)
+    seen = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG, xy=xy)
+    assert seen.probe is not None and seen.probe.target is not None
+    config = PlannerConfig()
+    plan = decide(PlanContext(g, belief, Goal("reach", picture=seen)), config)
+    assert plan.diagnostics is not None and plan.diagnostics.stage is DecisionStage.GOAL_PROBE
+    assert plan.action == -1 and len(plan.waypoints) == 1 and not plan.done
+    w = plan.waypoints[0]
+    aimed = math.dist(xy, seen.probe.target)
+    assert math.dist(xy, (w.x_m, w.y_m)) == pytest.approx(aimed + config.move_tolerance_m)
