@@ -31,8 +31,13 @@ between decisions (``PictureGoal``) and turns it into goal scores over places:
   accepted, ``refine_looks`` looks were taken (a look taken while the belief is not localised
   counts, but is no sample), or the model puts the spot within ``SPOT_DONE_M`` of a look the
   search took or a point it could not reach; then exploring goes on, and no search starts again
-  within ``refine_radius_m`` of where one ended. The moves carry no action (they teach the belief
-  no transition).
+  within ``refine_radius_m`` of where one ended. A look at the acceptance level starts a search
+  too (or goes on with the one under way), and ends the mission only where the search ends: at
+  the best-scoring look at that level, or by going back to it for a fresh look (``Probe.held``);
+  the acceptance level means "within 1 m", and the best look of the spot is the surer end
+  (warehouse_small after two steps: looks 0.5-0.8 m from the spot passed 0.8, and the mission
+  used to end at the first of them). The moves carry no action (they teach the belief no
+  transition).
 - **Search.** With no hypothesis worth a visit the planner explores, the information gain of
   unvisited places raised by ``search_nats`` (the goal's preference) times the probability that
   the goal is seen from there (``search_bonus``): near a weak candidate its posterior, elsewhere
@@ -72,6 +77,10 @@ class Probe:
         target: Where the next look is to be taken (None: the search is over).
         samples: ``(x, y, score)`` of the looks the search knows: the places' best looks near where
             it started, and its own.
+        held: Where the best-scoring of the search's looks at the acceptance level was taken
+            (None: none yet).
+        held_score: Its score.
+        returning: The search is over and the robot goes back to ``held``: the look there decides.
     """
 
     best_xy: tuple[float, float]
@@ -80,6 +89,9 @@ class Probe:
     left: int
     target: tuple[float, float] | None = None
     samples: tuple[tuple[float, float, float], ...] = ()
+    held: tuple[float, float] | None = None
+    held_score: float = -1.0
+    returning: bool = False
 
 
 SAMPLE_RADIUS_STEPS = 5.0
@@ -200,12 +212,16 @@ def update(goal: PictureGoal, match: ViewMatch | None, graph: PlaceGraph, *, pla
     at_goal_place = goal_scores(graph, goal, config)[index] >= 0.5
     groups = hypotheses(graph, goal, config, override=(index, here.probability))
     posterior = posterior_of(groups, index)
-    if posterior >= config.accept_probability:
-        return replace(goal, accepted_place_id=place_id, accepted_step=step, posterior=posterior, probe=None)
-    if xy is not None:
+    accepted = posterior >= config.accept_probability
+    if xy is not None and config.refine_looks > 0:
         scored = tuple((c.place_id, c.score) for c in match.candidates if c.place_id >= 0)
-        goal = probe_step(goal, graph, score=here.score, probability=here.probability, xy=xy, config=config,
-                          scored=scored)
+        searching = goal.probe is not None
+        goal, decides = probe_step(goal, graph, score=here.score, probability=here.probability, xy=xy,
+                                   config=config, scored=scored, posterior=posterior if accepted else 0.0)
+        if accepted and (decides or not (searching or goal.probe is not None)):
+            return replace(goal, accepted_place_id=place_id, accepted_step=step, posterior=posterior, probe=None)
+    elif accepted:
+        return replace(goal, accepted_place_id=place_id, accepted_step=step, posterior=posterior, probe=None)
     if not at_goal_place:
         return goal
     if here.probability < config.reject_probability:
@@ -214,8 +230,9 @@ def update(goal: PictureGoal, match: ViewMatch | None, graph: PlaceGraph, *, pla
 
 
 def probe_step(goal: PictureGoal, graph: PlaceGraph, *, score: float, probability: float, xy: tuple[float, float],
-               config: PictureConfig, scored: tuple[tuple[int, float], ...] = ()) -> PictureGoal:
-    """The local search after a fresh look (not accepted) at ``xy``: started, moved on, or ended (``Probe``).
+               config: PictureConfig, scored: tuple[tuple[int, float], ...] = (),
+               posterior: float = 0.0) -> tuple[PictureGoal, bool]:
+    """The local search after a fresh look at ``xy``: started, moved on, back to its best look, or ended.
 
     Args:
         goal: The goal.
@@ -226,13 +243,21 @@ def probe_step(goal: PictureGoal, graph: PlaceGraph, *, score: float, probabilit
         config: ``refine_*``.
         scored: ``(place_id, score)`` of the places' best looks (``ViewMatch.candidates``): a
             search starts with those near the look as its samples of the score.
+        posterior: The look's posterior if it reaches the acceptance level, else 0 (``Probe.held``).
+
+    Returns:
+        The goal, and whether this look decides (the search is over and this is its best look at
+        the acceptance level, or the look back at it): only then does an accepted look end the
+        mission while a search is under way.
     """
     probe = goal.probe
+    if probe is not None and probe.returning:  # the look back where the search's best accepted look was
+        return replace(goal, probe=None, probed=(*goal.probed, probe.best_xy)), True
     if probe is None:
-        if config.refine_looks <= 0 or probability < config.refine_probability:
-            return goal
+        if config.refine_looks <= 0 or (probability < config.refine_probability and posterior <= 0.0):
+            return goal, False
         if any(math.hypot(xy[0] - px, xy[1] - py) <= config.refine_radius_m for px, py in goal.probed):
-            return goal
+            return goal, False
         samples = [(float(graph.x_m[graph.index_of(pid)]), float(graph.y_m[graph.index_of(pid)]), s)
                    for pid, s in scored if graph.has_place(pid)]
         near = tuple((x, y, s) for x, y, s in samples
@@ -247,10 +272,15 @@ def probe_step(goal: PictureGoal, graph: PlaceGraph, *, score: float, probabilit
         probe = replace(probe, tried=tried, left=probe.left - 1,
                         best_xy=xy if improved else probe.best_xy, best_score=max(score, probe.best_score),
                         samples=(*probe.samples, (xy[0], xy[1], score)))
+    at_best = posterior > 0.0 and score > probe.held_score
+    if at_best:
+        probe = replace(probe, held=xy, held_score=score)
     target = _next_probe(probe, config) if probe.left > 0 else None
-    if target is None:
-        return replace(goal, probe=None, probed=(*goal.probed, probe.best_xy))
-    return replace(goal, probe=replace(probe, target=target))
+    if target is not None:
+        return replace(goal, probe=replace(probe, target=target)), False
+    if at_best or probe.held is None:
+        return replace(goal, probe=None, probed=(*goal.probed, probe.best_xy)), at_best
+    return replace(goal, probe=replace(probe, target=probe.held, returning=True)), False
 
 
 def spot_estimate(samples: tuple[tuple[float, float, float], ...], centre: tuple[float, float],

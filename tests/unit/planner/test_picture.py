@@ -199,3 +199,27 @@ def test_the_planner_drives_to_the_next_look_of_a_search_without_an_action():
     w = plan.waypoints[0]
     aimed = math.dist(xy, seen.probe.target)
     assert math.dist(xy, (w.x_m, w.y_m)) == pytest.approx(aimed + config.move_tolerance_m)
+
+
+def test_an_accepted_look_is_confirmed_by_looking_closer_and_the_mission_ends_at_the_best_look():
+    """A look at the acceptance level ends the mission only where the search finds nothing better.
+
+    warehouse_small after two steps: looks 0.5-0.8 m from the spot passed 0.8, the robot lost its
+    localisation searching, and the mission ended at a worse look 1.1 m away (a false reach).
+    """
+    g = _graph()
+    best = (1.95, 0.0)
+    goal = update(PictureGoal(), _here(3, 0.95, 4, score=0.6), g, place_id=3, step=4, localised=True, config=CFG,
+                  xy=best)
+    assert goal.accepted_place_id == -1 and goal.probe is not None and goal.probe.held == best
+    step = 5
+    while goal.probe is not None and not goal.probe.returning and step < 40:
+        xy = goal.probe.target
+        assert xy is not None
+        worse = _here(3, 0.85 if step == 5 else 0.1, step, score=0.3)  # the first one passes 0.8, but scores less
+        goal = update(goal, worse, g, place_id=3, step=step, localised=True, config=CFG, xy=xy)
+        assert goal.accepted_place_id == -1, "a worse look does not end the mission"
+        step += 1
+    assert goal.probe is not None and goal.probe.returning and goal.probe.target == best
+    back = update(goal, _here(3, 0.93, step, score=0.6), g, place_id=3, step=step, localised=True, config=CFG, xy=best)
+    assert back.accepted_place_id == 3 and back.probe is None
