@@ -69,29 +69,33 @@ def test_reach_a_visited_place_by_view_id(explored):
 
 @pytest.mark.timeout(900)
 def test_a_goal_picture_not_seen_yet_is_found_by_exploring(tmp_path):
-    """Two steps of exploration have not seen the far corner of warehouse_mini; its picture is searched by exploring.
+    """Two steps of exploration have not seen the north-east of warehouse_mini; its picture is found by exploring.
 
-    Judged from the truth: the run ends found (within 1 m of where the picture was taken) or honestly
-    not found, never a false reach. Measured: the best look's calibrated probability is about 0.54
-    (a look ~0.5 m from the picture, at another heading), below the 0.8 acceptance, so today the
-    honest "not found" is the usual end (issue 16 note); the planner must still have explored for it.
+    Judged from the truth (the pose in the picture's metadata): the run ends within 1 m of where
+    the picture was taken, after exploring (no look of the two steps is within 2 m of it), and the
+    planner says so. In-process the search takes about 22 decisions and ends 0.3 m from the spot
+    (issue 16, part 3: every fresh look is verified, a promising one is looked at closer, and the
+    mission ends at the local search's best look).
     """
     explored = tmp_path / "explored"
     proc = _cli("explore", "--world", "warehouse_mini", "--max-steps", "2", "--max-wall-s", "120", "--out",
                 str(explored), state_dir=tmp_path / "s")
     assert proc.returncode == 0, proc.stderr[-2000:]
+    from evaluation.report import load_record
+    seen = load_record(explored / "state" / "harness.json").observation_points
+    spot = (1.787, 7.591)
+    assert min(math.hypot(x - spot[0], y - spot[1]) for x, y in seen) > 2.0, "the picture shows a spot not seen yet"
     picture = tmp_path / "goal.png"
     made = subprocess.run([sys.executable, "-m", "cli.main", "sim", "camera", "--world", "warehouse_mini",
-                           "--pose=-0.2,7.9,2.08", "--view", "panorama", "--out", str(picture)], cwd=REPO,
+                           f"--pose={spot[0]},{spot[1]},2.622", "--view", "panorama", "--out", str(picture)], cwd=REPO,
                           capture_output=True, text=True, timeout=60)
     assert made.returncode == 0, made.stderr
     proc = _cli("reach", "--from", str(explored), "--goal-image", str(picture), "--max-wall-s", "600",
                 "--max-distance", "60", "--out", str(tmp_path / "found"), state_dir=tmp_path / "s1", timeout=800)
     result = json.loads(proc.stdout)
-    assert result["goal_true"] == [-0.2, 7.9], "the truth came from the picture's metadata"
-    assert not result["false_reach"], result
-    assert result["outcome"] in ("reached", "not_found"), {k: v for k, v in result.items() if k != "path_true"}
-    assert result["success"] or not result["planner_says_reached"], "a claim must be a success"
+    brief = {k: v for k, v in result.items() if k != "path_true"}
+    assert result["goal_true"] == list(spot), "the truth came from the picture's metadata"
+    assert not result["false_reach"], brief
+    assert result["outcome"] == "reached" and result["success"] and result["planner_says_reached"], brief
+    assert result["final_error_m"] <= 1.0, brief
     assert result["steps"] > 3, "it had to explore first"
-    passed = min(math.hypot(x - (-0.2), y - 7.9) for x, y, *_ in result["path_true"])
-    assert passed < 1.5, "the search drove past where the picture was taken"
