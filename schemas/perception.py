@@ -5,7 +5,7 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from schemas.base import Frozen, Image, Message, Pose2D
-from schemas.limits import MAX_COUNT, MAX_PLACES, MAX_RANGE_M, Count, Radians
+from schemas.limits import MAX_COUNT, MAX_PLACES, MAX_RANGE_M, Count, Metres, OptionalId, Radians
 from schemas.motion import MoveResult
 from schemas.simulator import LaserScan
 
@@ -56,12 +56,24 @@ class ViewQuery(Message):
     the rig's images side by side in order of decreasing mount yaw (``cogmap sim camera --view
     panorama``), or a 360-degree panorama in the format perception stores (at least three times
     wider than high); its heading is unknown.
+
+    ``at_step`` and ``at_place_id`` / ``at_x_m`` / ``at_y_m`` are the asker's ``BeliefState``
+    (its step; its place, -1 when not localised; its believed position): perception files them on
+    that step's look before it matches, so the answer does not depend on whether the same
+    ``BeliefState`` reached perception before the query did (same seed, same run).
+
+    Change log: rev 1 added ``at_step``, ``at_place_id``, ``at_x_m``, ``at_y_m`` (defaults: no
+    asker's state, the look log as it is).
     """
 
     SERVICE = "perception"
     TOPIC = "view_query"
 
     image: Image
+    at_step: OptionalId = Field(default=-1, description="The asker's belief step, -1: none.")
+    at_place_id: OptionalId = Field(default=-1, description="The belief's place at that step, -1 when not localised.")
+    at_x_m: Metres = 0.0
+    at_y_m: Metres = 0.0
 
 
 class LookCandidate(Frozen):

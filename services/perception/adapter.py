@@ -293,8 +293,11 @@ class PerceptionHandler:
             offset = math.remainder(belief.believed.yaw_rad - odom_yaw, 2 * math.pi)
             self.progress = dataclasses.replace(self.progress, yaw_offset_rad=offset)
         place = belief.current_place_id if belief.localised else -1
-        if self.looks.annotate(belief.step, place, (belief.believed.x_m, belief.believed.y_m)) and \
-                self.config.state_dir is not None:
+        self._place_look(belief.step, place, (belief.believed.x_m, belief.believed.y_m))
+
+    def _place_look(self, step: int, place_id: int, xy: tuple[float, float]) -> None:
+        """File the belief's place and position on the look of ``step``, and save the look places."""
+        if self.looks.annotate(step, place_id, xy) and self.config.state_dir is not None:
             try:
                 save_look_places(self.looks, self.config.state_dir)
             except OSError as exc:
@@ -401,6 +404,8 @@ class PerceptionHandler:
                 for v in range(len(self.memory))])
         if not isinstance(request, ViewQuery):
             raise PerceptionError(f"perception serves ViewQuery, not {type(request).__name__}")
+        if request.at_step >= 0:  # the asker's BeliefState may reach the handler after its query
+            self._place_look(request.at_step, request.at_place_id, (request.at_x_m, request.at_y_m))
         try:
             picture, kind = self._goal_picture(request)
         except PerceptionError as exc:

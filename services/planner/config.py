@@ -230,8 +230,10 @@ class PlannerConfig(_Section):
             snapshot's); copied into ``frontier``.
         move_tolerance_m: ``MoveTo.tolerance_m``.
         move_timeout_s: ``MoveTo.timeout_s`` of a one-step move.
-        view_query_timeout_s: Timeout of the perception query for a goal given as an image.
-        snapshot_timeout_s: Timeout of the belief query for a map snapshot.
+        view_query_timeout_s: Timeout of the perception query for a goal given as an image. A fault
+            timer: a reply missed changes the decision, so it is long enough that only a perception
+            that is down misses it (a loaded machine answers in well under a second).
+        snapshot_timeout_s: Timeout of the belief query for a map snapshot (a fault timer too).
         max_candidates: Candidates reported per decision (the best by value).
         goal_path_max_m: Longest stretch of the shortest known path to a known goal sent in one
             ``MoveTo``, metres (at least one place; the rest after the next observation).
@@ -254,8 +256,8 @@ class PlannerConfig(_Section):
     body: RobotBody = Field(default_factory=RobotBody)
     move_tolerance_m: float = Field(default=0.15, gt=0, le=5)
     move_timeout_s: float = Field(default=60.0, gt=0, le=3600)
-    view_query_timeout_s: float = Field(default=2.0, gt=0)
-    snapshot_timeout_s: float = Field(default=5.0, gt=0)
+    view_query_timeout_s: float = Field(default=10.0, gt=0)
+    snapshot_timeout_s: float = Field(default=10.0, gt=0)
     max_candidates: int = Field(default=64, ge=1, le=64)
     goal_path_max_m: float = Field(default=1.5, gt=0)
     step_window: int = Field(default=10_000, ge=1)

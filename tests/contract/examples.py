@@ -102,7 +102,7 @@ EXAMPLES: dict[type[Message], Message] = {
     Observation: Observation(stamp_ns=5_000_000_000, step=4, view_id=2, match_score=0.83, is_new_view=False,
                              view_count=3, sector_free_m=[1.0] * 12, odom=Pose2D(x_m=0.5, y_m=0.4, yaw_rad=0.7),
                              heading_offset_rad=0.02, move=_RESULT, tick=32, scan=_SCAN, mission_id=1),
-    ViewQuery: ViewQuery(image=_IMG),
+    ViewQuery: ViewQuery(image=_IMG, at_step=4, at_place_id=7, at_x_m=0.5, at_y_m=-1.25),
     ViewMatch: ViewMatch(view_id=2, match_score=0.91, view_count=3,
                          candidates=[LookCandidate(place_id=4, view_id=2, step=17, score=0.88, gap=0.12,
                                                    probability=0.93),

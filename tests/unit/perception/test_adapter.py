@@ -258,6 +258,34 @@ def test_every_look_is_logged_with_its_place_and_a_picture_finds_it(setup, rig):
     assert len(restarted.looks) == 2 and restarted.looks.place_ids == [10, -1]
 
 
+def test_a_query_files_its_askers_place_first_so_the_answer_does_not_race_the_belief_state(setup, rig):
+    """The planner asks right after a BeliefState; whether perception heard that state first must not matter."""
+    replies = []
+    for state_first in (True, False):
+        bus, world, clock, handler, _ = setup
+        handler = PerceptionHandler(PerceptionConfig(), bus, clock=clock)
+        world.place = 1
+        handler.handle(_odom(0))
+        handler.handle(make_scan(np.full(360, 3.0), tick=0))
+        handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
+        handler.handle(_belief(0, 10))
+        world.place = 2
+        handler.handle(_odom(1))
+        handler.handle(_result(tick=0))
+        state = _belief(1, 11)
+        if state_first:
+            handler.handle(state)
+        camera_image = np.repeat(rig.render(textured_scene(2), 2.5)[1][:, :, None], 3, axis=2)
+        query = ViewQuery(image=array_to_image(camera_image), at_step=1, at_place_id=11,
+                          at_x_m=state.believed.x_m, at_y_m=state.believed.y_m)
+        replies.append(handler.serve(query))
+        handler.handle(state)  # arriving late, it changes nothing
+        assert handler.looks.place_ids == [10, 11] and handler.looks.xy[1] == (11.0, 0.0)
+    assert replies[0] == replies[1]
+    assert replies[0].here is not None and replies[0].here.place_id == 11
+    assert any(c.place_id == 11 for c in replies[0].candidates)
+
+
 def test_panoramas_follow_the_believed_heading(setup):
     bus, world, clock, handler, _ = setup
     handler.handle(_odom(0))
