@@ -228,6 +228,17 @@ def composition(compose: Compose, out: Path, *, extra_args: dict[str, list[str]]
         supervisor.stop()
 
 
+def run_parameters(args: argparse.Namespace, **specific: Any) -> dict[str, Any]:
+    """The run's parameters as its report keeps them: the ``add_run_args`` flags every run shares, then ``specific``."""
+    return {"seed": args.seed, "planner": args.planner, **specific, "max_distance_m": args.max_distance,
+            "max_steps": args.max_steps, "overrides": list(args.set)}
+
+
+def run_limits(args: argparse.Namespace) -> Limits:
+    """The harness limits the ``add_run_args`` flags set."""
+    return Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
+
+
 def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool, resume: bool = False,
                     during: Callable[[Harness, Supervisor], None] | None = None, record_run: bool = False
                     ) -> dict[str, Any]:
@@ -250,13 +261,11 @@ def run_exploration(args: argparse.Namespace, out: Path, *, show_progress: bool,
             stale.unlink()
     record_path = out / "state" / "harness.json"
     saved = load_record(record_path) if resume else None
-    record = saved or RunRecord(world=world.name, parameters={
-        "seed": args.seed, "planner": args.planner, "start_index": args.start_index,
-        "rig": (compose.robot or RobotBody()).rig.name, "start": list(args.start) if args.start else None,
-        "scenario": str(args.scenario.resolve()) if args.scenario else None,
-        "max_distance_m": args.max_distance, "max_steps": args.max_steps, "overrides": list(args.set),
-    })
-    limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
+    record = saved or RunRecord(world=world.name, parameters=run_parameters(
+        args, start_index=args.start_index, rig=(compose.robot or RobotBody()).rig.name,
+        start=list(args.start) if args.start else None,
+        scenario=str(args.scenario.resolve()) if args.scenario else None))
+    limits = run_limits(args)
     display = ProgressDisplay("explore") if show_progress else None
     try:
         startup_s = ORACLE_STARTUP_S if args.planner == "oracle" else STARTUP_S

@@ -310,7 +310,13 @@ def run_fleet(args: argparse.Namespace, out: Path, *, show_progress: bool) -> di
         ConfigError: a flag the fleet refuses, a bad robot count, rig list or start (before any process starts).
         RunFailed: a service stopped on a fatal error.
     """
-    from evaluation.explore import RunFailed, build_compose, composition  # the one-robot run it extends
+    from evaluation.explore import (  # the one-robot run it extends
+        RunFailed,
+        build_compose,
+        composition,
+        run_limits,
+        run_parameters,
+    )
     from evaluation.progress import ProgressDisplay
     from runtime.supervisor import parse_service_sets
 
@@ -329,12 +335,10 @@ def run_fleet(args: argparse.Namespace, out: Path, *, show_progress: bool) -> di
         if stale.is_file():
             stale.unlink()
     ids = robot_ids(count)
-    records = {rid: RunRecord(world=world.name, parameters={
-        "robot_id": rid, "seed": args.seed, "planner": args.planner,
-        "start_index": (args.start_index + i) % len(world.starts), "rig": bodies[i].rig.name,
-        "max_distance_m": args.max_distance, "max_steps": args.max_steps,
-        "overrides": list(args.set)}) for i, rid in enumerate(ids)}
-    limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
+    records = {rid: RunRecord(world=world.name, parameters={"robot_id": rid, **run_parameters(
+        args, start_index=(args.start_index + i) % len(world.starts), rig=bodies[i].rig.name)})
+        for i, rid in enumerate(ids)}
+    limits = run_limits(args)
     display = ProgressDisplay(f"explore ({count} robots)") if show_progress else None
     try:
         with composition(compose, out, extra_args=extra_args, robots=ids) as (supervisor, bus):
@@ -347,9 +351,7 @@ def run_fleet(args: argparse.Namespace, out: Path, *, show_progress: bool) -> di
             display.close()
     if fleet.failure:
         raise RunFailed(fleet.failure)
-    parameters = {"seed": args.seed, "planner": args.planner, "first_start_index": args.start_index,
-                  "rigs": [b.rig.name for b in bodies], "max_distance_m": args.max_distance,
-                  "max_steps": args.max_steps, "overrides": list(args.set)}
+    parameters = run_parameters(args, first_start_index=args.start_index, rigs=[b.rig.name for b in bodies])
     try:
         return write_team_report(out, records, fleet.team, world, collisions=fleet.collisions(), parameters=parameters)
     except OSError as exc:

@@ -338,9 +338,7 @@ class FleetLane:
                 case Decision():
                     if msg.goal_id >= 0 and not msg.done:
                         self._moving_goal = max(self._moving_goal, msg.goal_id)
-                    if msg.done and self.fleet.park(self.robot_id):
-                        return self._stepped()
-                    return []
+                    return self._park() if msg.done else []
                 case Mission():
                     if msg.mission_id in self._missions:
                         return []
@@ -350,8 +348,8 @@ class FleetLane:
                         self.fleet.unpark(self.robot_id)
                     elif self._moving_goal >= 0:
                         self._park_after_move = True  # parked when the move ends: at a tick fixed by the run
-                    elif self.fleet.park(self.robot_id):
-                        return self._stepped()
+                    else:
+                        return self._park()
                     return []
                 case MoveResult():
                     if msg.status is MoveStatus.REACHED:
@@ -360,8 +358,7 @@ class FleetLane:
                         self._moving_goal = -1
                         if self._park_after_move:
                             self._park_after_move = False
-                            if self.fleet.park(self.robot_id):  # its last command, after the result, is a stop
-                                return self._stepped()
+                            return self._park()  # its last command, after the result, is a stop
                     return []
                 case SimCommand():
                     if msg.command_id in self._seen_commands:
@@ -375,6 +372,10 @@ class FleetLane:
                         return []
                     return self._stepped()
         return []
+
+    def _park(self) -> list[Message]:
+        """Park this robot; if that completes the tick the others wait on, the world steps (its messages)."""
+        return self._stepped() if self.fleet.park(self.robot_id) else []
 
     def serve(self, request: Message) -> Message:
         """This robot's ``CameraFrames`` (the other robots in view)."""
