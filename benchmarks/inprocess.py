@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
-from evaluation.explore import add_run_args, build_compose
+from evaluation.explore import add_run_args, build_compose, run_limits, run_parameters
 from evaluation.harness import Limits
 from evaluation.preflight import world_of
 from evaluation.report import RunRecord, TruthSample, belief_sample, compute_metrics, decision_sample, write_report
@@ -251,14 +251,11 @@ def run_inprocess(args: argparse.Namespace, *, mission: MissionKind = MissionKin
     """One run of the whole loop in this process (see the module docstring); its record and world."""
     bus = InProcessBus()
     configs = service_configs(args)
-    limits = Limits(max_steps=args.max_steps, max_distance_m=args.max_distance, max_wall_s=args.max_wall_s)
+    limits = run_limits(args)
     world = load_world(world_of(build_compose(args, Path("/nonexistent-inprocess"), name="inprocess")))
-    record = RunRecord(world=world.name, parameters={
-        "seed": args.seed, "planner": args.planner, "start_index": args.start_index,
-        "start": list(args.start) if args.start else None,
-        "scenario": str(args.scenario.resolve()) if args.scenario else None,
-        "max_distance_m": args.max_distance, "max_steps": args.max_steps, "overrides": list(args.set),
-        "inprocess": True})
+    record = RunRecord(world=world.name, parameters={**run_parameters(
+        args, start_index=args.start_index, start=list(args.start) if args.start else None,
+        scenario=str(args.scenario.resolve()) if args.scenario else None), "inprocess": True})
     recorder = Recorder(bus, record, limits)
     handlers = {}
     for name, (_cls, build) in SERVICES.items():
