@@ -100,6 +100,8 @@ SPOT_GRID_M = 0.05
 """Grid of the candidate spots of ``spot_estimate``."""
 SPOT_DONE_M = 0.1
 """A local search ends when the most likely spot is this close to one of its looks."""
+TIE_BREAK = 1e-6
+"""Squared-error units per square metre from the preferred point: breaks ties of ``spot_estimate`` only."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -284,13 +286,15 @@ def probe_step(goal: PictureGoal, graph: PlaceGraph, *, score: float, probabilit
 
 
 def spot_estimate(samples: tuple[tuple[float, float, float], ...], centre: tuple[float, float],
-                  config: PictureConfig) -> tuple[float, float] | None:
+                  config: PictureConfig, *, prefer: tuple[float, float] | None = None) -> tuple[float, float] | None:
     """The most likely spot of the picture given the scores of looks around it, None without samples.
 
     The score of a look ``d`` metres from the spot is modelled as ``floor + rise * exp(-d / decay)``
     plus Gaussian noise (``spot_*``; ``floor``, the score of a look that does not show the spot,
     fitted for each spot). Candidate spots lie on a 0.05 m grid within ``spot_search_m`` of
-    ``centre``; the one whose model fits the samples best (least squares) is returned.
+    ``centre``; the one whose model fits the samples best (least squares) is returned, of equally
+    good ones the nearest to ``prefer`` (default ``centre``): samples that do not tell where the
+    spot is (all taken at one point) leave it there.
     """
     if not samples:
         return None
@@ -305,7 +309,8 @@ def spot_estimate(samples: tuple[tuple[float, float, float], ...], centre: tuple
     model = config.spot_rise * np.exp(-d / config.spot_decay_m)  # (spots, samples)
     floor = np.mean(pts[None, :, 2] - model, axis=1, keepdims=True)
     sse = np.sum((pts[None, :, 2] - floor - model) ** 2, axis=1)
-    best = int(np.argmin(sse))
+    px, py = prefer if prefer is not None else centre
+    best = int(np.argmin(sse + TIE_BREAK * ((zx - px) ** 2 + (zy - py) ** 2)))
     return float(zx[best]), float(zy[best])
 
 
@@ -316,7 +321,7 @@ def _next_probe(probe: Probe, config: PictureConfig) -> tuple[float, float] | No
     where the search started; None (the search is over) when that point is within
     ``SPOT_DONE_M`` of a look the search took or a point it could not reach.
     """
-    spot = spot_estimate(probe.samples, probe.tried[0], config)
+    spot = spot_estimate(probe.samples, probe.tried[0], config, prefer=probe.best_xy)
     if spot is None:
         return None
     bx, by = probe.best_xy

@@ -84,10 +84,16 @@ def test_the_search_looks_near_weak_candidates_from_unvisited_places():
     assert not bonus[:5].any(), "visited places are looked from already"
 
 
-def _here(place, p, step, score=0.5):
+def _here(place, p, step, score=0.5, around=()):
+    """The fresh look at ``place``; ``around``: ``(place, score)`` of other places' best looks."""
     here = LookCandidate(place_id=place, view_id=-1, step=step, score=score, gap=0.1, probability=p)
+    others = [LookCandidate(place_id=q, view_id=-1, step=0, score=s, gap=0.0, probability=0.06) for q, s in around]
     return ViewMatch(view_id=-1, match_score=0.5, view_count=1, look_count=20,
-                     candidates=[here], here=here)
+                     candidates=[here, *others], here=here)
+
+
+SLOPE = ((2, 0.2), (4, 0.25))
+"""Place 2 scores lower than place 4: the spot is beyond place 3 toward place 4."""
 
 
 def test_a_fresh_look_is_verified_wherever_it_is_taken():
@@ -107,12 +113,16 @@ def test_a_fresh_look_is_verified_wherever_it_is_taken():
 
 def test_a_promising_look_starts_a_local_search_toward_the_spot():
     g = _graph()
-    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG,
-                  xy=(3 * 0.65, 0.0))
+    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3, around=SLOPE), g, place_id=3, step=4, localised=True,
+                  config=CFG, xy=(3 * 0.65, 0.0))
     probe = goal.probe
     assert goal.accepted_place_id == -1 and probe is not None and probe.target is not None
     assert probe.left == CFG.refine_looks and probe.best_xy == (3 * 0.65, 0.0)
     assert 0 < math.dist(probe.target, probe.best_xy) <= CFG.refine_max_m + 1e-9
+    assert probe.target[0] > probe.best_xy[0], "up the slope of the scores"
+    alone = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG,
+                   xy=(1.95, 0.0))
+    assert alone.probe is None and alone.probed, "one look says nothing of where the spot is: nothing to search"
     weak = update(PictureGoal(), _here(3, 0.2, 4), g, place_id=3, step=4, localised=True, config=CFG, xy=(1.95, 0.0))
     assert weak.probe is None, "a weak look starts no search"
     off = update(PictureGoal(), _here(3, 0.5, 4), g, place_id=3, step=4, localised=True,
@@ -155,8 +165,9 @@ def test_a_local_search_climbs_to_the_spot_and_ends_when_the_spot_is_where_it_lo
 
 def test_a_local_search_ends_at_a_point_it_cannot_reach_and_is_not_started_again_there():
     g = _graph()
-    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG,
-                  xy=(1.95, 0.0))
+    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3, around=SLOPE), g, place_id=3, step=4, localised=True,
+                  config=CFG, xy=(1.95, 0.0))
+    assert goal.probe is not None
     for step in range(5, 5 + CFG.refine_looks + 1):
         if goal.probe is None:
             break
@@ -170,8 +181,8 @@ def test_a_local_search_ends_at_a_point_it_cannot_reach_and_is_not_started_again
 
 def test_a_look_that_cannot_be_placed_costs_the_search_a_look():
     g = _graph()
-    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG,
-                  xy=(1.95, 0.0))
+    goal = update(PictureGoal(), _here(3, 0.5, 4, score=0.3, around=SLOPE), g, place_id=3, step=4, localised=True,
+                  config=CFG, xy=(1.95, 0.0))
     lost = update(goal, _here(3, 0.5, 5, score=0.9), g, place_id=3, step=5, localised=False, config=CFG,
                   xy=(9.0, 9.0))
     assert lost.probe is not None and lost.probe.left == goal.probe.left - 1
@@ -190,7 +201,8 @@ def test_the_planner_drives_to_the_next_look_of_a_search_without_an_action():
     g.apply_update(u)
     belief = belief_at(u, 3, step=4)
     xy = (belief.believed.x_m, belief.believed.y_m)
-    seen = update(PictureGoal(), _here(3, 0.5, 4, score=0.3), g, place_id=3, step=4, localised=True, config=CFG, xy=xy)
+    seen = update(PictureGoal(), _here(3, 0.5, 4, score=0.3, around=SLOPE), g, place_id=3, step=4, localised=True,
+                  config=CFG, xy=xy)
     assert seen.probe is not None and seen.probe.target is not None
     config = PlannerConfig()
     plan = decide(PlanContext(g, belief, Goal("reach", picture=seen)), config)
@@ -209,8 +221,9 @@ def test_an_accepted_look_is_confirmed_by_looking_closer_and_the_mission_ends_at
     """
     g = _graph()
     best = (1.95, 0.0)
-    goal = update(PictureGoal(), _here(3, 0.95, 4, score=0.6), g, place_id=3, step=4, localised=True, config=CFG,
-                  xy=best)
+    rising = ((2, 0.3), (4, 0.55))  # the spot may lie between places 3 and 4
+    goal = update(PictureGoal(), _here(3, 0.95, 4, score=0.6, around=rising), g, place_id=3, step=4, localised=True,
+                  config=CFG, xy=best)
     assert goal.accepted_place_id == -1 and goal.probe is not None and goal.probe.held == best
     step = 5
     while goal.probe is not None and not goal.probe.returning and step < 40:
@@ -221,5 +234,8 @@ def test_an_accepted_look_is_confirmed_by_looking_closer_and_the_mission_ends_at
         assert goal.accepted_place_id == -1, "a worse look does not end the mission"
         step += 1
     assert goal.probe is not None and goal.probe.returning and goal.probe.target == best
+    peak = update(PictureGoal(), _here(3, 0.95, 4, score=0.6, around=SLOPE), g, place_id=3, step=4, localised=True,
+                  config=CFG, xy=best)
+    assert peak.accepted_place_id == 3, "where the scores around say the spot is here, the look ends the mission"
     back = update(goal, _here(3, 0.93, step, score=0.6), g, place_id=3, step=step, localised=True, config=CFG, xy=best)
     assert back.accepted_place_id == 3 and back.probe is None
