@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 NAMES = ("transport", "sim", "perception", "recognition", "motion", "belief", "planner", "explore", "reach",
-         "chaos", "runtime", "determinism", "inprocess", "split", "fleet")
+         "chaos", "runtime", "determinism", "inprocess", "split", "fleet", "picture_search")
 
 
 def main(argv: Sequence[str]) -> int:
