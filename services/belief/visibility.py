@@ -3,7 +3,8 @@
 Pure: no I/O, no clock. The belief keeps a coarse visibility grid in the believed frame (cells of
 ``cell_m``, default 0.2 m):
 
-- ``seen``: the cell was crossed by a beam or held a beam's end point (monotone: once seen, seen).
+- ``seen``: the cell was crossed by a beam, held a beam's end point or lay inside a sweep's polygon
+  (between two beams' end points, as the simulator's coverage counts it; monotone: once seen, seen).
 - ``occ``: a small signed evidence count per cell, +``hit`` for a beam ending in it, -1 for a beam
   crossing it, clamped to +-``clamp``; a cell is occupied when ``occ > 0``.
 - ``opaque``: the occupied cells dilated by one cell (3 x 3), what stops a novelty ray and scores
@@ -21,6 +22,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
@@ -36,6 +38,7 @@ Int8Array = npt.NDArray[np.int8]
 
 _HIT = 2
 _CLAMP = 6
+_SHIFT = 4  # fractional bits of the sweep polygon's vertices (cv2.fillPoly)
 
 
 def scan_angles(scan: LaserScan) -> FloatArray:
@@ -48,7 +51,7 @@ class VisibilityGrid:
     """A square grid of what the lidar has seen (believed frame). Never mutated.
 
     Attributes:
-        seen: Shape (rows, cols), True where a beam crossed or ended, row = y, column = x.
+        seen: Shape (rows, cols), True where a beam crossed or ended or inside a sweep polygon, row = y, column = x.
         occ: Shape (rows, cols), int8 occupancy evidence, occupied where > 0.
         origin_x_m: x of the lower-left corner of cell [0, 0], metres.
         origin_y_m: y of that corner, metres.
@@ -205,6 +208,7 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
     seen = grid.seen.copy()
     occ = grid.occ.copy()
+    _fill_sweep(seen, grid, x_m, y_m, a, r)
     sflat, oflat = seen.reshape(-1), occ.reshape(-1)
     sflat[free_flat] = True
     sflat[hit_flat] = True
@@ -219,6 +223,39 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     return VisibilityGrid(seen=readonly(seen), occ=readonly(occ), origin_x_m=grid.origin_x_m,
                           origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1,
                           opaque=readonly(opaque))
+
+
+def _fill_sweep(seen: BoolArray, grid: VisibilityGrid, x_m: float, y_m: float, angles_rad: FloatArray,
+                ranges_m: FloatArray) -> None:
+    """Mark seen, in place, the cells inside the sweep's polygon (its beams' end points, in angle order).
+
+    Beams 1 degree apart leave the cells between them unseen beyond about 3 m (``cell_m / 1 degree``
+    at 0.05 m cells): holes a frontier would grow into, in a room the sweep has plainly seen (on
+    warehouse_large, frontier clusters of 1,700 cells in space the simulator's coverage, which fills
+    the same polygon, counted as seen). A sweep narrower than a circle adds the sensor as a vertex.
+    """
+    if angles_rad.size < 3:
+        return
+    order = np.argsort(angles_rad, kind="stable")
+    a, r = angles_rad[order], ranges_m[order]
+    u = (x_m + r * np.cos(a) - grid.origin_x_m) / grid.cell_m - 0.5
+    v = (y_m + r * np.sin(a) - grid.origin_y_m) / grid.cell_m - 0.5
+    gaps = np.diff(np.concatenate([a, a[:1] + 2 * math.pi]))
+    if gaps.max() > 3.0 * float(np.median(gaps)):  # a field of view with a gap: the sweep is a fan from the sensor
+        at = int(np.argmax(gaps)) + 1
+        sx, sy = (x_m - grid.origin_x_m) / grid.cell_m - 0.5, (y_m - grid.origin_y_m) / grid.cell_m - 0.5
+        u = np.concatenate([u[at:], u[:at], [sx]])
+        v = np.concatenate([v[at:], v[:at], [sy]])
+    h, w = seen.shape
+    c0, c1 = max(0, int(math.floor(u.min()))), min(w, int(math.ceil(u.max())) + 1)
+    r0, r1 = max(0, int(math.floor(v.min()))), min(h, int(math.ceil(v.max())) + 1)
+    if c1 <= c0 or r1 <= r0:
+        return
+    scale = float(1 << _SHIFT)
+    vertices = np.round(np.stack([(u - c0) * scale, (v - r0) * scale], axis=1)).astype(np.int32)
+    patch = np.zeros((r1 - r0, c1 - c0), np.uint8)
+    cv2.fillPoly(patch, [vertices], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    seen[r0:r1, c0:c1] |= patch.astype(bool)
 
 
 def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float, y_m: float,
