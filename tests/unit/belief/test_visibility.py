@@ -113,3 +113,42 @@ def test_a_sweep_beyond_the_grid_grows_it_and_keeps_every_cell():
     assert (dx, dy) == (3 + 5, 5 + 5)
     np.testing.assert_array_equal(left.seen[dy:dy + grid.shape[0], dx:dx + grid.shape[1]], grid.seen)
     assert left.opaque is not None and left.opaque.shape == left.shape
+
+
+def _seen_fraction(grid: VisibilityGrid, x: float, y: float, r_lo: float, r_hi: float, *,
+                   behind: bool | None = None) -> float:
+    """The share of seen cells in the ring r_lo..r_hi around (x, y) (only x < sensor x if ``behind``)."""
+    rows, cols = np.indices(grid.shape)
+    cx = grid.origin_x_m + (cols + 0.5) * grid.cell_m
+    cy = grid.origin_y_m + (rows + 0.5) * grid.cell_m
+    d = np.hypot(cx - x, cy - y)
+    ring = (d >= r_lo) & (d <= r_hi)
+    if behind is not None:
+        ring &= (cx < x) if behind else (cx > x)
+    return float(grid.seen[ring].mean())
+
+
+def test_a_sweep_sees_the_space_between_its_beams_as_the_simulators_coverage_does():
+    """Beams 1 degree apart are 0.17 m apart at 10 m: with 0.05 m cells, most cells there lie between two
+    beams. The polygon of the end points is what the sweep saw (the simulator's coverage counts the same);
+    left unseen, those cells are frontiers in a room the robot has plainly seen."""
+    grid = VisibilityGrid.empty(0.0, 0.0, extent_m=30.0, cell_m=0.05)
+    grid = integrate_scan(grid, np.full(360, 10.5), ANGLES, x_m=0.0, y_m=0.0, yaw_rad=0.0, range_min_m=0.1,
+                          range_max_m=12.0)
+    assert _seen_fraction(grid, 0.0, 0.0, 6.0, 10.0) == 1.0
+    assert _seen_fraction(grid, 0.0, 0.0, 11.0, 12.0) == 0.0, "nothing beyond the end points"
+    assert not grid.occ[grid.seen].min() > 0 and (grid.occ > 0).sum() > 0
+
+
+def test_a_fan_sweep_sees_nothing_behind_the_sensor():
+    """A 270-degree lidar (the ``forward`` rig): the polygon closes at the sensor, not across its blind side."""
+    angles = np.linspace(-0.75 * math.pi, 0.75 * math.pi, 270, endpoint=False)
+    grid = VisibilityGrid.empty(0.0, 0.0, extent_m=30.0, cell_m=0.05)
+    grid = integrate_scan(grid, np.full(270, 8.0), angles, x_m=0.0, y_m=0.0, yaw_rad=0.0, range_min_m=0.1,
+                          range_max_m=12.0)
+    assert _seen_fraction(grid, 0.0, 0.0, 4.0, 7.5, behind=False) == 1.0
+    rows, cols = np.indices(grid.shape)
+    cx = grid.origin_x_m + (cols + 0.5) * grid.cell_m
+    cy = grid.origin_y_m + (rows + 0.5) * grid.cell_m
+    blind = (cx < -0.5) & (np.abs(cy) < 0.5 * np.abs(cx)) & (np.hypot(cx, cy) < 7.5)
+    assert not grid.seen[blind].any(), "the blind quarter behind the sensor stays unseen"
