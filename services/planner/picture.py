@@ -16,10 +16,11 @@ between decisions (``PictureGoal``) and turns it into goal scores over places:
 - **Verification.** Every fresh look is verified (``update``), wherever it is taken (a look on
   the way, or while searching, may be the first to see the goal): the robot's place's hypothesis
   takes the fresh look's odds; if its posterior reaches ``accept_probability`` the goal is
-  reached there. At a goal place, if the look's probability is below ``reject_probability`` the
-  place is proven wrong and dropped for the rest of the mission, else it is *checked*: no longer a
-  goal place (the next hypothesis is tried) unless its posterior later reaches the acceptance
-  level (the others having been dropped).
+  reached there, once the local search it starts says so (*Look closer*). At a goal place, if
+  the look's probability is below ``reject_probability`` the place is proven wrong and dropped
+  for the rest of the mission, else it is *checked*: no longer a goal place (the next hypothesis
+  is tried) unless its posterior later reaches the acceptance level (the others having been
+  dropped).
 - **Look closer.** Looks are taken where the map's places are, about ``step_m`` apart, and the
   colour signature falls off within a few decimetres (measured on warehouse_mini, a panorama:
   score 0.87 at the spot, 0.40 at 0.2 m, 0.22 at 0.5 m, 0.17 at 1 m, look-alike places 0.15-0.2),
