@@ -69,11 +69,11 @@ def test_reach_a_visited_place_by_view_id(explored):
 
 @pytest.mark.timeout(900)
 def test_a_goal_picture_not_seen_yet_is_found_by_exploring(tmp_path):
-    """Two steps of exploration have not seen the north-east of warehouse_mini; its picture is found by exploring.
+    """Two steps of exploration have not seen the west of warehouse_mini; its picture is found by exploring.
 
     Judged from the truth (the pose in the picture's metadata): the run ends within 1 m of where
     the picture was taken, after exploring (no look of the two steps is within 2 m of it), and the
-    planner says so. In-process the search takes about 22 decisions and ends 0.3 m from the spot
+    planner says so. In-process the search takes about 10 decisions and ends 0.4 m from the spot
     (issue 16, part 3: every fresh look is verified, a promising one is looked at closer, and the
     mission ends at the local search's best look).
     """
@@ -83,11 +83,11 @@ def test_a_goal_picture_not_seen_yet_is_found_by_exploring(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     from evaluation.report import load_record
     seen = load_record(explored / "state" / "harness.json").observation_points
-    spot = (1.787, 7.591)
+    spot = (-1.687, 6.696)  # 3.8 m from the looks of the two steps in-process
     assert min(math.hypot(x - spot[0], y - spot[1]) for x, y in seen) > 2.0, "the picture shows a spot not seen yet"
     picture = tmp_path / "goal.png"
     made = subprocess.run([sys.executable, "-m", "cli.main", "sim", "camera", "--world", "warehouse_mini",
-                           f"--pose={spot[0]},{spot[1]},2.622", "--view", "panorama", "--out", str(picture)], cwd=REPO,
+                           f"--pose={spot[0]},{spot[1]},3.021", "--view", "panorama", "--out", str(picture)], cwd=REPO,
                           capture_output=True, text=True, timeout=60)
     assert made.returncode == 0, made.stderr
     proc = _cli("reach", "--from", str(explored), "--goal-image", str(picture), "--max-wall-s", "600",
