@@ -38,10 +38,10 @@ from services.belief.errors import ObservationError
 from services.belief.expansion import expand_sectors, rotate_sectors
 from services.belief.frontiers import link_frontiers
 from services.belief.graph import FloatArray, IntArray, MapEditor, PlaceMap, readonly
+from services.belief.gridstate import GridState, derive
 from services.belief.inference import infer, local_mass, view_conflict
 from services.belief.learning import learn_transitions, top_hypotheses
 from services.belief.novelty import estimate_novelty
-from services.belief.passage import passage
 from services.belief.relocalise import Fit, GridFit, global_match, is_kidnapped, scan_fit
 from services.belief.sweep import looked_sectors
 from services.belief.visibility import VisibilityGrid, integrate_observation, scan_correction
@@ -69,6 +69,9 @@ class Belief:
             reference of the next step's dead reckoning (``measured_motion``); None before.
         frontier_links: ``(visited place, frontier place)`` pairs already chained by
             ``link_frontiers`` (each pair once, so a move that failed is not re-predicted forever).
+        derived: What ``grid`` implies (passable cells, frontier band), kept so that the next sweep
+            updates it where it changed the grid (``gridstate.derive``); None: computed when needed
+            (not checkpointed: rebuilt from the grid after a restore).
     """
 
     places: PlaceMap
@@ -85,6 +88,7 @@ class Belief:
     novelty_m2: FloatArray | None = None
     last_odom: tuple[float, float, float, int] | None = None
     frontier_links: frozenset[tuple[int, int]] = frozenset()
+    derived: GridState | None = None
 
     def novelty_of(self, place_id: int) -> float | None:
         """Expected novelty of a place, m², or None when not estimated (no lidar sweep yet)."""
@@ -188,17 +192,19 @@ def _first_step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple
         editor.add_view(origin, obs.view_id, config.view_learning_rate)
     free = np.asarray(obs.sector_free_m, dtype=np.float64)
     grid = integrate_observation(belief.grid, obs, bx, by, byaw, config)
-    passable = passage(grid, radius_m=config.body.radius_m) if grid is not None else None
+    derived = _derived(belief, grid, config)
+    passable = derived.passage(grid) if grid is not None and derived is not None else None
     expand_sectors(editor, origin, bx, by, free, 1.0, config, passable,
                    looked_sectors(obs.scan, byaw, config.body.sector_count))
-    links, floors = link_frontiers(editor, grid, bx, by, belief.frontier_links, config, passable=passable)
+    links, floors = link_frontiers(editor, grid, bx, by, belief.frontier_links, config, passable=passable,
+                                   band=derived.band if derived is not None else None)
     places = editor.freeze()
     novelty, touched = estimate_novelty(grid, belief.novelty_m2, places, obs, bx, by, config, floors=floors)
     new = Belief(places=places, q_ids=readonly(np.array([origin], dtype=np.int64)),
                  q_probs=readonly(np.array([1.0])), believed_x_m=bx, believed_y_m=by, believed_yaw_rad=byaw,
                  localised=True, last_step=obs.step, observations=belief.observations + 1,
                  view_count=obs.view_count, grid=grid, novelty_m2=novelty, last_odom=_odom_key(obs),
-                 frontier_links=links)
+                 frontier_links=links, derived=derived)
     return new, _report(editor, learned=True, relocalised=False, created_from=belief.places.place_count,
                         novelty_changed=touched)
 
@@ -260,13 +266,16 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
                 editor.add_view(t, obs.view_id, config.view_learning_rate * pt)
         editor.set_visited(place)
     grid, novelty, touched, links = belief.grid, belief.novelty_m2, (), belief.frontier_links
+    derived = belief.derived
     floors: dict[int, float] = {}
     if localised:
         grid = integrate_observation(grid, obs, float(bx), float(by), pyaw, config)
-        passable = passage(grid, radius_m=config.body.radius_m) if grid is not None else None
+        derived = _derived(belief, grid, config)
+        passable = derived.passage(grid) if grid is not None and derived is not None else None
         free = rotate_sectors(obs.sector_free_m, pyaw - obs.odom.yaw_rad)
         expand_sectors(editor, place, bx, by, free, confidence, config, passable, looked_sectors(obs.scan, pyaw, n))
-        links, floors = link_frontiers(editor, grid, float(bx), float(by), links, config, passable=passable)
+        links, floors = link_frontiers(editor, grid, float(bx), float(by), links, config, passable=passable,
+                                       band=derived.band if derived is not None else None)
     places = editor.freeze()
     if localised:
         novelty, touched = estimate_novelty(grid, novelty, places, obs, float(editor.xy[place, 0]),
@@ -274,7 +283,7 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
     new = Belief(places=places, q_ids=readonly(ids), q_probs=readonly(probs), believed_x_m=float(bx),
                  believed_y_m=float(by), believed_yaw_rad=pyaw, localised=localised, last_step=obs.step,
                  observations=belief.observations + 1, view_count=max(belief.view_count, obs.view_count),
-                 grid=grid, novelty_m2=novelty, last_odom=_odom_key(obs), frontier_links=links)
+                 grid=grid, novelty_m2=novelty, last_odom=_odom_key(obs), frontier_links=links, derived=derived)
     report = _report(editor, learned=learned, relocalised=localised and not belief.localised,
                      created_from=belief.places.place_count, novelty_changed=touched)
     if disagreed:
@@ -340,6 +349,13 @@ def _places_at(editor: MapEditor, x_m: float, y_m: float, ids: IntArray,
     if not near:
         return ids, probs
     return readonly(np.array([near[0]], dtype=np.int64)), readonly(np.array([1.0]))
+
+
+def _derived(belief: Belief, grid: VisibilityGrid | None, config: BeliefConfig) -> GridState | None:
+    """What ``grid`` (this step's, integrated from ``belief.grid``) implies, from what the last one did."""
+    if grid is None:
+        return None
+    return derive(belief.derived, grid, parent=belief.grid, radius_m=config.body.radius_m)
 
 
 def _odom_key(obs: Observation) -> tuple[float, float, float, int]:

@@ -57,7 +57,7 @@ class Frontiers:
 
 
 def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
-                     min_cells: int, passable: Passage | None = None) -> Frontiers:
+                     min_cells: int, passable: Passage | None = None, band: BoolArray | None = None) -> Frontiers:
     """Clusters of reachable free cells that border unseen space (where a new view would reveal most).
 
     A cell is *passable* when the robot's disc fits there (``passage``: seen, not occupied, the
@@ -76,6 +76,8 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         clearance_m: Distance to keep from occupied cells, metres (the robot radius).
         min_cells: Smallest cluster kept, cells.
         passable: ``passage(grid, radius_m=clearance_m)`` if already computed.
+        band: Shape of the grid: ``frontier_band`` of the whole grid if already computed
+            (``gridstate.GridState.band``).
 
     Returns:
         The frontiers (no points when nothing is seen or the robot is not on a passable cell).
@@ -87,8 +89,6 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         return empty
     r0, c0 = passable.row0, passable.col0
     r1, c1 = r0 + passable.ok.shape[0], c0 + passable.ok.shape[1]
-    seen = grid.seen[r0:r1, c0:c1]
-    occupied = grid.occ[r0:r1, c0:c1] > 0
     k = int(math.ceil(clearance_m / grid.cell_m))
     labels = _components8(passable.ok)  # only which component the robot is in matters: any numbering
     rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
@@ -104,13 +104,11 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
     own = int(patch[tuple(hits[int(np.argmin(d2))])])
     reachable = labels == own
-    unseen = ~seen
-    # Unseen space grows toward the robot through cells no nearer than a cell to an occupied one: a
-    # wall the beams hit every few centimetres has one- and two-cell holes, and the unseen space
-    # behind it must not leak through them into the room (measured on warehouse_mini: frontiers
-    # along its walls kept the robot driving 27 m after 98.7 % coverage).
-    closed = opaque_cells(grid)[r0:r1, c0:c1]
-    grown = _geodesic_dilation(unseen, (unseen | ~occupied) & ~closed, iterations=2 * k + 2)
+    if band is None:
+        grown = frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0,
+                              opaque_cells(grid)[r0:r1, c0:c1], iterations=2 * k + 2)
+    else:
+        grown = band[r0:r1, c0:c1]
     frontier = reachable & grown
     fr, fc, lab, fcount = _clusters8(frontier)
     if fcount == 0:
@@ -132,6 +130,20 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         kept.append(int(sizes[j]))
     pts = np.array(points, dtype=np.float64).reshape(-1, 2)
     return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)
+
+
+def frontier_band(seen: BoolArray, occupied: BoolArray, closed: BoolArray, *, iterations: int) -> BoolArray:
+    """The cells within ``iterations`` 4-connected steps of unseen space over seen-free cells not ``closed``.
+
+    Unseen space grows toward the robot through cells no nearer than a cell to an occupied one
+    (``closed``: the occupied cells dilated by one): a wall the beams hit every few centimetres has
+    one- and two-cell holes, and the unseen space behind it must not leak through them into the
+    room (measured on warehouse_mini: frontiers along its walls kept the robot driving 27 m after
+    98.7 % coverage). A cell's value depends on the cells within ``iterations`` steps only, so a
+    window gives the same cells as the whole grid wherever the window holds those.
+    """
+    unseen = ~seen
+    return _geodesic_dilation(unseen, (unseen | ~occupied) & ~closed, iterations=iterations)
 
 
 _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=np.uint8)
@@ -313,8 +325,8 @@ def frontier_length_m(cells: int, cell_m: float, config: BeliefConfig) -> float:
 
 
 def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y_m: float,
-                   linked: frozenset[tuple[int, int]], config: BeliefConfig, *,
-                   passable: Passage | None = None) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
+                   linked: frozenset[tuple[int, int]], config: BeliefConfig, *, passable: Passage | None = None,
+                   band: BoolArray | None = None) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
     """Make the grid's reachable frontier regions places the planner can reach, in place on ``editor``.
 
     The place graph only grows along free sectors from where the robot stood, so unseen space can
@@ -345,6 +357,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         linked: Pairs chained before.
         config: ``frontier_*``, ``body``, ``influence_radius_m``, ``learning``.
         passable: ``passage(grid, radius_m=body.radius_m)`` if already computed.
+        band: The grid's frontier band if already computed (``frontier_regions``).
 
     Returns:
         ``linked`` plus the pairs chained now, and the novelty floor of the frontier places (m²).
@@ -354,7 +367,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
     if passable is None:
         passable = passage(grid, radius_m=config.body.radius_m)
     fr = frontier_regions(grid, x_m, y_m, clearance_m=config.body.radius_m, min_cells=config.frontier_min_cells,
-                          passable=passable)
+                          passable=passable, band=band)
     if len(fr.points) == 0:
         return linked, {}
     out = set(linked)

@@ -85,7 +85,45 @@ class Passage:
         return bool(self.clear_many(a_xy[0], a_xy[1], offset, skip_m=skip_m)[0])
 
 
-def passage(grid: VisibilityGrid, *, radius_m: float, spare_m: float = 0.04) -> Passage:
+SPARE_M = 0.04
+"""What the body needs beyond its radius to pass, metres (``passage``'s default ``spare_m``)."""
+
+
+def passage_margin(radius_m: float, cell_m: float) -> int:
+    """Cells the window of ``passage`` reaches beyond the seen cells."""
+    return int(math.ceil(radius_m / cell_m)) + 1
+
+
+def clearance_cells(radius_m: float, cell_m: float, spare_m: float = SPARE_M) -> int:
+    """How far (cells, each axis) an occupied cell makes others impassable: a cell's value depends on no farther one.
+
+    The half side of the disc ``_near_occupied`` dilates by (0 when the disc is empty).
+
+    Examples:
+        >>> clearance_cells(0.22, 0.05)  # 0.235 m: offsets up to 4 cells (0.20 m) are nearer
+        4
+    """
+    disc = _disc(radius_m + spare_m - 0.5 * cell_m, cell_m)
+    rows = np.flatnonzero(disc.any(axis=1))
+    return 0 if rows.size == 0 else (disc.shape[0] - 1) // 2 - int(rows[0])
+
+
+def free_cells(grid: VisibilityGrid, box: tuple[int, int, int, int], radius_m: float,
+               spare_m: float = SPARE_M) -> BoolArray:
+    """The passable cells of the box ``(row0, row1, col0, col1)`` of ``grid``, from its cells alone.
+
+    Exact for the cells at least ``clearance_cells`` inside the box (and those at the grid's border).
+    """
+    r0, r1, c0, c1 = box
+    seen = grid.seen[r0:r1, c0:c1]
+    occupied = grid.occ[r0:r1, c0:c1] > 0
+    free = seen & ~occupied
+    if occupied.any():
+        free &= ~_near_occupied(occupied, radius_m + spare_m - 0.5 * grid.cell_m, grid.cell_m)
+    return free
+
+
+def passage(grid: VisibilityGrid, *, radius_m: float, spare_m: float = SPARE_M) -> Passage:
     """The passable cells of ``grid`` for a disc of ``radius_m`` (see the module docstring).
 
     Examples:
@@ -101,15 +139,11 @@ def passage(grid: VisibilityGrid, *, radius_m: float, spare_m: float = 0.04) -> 
         return Passage(np.zeros((0, 0), dtype=bool), 0, 0, grid.origin_x_m, grid.origin_y_m, grid.cell_m)
     seen_cols = np.flatnonzero(grid.seen.any(axis=0))
     h, w = grid.shape
-    margin = int(math.ceil(radius_m / grid.cell_m)) + 1
+    margin = passage_margin(radius_m, grid.cell_m)
     r0, r1 = max(0, int(seen_rows[0]) - margin), min(h, int(seen_rows[-1]) + margin + 1)
     c0, c1 = max(0, int(seen_cols[0]) - margin), min(w, int(seen_cols[-1]) + margin + 1)
-    seen = grid.seen[r0:r1, c0:c1]
-    occupied = grid.occ[r0:r1, c0:c1] > 0
-    free = seen & ~occupied
-    if occupied.any():
-        free &= ~_near_occupied(occupied, radius_m + spare_m - 0.5 * grid.cell_m, grid.cell_m)
-    return Passage(free, r0, c0, grid.origin_x_m, grid.origin_y_m, grid.cell_m)
+    return Passage(free_cells(grid, (r0, r1, c0, c1), radius_m, spare_m), r0, c0, grid.origin_x_m,
+                   grid.origin_y_m, grid.cell_m)
 
 
 def _near_occupied(occupied: BoolArray, clearance_m: float, cell_m: float) -> BoolArray:
@@ -119,10 +153,15 @@ def _near_occupied(occupied: BoolArray, clearance_m: float, cell_m: float) -> Bo
     the offsets closer than the clearance (the same float comparison, so the same cells): OpenCV's
     dilation is about ten times faster than the exact transform on the windows of a big building.
     """
-    k = max(0, int(math.ceil(clearance_m / cell_m)))
-    d = np.arange(-k, k + 1, dtype=np.float64)
-    disc = np.sqrt(d[:, None] ** 2 + d[None, :] ** 2) * cell_m < clearance_m
+    disc = _disc(clearance_m, cell_m)
     if not disc.any():
         return np.zeros_like(occupied)
     return cv2.dilate(occupied.astype(np.uint8), disc.astype(np.uint8), borderType=cv2.BORDER_CONSTANT,
                       borderValue=0).astype(bool)
+
+
+def _disc(clearance_m: float, cell_m: float) -> BoolArray:
+    """The offsets whose centre is nearer than ``clearance_m`` (a square of side ``2 ceil(clearance / cell) + 1``)."""
+    k = max(0, int(math.ceil(clearance_m / cell_m)))
+    d = np.arange(-k, k + 1, dtype=np.float64)
+    return np.sqrt(d[:, None] ** 2 + d[None, :] ** 2) * cell_m < clearance_m

@@ -56,6 +56,10 @@ class VisibilityGrid:
         scans: Scans integrated.
         opaque: Shape (rows, cols), occupied cells dilated by one cell; None until first asked for
             (``opaque_cells``).
+        changed: ``(row0, row1, col0, col1)``, half-open: the box of the cells whose seen or occupied
+            state the sweep that made this grid flipped (empty when none did), relative to the grid it
+            was integrated into (same shape and origin); None when not known (a new, grown or
+            restored grid). What the grid implies (``gridstate``) is recomputed only there.
     """
 
     seen: BoolArray
@@ -65,6 +69,7 @@ class VisibilityGrid:
     cell_m: float
     scans: int = 0
     opaque: BoolArray | None = None
+    changed: tuple[int, int, int, int] | None = None
 
     @staticmethod
     def empty(centre_x_m: float, centre_y_m: float, *, extent_m: float, cell_m: float) -> VisibilityGrid:
@@ -210,15 +215,25 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     sflat[hit_flat] = True
     touched = np.concatenate([free_flat, hit_flat])
     was = oflat[touched] > 0
+    was_seen = grid.seen.reshape(-1)[touched]
     oflat[free_flat] = np.maximum(oflat[free_flat].astype(np.int16) - 1, -_CLAMP).astype(np.int8)
     oflat[hit_flat] = np.minimum(oflat[hit_flat].astype(np.int16) + _HIT, _CLAMP).astype(np.int8)
+    flipped = was != (oflat[touched] > 0)
     if grid.opaque is None:
         opaque = dilate_occupied(occ > 0)
     else:
-        opaque = _update_opaque(grid.opaque, occ, touched[was != (oflat[touched] > 0)])
+        opaque = _update_opaque(grid.opaque, occ, touched[flipped])
     return VisibilityGrid(seen=readonly(seen), occ=readonly(occ), origin_x_m=grid.origin_x_m,
                           origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1,
-                          opaque=readonly(opaque))
+                          opaque=readonly(opaque), changed=_box_of(touched[flipped | ~was_seen], w))
+
+
+def _box_of(flat: npt.NDArray[np.int64], width: int) -> tuple[int, int, int, int]:
+    """The half-open ``(row0, row1, col0, col1)`` box of flat cells (``(0, 0, 0, 0)`` for none)."""
+    if flat.size == 0:
+        return 0, 0, 0, 0
+    rows, cols = np.divmod(flat, width)
+    return int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1
 
 
 def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float, y_m: float,

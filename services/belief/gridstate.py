@@ -1,0 +1,151 @@
+"""What the visibility grid implies, kept between sweeps and recomputed only where a sweep changed it.
+
+Pure: numpy and OpenCV only. ``passage`` (where the body fits) and the frontier band of
+``frontiers`` (cells within a few steps of unseen space) are *local*: a cell's value depends only
+on the grid's seen and occupied cells within a fixed distance of it (the clearance disc; the
+band's 4-connected steps, plus the one-cell dilation of the occupied cells that closes it). A
+sweep flips the seen or occupied state of cells within its range only (``VisibilityGrid.changed``,
+the box of those cells), so ``derive`` recomputes the two full-grid masks in that box grown by the
+operation's reach, from the inputs in the box grown by twice the reach (every cell of the output
+box then sees all of its inputs), and keeps the rest: the same masks a computation over the whole
+grid gives, cell for cell (``tests/unit/belief/test_gridstate.py`` compares them on recorded and
+random sweeps). A grid that grew, a restored one or one of unknown origin is computed whole.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.belief.frontiers import frontier_band
+from services.belief.graph import BoolArray
+from services.belief.passage import Passage, clearance_cells, free_cells, passage_margin
+from services.belief.visibility import VisibilityGrid, opaque_cells
+
+Box = tuple[int, int, int, int]
+"""``(row0, row1, col0, col1)``, half-open."""
+
+
+@dataclass(frozen=True, slots=True)
+class GridState:
+    """The full-grid masks derived from one visibility grid (never mutated).
+
+    Attributes:
+        seen: The ``seen`` array of the grid they describe (the same object: identifies the grid).
+        radius_m: The body radius they were computed for, metres.
+        passable: Shape of the grid: ``passage``'s passable cells (False outside its window).
+        band: Shape of the grid: the frontier band (``frontiers.frontier_band``) over the whole grid.
+        seen_box: The box of the seen cells, None when nothing is seen.
+    """
+
+    seen: BoolArray
+    radius_m: float
+    passable: BoolArray
+    band: BoolArray
+    seen_box: Box | None
+
+    def passage(self, grid: VisibilityGrid) -> Passage:
+        """``passage.passage(grid, radius_m=self.radius_m)``: the passable cells over the seen window."""
+        if self.seen_box is None:
+            return Passage(np.zeros((0, 0), dtype=bool), 0, 0, grid.origin_x_m, grid.origin_y_m, grid.cell_m)
+        r0, r1, c0, c1 = _grown(self.seen_box, passage_margin(self.radius_m, grid.cell_m), grid.shape)
+        return Passage(self.passable[r0:r1, c0:c1], r0, c0, grid.origin_x_m, grid.origin_y_m, grid.cell_m)
+
+
+def _grown(box: Box, by: int, shape: tuple[int, int]) -> Box:
+    r0, r1, c0, c1 = box
+    return max(0, r0 - by), min(shape[0], r1 + by), max(0, c0 - by), min(shape[1], c1 + by)
+
+
+def _seen_box(seen: BoolArray) -> Box | None:
+    rows = np.flatnonzero(seen.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(seen.any(axis=0))
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+
+def band_reach(radius_m: float, cell_m: float) -> int:
+    """4-connected steps the frontier band reaches from unseen space (``frontier_regions``: ``2 k + 2``)."""
+    return 2 * int(math.ceil(radius_m / cell_m)) + 2
+
+
+def _band(grid: VisibilityGrid, box: Box, radius_m: float) -> BoolArray:
+    r0, r1, c0, c1 = box
+    return frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0, opaque_cells(grid)[r0:r1, c0:c1],
+                         iterations=band_reach(radius_m, grid.cell_m))
+
+
+def _patch(full: BoolArray, out: Box, inner: Box, values: BoolArray) -> None:
+    """``full[out] = values[out - inner]`` (``values`` computed on the box ``inner`` containing ``out``)."""
+    r0, r1, c0, c1 = out
+    i0, _, j0, _ = inner
+    full[r0:r1, c0:c1] = values[r0 - i0:r1 - i0, c0 - j0:c1 - j0]
+
+
+def derive(state: GridState | None, grid: VisibilityGrid, *, parent: VisibilityGrid | None,
+           radius_m: float) -> GridState:
+    """The masks of ``grid``, from those of ``parent`` (the grid it was integrated from) where they are known.
+
+    Args:
+        state: The masks of ``parent`` (or of ``grid`` itself), None when there are none.
+        grid: The grid now.
+        parent: The grid ``grid`` was integrated from by one sweep (``visibility.integrate_scan``),
+            or None.
+        radius_m: The body radius, metres.
+
+    Returns:
+        The masks of ``grid``: ``state`` itself if it already describes it; updated in the box the
+        sweep changed if it describes ``parent`` and ``grid`` has the same shape and origin; else
+        computed over the whole grid.
+    """
+    if state is not None and state.seen is grid.seen and state.radius_m == radius_m:
+        return state
+    incremental = (state is not None and parent is not None and state.seen is parent.seen
+                   and state.radius_m == radius_m and grid.changed is not None and grid.shape == parent.shape
+                   and grid.origin_x_m == parent.origin_x_m and grid.origin_y_m == parent.origin_y_m
+                   and grid.cell_m == parent.cell_m)
+    if not incremental:
+        whole = (0, grid.shape[0], 0, grid.shape[1])
+        return GridState(seen=grid.seen, radius_m=radius_m, passable=free_cells(grid, whole, radius_m),
+                         band=_band(grid, whole, radius_m), seen_box=_seen_box(grid.seen))
+    assert state is not None
+    return _update(state, grid, radius_m, passable_reach=clearance_cells(radius_m, grid.cell_m),
+                   band_reach=band_reach(radius_m, grid.cell_m))
+
+
+def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable_reach: int,
+            band_reach: int) -> GridState:
+    """``state`` (of the grid before the sweep) updated in the box the sweep changed, grown by each mask's reach.
+
+    A cell is passable from its own state and the occupied cells of the clearance disc around it
+    (``passable_reach``: the disc's half side). A cell is in the band when a path of at most
+    ``band_reach`` 4-connected steps joins it to an unseen cell, every step onto an allowed cell
+    (seen-free or unseen, and not next to an occupied one). A sweep changes the unseen cells inside
+    ``grid.changed`` and the allowed ones at most a cell beyond it, so a cell whose band value
+    changed lies within ``band_reach`` of the box: on the path, an unseen end inside the box is at
+    most ``band_reach`` steps away, an allowed cell beyond it at most ``band_reach - 1``. Each
+    value is recomputed from the cells within its reach, all inside the inner box.
+    """
+    assert grid.changed is not None
+    changed = grid.changed
+    if changed[0] >= changed[1] or changed[2] >= changed[3]:
+        return GridState(seen=grid.seen, radius_m=radius_m, passable=state.passable, band=state.band,
+                         seen_box=state.seen_box)
+    shape = grid.shape
+    passable, band = state.passable.copy(), state.band.copy()
+    out = _grown(changed, passable_reach, shape)
+    inner = _grown(out, passable_reach, shape)
+    _patch(passable, out, inner, free_cells(grid, inner, radius_m))
+    out = _grown(changed, band_reach, shape)
+    inner = _grown(out, band_reach, shape)
+    _patch(band, out, inner, _band(grid, inner, radius_m))
+    box = changed if state.seen_box is None else (min(state.seen_box[0], changed[0]),
+                                                  max(state.seen_box[1], changed[1]),
+                                                  min(state.seen_box[2], changed[2]),
+                                                  max(state.seen_box[3], changed[3]))
+    passable.setflags(write=False)
+    band.setflags(write=False)
+    return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, seen_box=box)
