@@ -90,44 +90,36 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     r0, c0 = passable.row0, passable.col0
     r1, c1 = r0 + passable.ok.shape[0], c0 + passable.ok.shape[1]
     k = int(math.ceil(clearance_m / grid.cell_m))
-    labels = _components8(passable.ok)  # only which component the robot is in matters: any numbering
     rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
     if not inside[0]:
         return empty
+    ok = passable.ok
     rr0, cc0 = int(rr[0]) - r0, int(cc[0]) - c0
     reach = int(math.ceil(2.0 * max(clearance_m, grid.cell_m) / grid.cell_m))
     lo_r, lo_c = max(0, rr0 - reach), max(0, cc0 - reach)
-    patch = labels[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1]
-    hits = np.argwhere(patch > 0)
+    hits = np.argwhere(ok[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1])
     if hits.size == 0:
         return empty
     d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
-    own = int(patch[tuple(hits[int(np.argmin(d2))])])
-    reachable = labels == own
+    own_r, own_c = (int(v) for v in hits[int(np.argmin(d2))])
+    reachable = _component8(ok, own_r + lo_r, own_c + lo_c)
     if band is None:
         grown = frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0,
                               opaque_cells(grid)[r0:r1, c0:c1], iterations=2 * k + 2)
     else:
         grown = band[r0:r1, c0:c1]
     frontier = reachable & grown
-    fr, fc, lab, fcount = _clusters8(frontier)
-    if fcount == 0:
-        return Frontiers(empty.points, empty.sizes, reachable, r0, c0)
-    sizes = np.bincount(lab, minlength=fcount + 1)
-    cy = np.bincount(lab, weights=fr, minlength=fcount + 1)
-    cx = np.bincount(lab, weights=fc, minlength=fcount + 1)
-    by_label = np.argsort(lab, kind="stable")  # each cluster's cells together, in raster order
-    starts = np.searchsorted(lab[by_label], np.arange(fcount + 2))
     points, kept = [], []
-    for j in np.argsort(-sizes[1:], kind="stable") + 1:
-        if sizes[j] < min_cells:
+    w = frontier.shape[1]
+    for members in _clusters_by_size(frontier):
+        if members.size < min_cells:
             break
-        members = by_label[starts[j]:starts[j + 1]]
-        mr, mc = fr[members], fc[members]
-        best = int(np.argmin((mr - cy[j] / sizes[j]) ** 2 + (mc - cx[j] / sizes[j]) ** 2))
+        mr, mc = np.divmod(members, w)
+        size = members.size
+        best = int(np.argmin((mr - float(mr.sum()) / size) ** 2 + (mc - float(mc.sum()) / size) ** 2))
         points.append((grid.origin_x_m + (mc[best] + c0 + 0.5) * grid.cell_m,
                        grid.origin_y_m + (mr[best] + r0 + 0.5) * grid.cell_m))
-        kept.append(int(sizes[j]))
+        kept.append(size)
     pts = np.array(points, dtype=np.float64).reshape(-1, 2)
     return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)
 
@@ -173,22 +165,40 @@ def _components8(mask: BoolArray) -> npt.NDArray[np.int32]:
     return np.asarray(labels, dtype=np.int32)
 
 
-def _clusters8(mask: BoolArray) -> tuple[IntArray, IntArray, IntArray, int]:
-    """The 8-connected clusters of ``mask``: ``(rows, cols, labels, count)`` of its cells, in raster order.
+def _component8(mask: BoolArray, row: int, col: int) -> BoolArray:
+    """The cells of ``mask`` 8-connected to the cell ``(row, col)`` (a cell of it): a flood fill.
 
-    Labels run from 1 to ``count`` in the order of each cluster's first cell (``ndimage.label``'s
-    numbering, so ties between clusters of one size break the same way whatever the labeller).
-    Only the mask's cells are renumbered, not the whole window.
+    The same cells as ``_components8(mask) == _components8(mask)[row, col]``, in time proportional
+    to the component rather than the window.
+    """
+    h, w = mask.shape
+    filled = np.zeros((h + 2, w + 2), dtype=np.uint8)
+    cv2.floodFill(mask.astype(np.uint8), filled, (col, row), 1, 0, 0, 8 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
+    return filled[1:-1, 1:-1].view(bool)
+
+
+def _clusters_by_size(mask: BoolArray) -> list[IntArray]:
+    """The 8-connected clusters of ``mask``, largest first: the flat indices of each one's cells, in raster order.
+
+    Clusters of one size come in the order of their first cell (raster order), as a
+    numbering (``ndimage.label``'s, by first cell) sorted stably by size would give them. The cells are grouped by
+    a stable sort of their labels (a radix sort on 16 bits when the labels fit), not by a pass per
+    cluster.
     """
     raw = _components8(mask)
-    rows, cols = np.nonzero(raw)
-    if rows.size == 0:
-        return rows, cols, np.zeros(0, dtype=np.int64), 0
-    lab = raw[rows, cols].astype(np.int64)
-    uniq, first = np.unique(lab, return_index=True)
-    remap = np.zeros(int(uniq[-1]) + 1, dtype=np.int64)
-    remap[uniq[np.argsort(first, kind="stable")]] = np.arange(1, uniq.size + 1)
-    return rows, cols, remap[lab], int(uniq.size)
+    flat = np.flatnonzero(mask.reshape(-1))
+    if flat.size == 0:
+        return []
+    lab = raw.reshape(-1)[flat]
+    key = lab.astype(np.uint16) if int(lab.max()) < 2**16 else lab
+    order = np.argsort(key, kind="stable")  # each cluster's cells together, in raster order
+    grouped = lab[order]
+    starts = np.concatenate([[0], np.flatnonzero(grouped[1:] != grouped[:-1]) + 1, [flat.size]])
+    sizes = np.diff(starts)
+    firsts = flat[order[starts[:-1]]]
+    by_first = np.argsort(firsts)  # the clusters in the order of their first cell
+    ranked = by_first[np.argsort(-sizes[by_first], kind="stable")]
+    return [flat[order[starts[g]:starts[g + 1]]] for g in ranked]
 
 
 _FORWARD = ((0, 1, 1.0), (1, -1, math.sqrt(2.0)), (1, 0, 1.0), (1, 1, math.sqrt(2.0)))

@@ -127,3 +127,65 @@ def geodesic_graph(fr: Frontiers, cell_m: float) -> object:
         wt.append(np.full(int(ok.sum()), length * cell_m))
     s, d, wgt = np.concatenate(src), np.concatenate(dst), np.concatenate(wt)
     return coo_matrix((wgt, (s, d)), shape=(flat.size, flat.size)).tocsr()
+
+
+def frontier_regions_labelled(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
+                              min_cells: int) -> Frontiers:
+    """``frontiers.frontier_regions`` as it was at 4b6ed56 (issue 14): every component labelled, then sorted.
+
+    The whole window's passable cells labelled (``ndimage.label``, 8-connected), the frontier band
+    dilated over the window, the frontier cells labelled and grouped by a sort: the reference the
+    flood fill and the grouping of ``_clusters_by_size`` are checked against.
+    """
+    from services.belief.frontiers import frontier_band
+    from services.belief.passage import passage
+    from services.belief.visibility import opaque_cells
+
+    eight = np.ones((3, 3), dtype=bool)
+    empty = Frontiers(np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros((0, 0), dtype=bool), 0, 0)
+    passable = passage(grid, radius_m=clearance_m)
+    if passable.ok.size == 0:
+        return empty
+    r0, c0 = passable.row0, passable.col0
+    r1, c1 = r0 + passable.ok.shape[0], c0 + passable.ok.shape[1]
+    k = int(math.ceil(clearance_m / grid.cell_m))
+    labels = cast(IntArray, ndimage.label(passable.ok, structure=eight)[0])
+    rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
+    if not inside[0]:
+        return empty
+    rr0, cc0 = int(rr[0]) - r0, int(cc[0]) - c0
+    reach = int(math.ceil(2.0 * max(clearance_m, grid.cell_m) / grid.cell_m))
+    lo_r, lo_c = max(0, rr0 - reach), max(0, cc0 - reach)
+    patch = labels[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1]
+    hits = np.argwhere(patch > 0)
+    if hits.size == 0:
+        return empty
+    d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
+    own = int(patch[tuple(hits[int(np.argmin(d2))])])
+    reachable = labels == own
+    grown = frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0, opaque_cells(grid)[r0:r1, c0:c1],
+                          iterations=2 * k + 2)
+    frontier = reachable & grown
+    flab = cast(IntArray, ndimage.label(frontier, structure=eight)[0])
+    fr, fc = np.nonzero(flab)
+    lab = flab[fr, fc]
+    fcount = int(flab.max()) if flab.size else 0
+    if fcount == 0:
+        return Frontiers(empty.points, empty.sizes, reachable, r0, c0)
+    sizes = np.bincount(lab, minlength=fcount + 1)
+    cy = np.bincount(lab, weights=fr, minlength=fcount + 1)
+    cx = np.bincount(lab, weights=fc, minlength=fcount + 1)
+    by_label = np.argsort(lab, kind="stable")
+    starts = np.searchsorted(lab[by_label], np.arange(fcount + 2))
+    points, kept = [], []
+    for j in np.argsort(-sizes[1:], kind="stable") + 1:
+        if sizes[j] < min_cells:
+            break
+        members = by_label[starts[j]:starts[j + 1]]
+        mr, mc = fr[members], fc[members]
+        best = int(np.argmin((mr - cy[j] / sizes[j]) ** 2 + (mc - cx[j] / sizes[j]) ** 2))
+        points.append((grid.origin_x_m + (mc[best] + c0 + 0.5) * grid.cell_m,
+                       grid.origin_y_m + (mr[best] + r0 + 0.5) * grid.cell_m))
+        kept.append(int(sizes[j]))
+    pts = np.array(points, dtype=np.float64).reshape(-1, 2)
+    return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)

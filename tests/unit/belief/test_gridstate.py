@@ -17,10 +17,11 @@ import pytest
 
 from services.belief import core
 from services.belief.config import BeliefConfig, BeliefServiceConfig
-from services.belief.frontiers import frontier_band, frontier_regions
+from services.belief.frontiers import Frontiers, frontier_band, frontier_regions
 from services.belief.gridstate import GridState, _seen_box, _update, band_reach, derive
 from services.belief.passage import clearance_cells, free_cells, passage
 from services.belief.visibility import VisibilityGrid, dilate_occupied, opaque_cells
+from tests.unit.belief import legacy
 from tests.unit.belief.recorded import recorded, same_belief
 
 RADIUS_M = 0.22
@@ -150,3 +151,55 @@ def test_a_grown_or_foreign_grid_is_computed_whole() -> None:
     # ``other`` does not come from ``grid`` by a sweep (its box says nothing changed): not updated from ``state``
     again = derive(state, other, parent=None, radius_m=config.body.radius_m)
     assert differences(again, other) == []
+
+
+def same_frontiers(a: Frontiers, b: Frontiers) -> bool:
+    """Whether two results of ``frontier_regions`` are the same, bit for bit."""
+    return (np.array_equal(a.points, b.points) and np.array_equal(a.sizes, b.sizes)
+            and np.array_equal(a.reachable, b.reachable) and (a.row0, a.col0) == (b.row0, b.col0))
+
+
+@pytest.mark.timeout(300)
+def test_frontiers_are_those_of_the_labelled_window_on_real_sweeps() -> None:
+    config = BeliefServiceConfig()
+    belief = core.initial_belief(config)
+    clusters = 0
+    for obs in recorded(40):
+        belief, _ = core.step(belief, obs, config)
+        grid, state = belief.grid, belief.derived
+        assert grid is not None and state is not None
+        x, y = belief.believed_x_m, belief.believed_y_m
+        ref = legacy.frontier_regions_labelled(grid, x, y, clearance_m=RADIUS_M, min_cells=3)
+        assert same_frontiers(frontier_regions(grid, x, y, clearance_m=RADIUS_M, min_cells=3), ref)
+        assert same_frontiers(frontier_regions(grid, x, y, clearance_m=RADIUS_M, min_cells=3,
+                                               passable=state.passage(grid), band=state.band), ref)
+        clusters += len(ref.points)
+    assert clusters > 40
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_frontiers_are_those_of_the_labelled_window_on_random_grids(seed: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    h, w = (int(v) for v in rng.integers(40, 140, 2))
+    seen = np.zeros((h, w), dtype=bool)
+    for _ in range(int(rng.integers(3, 12))):  # seen rectangles, some touching, with walls and specks
+        r, c = int(rng.integers(0, h - 10)), int(rng.integers(0, w - 10))
+        seen[r:r + int(rng.integers(8, 60)), c:c + int(rng.integers(8, 60))] = True
+    occ = np.where(seen, -1, 0).astype(np.int8)
+    occ[seen & (rng.random((h, w)) < 0.01)] = 2
+    walls = rng.integers(0, min(h, w), 3)
+    occ[walls[0], :][seen[walls[0], :]] = 2
+    occ[:, walls[1]][seen[:, walls[1]]] = 2
+    grid = VisibilityGrid(seen=seen, occ=occ, origin_x_m=-1.0, origin_y_m=2.0, cell_m=0.05,
+                          opaque=dilate_occupied(occ > 0))
+    state = derive(None, grid, parent=None, radius_m=RADIUS_M)
+    cells = np.argwhere(state.passable)
+    assert len(cells)
+    clusters = 0
+    for r, c in cells[rng.choice(len(cells), size=min(5, len(cells)), replace=False)]:
+        x, y = grid.origin_x_m + (c + 0.5) * 0.05, grid.origin_y_m + (r + 0.5) * 0.05
+        ref = legacy.frontier_regions_labelled(grid, x, y, clearance_m=RADIUS_M, min_cells=3)
+        assert same_frontiers(frontier_regions(grid, x, y, clearance_m=RADIUS_M, min_cells=3,
+                                               passable=state.passage(grid), band=state.band), ref)
+        clusters += len(ref.points)
+    assert clusters > 0

@@ -124,10 +124,14 @@ def test_opencv_morphology_equals_scipy_on_random_masks(seed: int) -> None:
     mask = rng.random(shape) < rng.uniform(0.05, 0.7)
     allowed = mask | (rng.random(shape) < 0.5)
     labels, _ = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
-    rows, cols, lab, count = frontiers._clusters8(mask)
-    np.testing.assert_array_equal(np.stack([rows, cols]), np.nonzero(labels))
-    np.testing.assert_array_equal(lab, labels[rows, cols])
-    assert count == labels.max()
+    clusters = frontiers._clusters_by_size(mask)
+    assert len(clusters) == labels.max()
+    sizes = np.bincount(labels.reshape(-1))[1:]
+    for members, j in zip(clusters, np.argsort(-sizes, kind="stable") + 1, strict=True):
+        np.testing.assert_array_equal(members, np.flatnonzero(labels.reshape(-1) == j))
+    component = frontiers._component8(mask, *np.argwhere(mask)[0]) if mask.any() else None
+    if component is not None:
+        np.testing.assert_array_equal(component, labels == labels[tuple(np.argwhere(mask)[0])])
     disc = np.array([[0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [1, 1, 1, 1, 1], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0]], dtype=bool)
     np.testing.assert_array_equal(frontiers._dilate(mask, disc), ndimage.binary_dilation(mask, structure=disc))
     seed_cells = mask & allowed
