@@ -21,6 +21,7 @@ import numpy as np
 
 from services.belief.frontiers import frontier_band
 from services.belief.graph import BoolArray
+from services.belief.novelty import dilate_disc, opaque_reach
 from services.belief.passage import Passage, clearance_cells, free_cells, passage_margin
 from services.belief.visibility import VisibilityGrid, opaque_cells
 
@@ -37,6 +38,7 @@ class GridState:
         radius_m: The body radius they were computed for, metres.
         passable: Shape of the grid: ``passage``'s passable cells (False outside its window).
         band: Shape of the grid: the frontier band (``frontiers.frontier_band``) over the whole grid.
+        opaque: Shape of the grid: the cells that stop a novelty ray (``novelty.opaque_mask``).
         seen_box: The box of the seen cells, None when nothing is seen.
     """
 
@@ -44,6 +46,7 @@ class GridState:
     radius_m: float
     passable: BoolArray
     band: BoolArray
+    opaque: BoolArray
     seen_box: Box | None
 
     def passage(self, grid: VisibilityGrid) -> Passage:
@@ -78,6 +81,11 @@ def _band(grid: VisibilityGrid, box: Box, radius_m: float) -> BoolArray:
                          iterations=band_reach(radius_m, grid.cell_m))
 
 
+def _opaque(grid: VisibilityGrid, box: Box) -> BoolArray:
+    r0, r1, c0, c1 = box
+    return dilate_disc(grid.occ[r0:r1, c0:c1] > 0, grid.cell_m)
+
+
 def _patch(full: BoolArray, out: Box, inner: Box, values: BoolArray) -> None:
     """``full[out] = values[out - inner]`` (``values`` computed on the box ``inner`` containing ``out``)."""
     r0, r1, c0, c1 = out
@@ -110,14 +118,15 @@ def derive(state: GridState | None, grid: VisibilityGrid, *, parent: VisibilityG
     if not incremental:
         whole = (0, grid.shape[0], 0, grid.shape[1])
         return GridState(seen=grid.seen, radius_m=radius_m, passable=free_cells(grid, whole, radius_m),
-                         band=_band(grid, whole, radius_m), seen_box=_seen_box(grid.seen))
+                         band=_band(grid, whole, radius_m), opaque=_opaque(grid, whole),
+                         seen_box=_seen_box(grid.seen))
     assert state is not None
     return _update(state, grid, radius_m, passable_reach=clearance_cells(radius_m, grid.cell_m),
-                   band_reach=band_reach(radius_m, grid.cell_m))
+                   band_reach=band_reach(radius_m, grid.cell_m), opaque_reach=opaque_reach(grid.cell_m))
 
 
-def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable_reach: int,
-            band_reach: int) -> GridState:
+def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable_reach: int, band_reach: int,
+            opaque_reach: int) -> GridState:
     """``state`` (of the grid before the sweep) updated in the box the sweep changed, grown by each mask's reach.
 
     A cell is passable from its own state and the occupied cells of the clearance disc around it
@@ -126,26 +135,30 @@ def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable
     (seen-free or unseen, and not next to an occupied one). A sweep changes the unseen cells inside
     ``grid.changed`` and the allowed ones at most a cell beyond it, so a cell whose band value
     changed lies within ``band_reach`` of the box: on the path, an unseen end inside the box is at
-    most ``band_reach`` steps away, an allowed cell beyond it at most ``band_reach - 1``. Each
-    value is recomputed from the cells within its reach, all inside the inner box.
+    most ``band_reach`` steps away, an allowed cell beyond it at most ``band_reach - 1``. A cell
+    stops a novelty ray when an occupied cell lies in the disc around it (``opaque_reach``: its
+    half side). Each value is recomputed from the cells within its reach, all inside the inner box.
     """
     assert grid.changed is not None
     changed = grid.changed
     if changed[0] >= changed[1] or changed[2] >= changed[3]:
         return GridState(seen=grid.seen, radius_m=radius_m, passable=state.passable, band=state.band,
-                         seen_box=state.seen_box)
+                         opaque=state.opaque, seen_box=state.seen_box)
     shape = grid.shape
-    passable, band = state.passable.copy(), state.band.copy()
+    passable, band, opaque = state.passable.copy(), state.band.copy(), state.opaque.copy()
     out = _grown(changed, passable_reach, shape)
     inner = _grown(out, passable_reach, shape)
     _patch(passable, out, inner, free_cells(grid, inner, radius_m))
     out = _grown(changed, band_reach, shape)
     inner = _grown(out, band_reach, shape)
     _patch(band, out, inner, _band(grid, inner, radius_m))
+    out = _grown(changed, opaque_reach, shape)
+    inner = _grown(out, opaque_reach, shape)
+    _patch(opaque, out, inner, _opaque(grid, inner))
     box = changed if state.seen_box is None else (min(state.seen_box[0], changed[0]),
                                                   max(state.seen_box[1], changed[1]),
                                                   min(state.seen_box[2], changed[2]),
                                                   max(state.seen_box[3], changed[3]))
-    passable.setflags(write=False)
-    band.setflags(write=False)
-    return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, seen_box=box)
+    for mask in (passable, band, opaque):
+        mask.setflags(write=False)
+    return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, opaque=opaque, seen_box=box)

@@ -27,7 +27,7 @@ from schemas.perception import Observation
 from services.belief.config import BeliefConfig
 from services.belief.graph import BoolArray, FloatArray, PlaceMap, readonly
 from services.belief.raycast import novelty_weights
-from services.belief.visibility import VisibilityGrid, opaque_cells
+from services.belief.visibility import VisibilityGrid, dilate_occupied, opaque_cells
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,7 +65,11 @@ def ray_fan(range_m: float, *, rays: int, step_m: float, clear_m: float = 0.1) -
                   (2.0 * math.pi / rays) * step_m * step_m / 2.0)
 
 
-def opaque_mask(grid: VisibilityGrid, *, radius_m: float = 0.15) -> BoolArray:
+OPAQUE_RADIUS_M = 0.15
+"""Occupied cells stop a novelty ray within this distance, metres (``opaque_mask``)."""
+
+
+def opaque_mask(grid: VisibilityGrid, *, radius_m: float = OPAQUE_RADIUS_M) -> BoolArray:
     """Cells that stop a novelty ray: occupied cells dilated by a disc of ``radius_m`` (at least one cell).
 
     A wall seen from afar is a row of hit cells with gaps between the beams (360 beams are 0.1 m
@@ -73,14 +77,28 @@ def opaque_mask(grid: VisibilityGrid, *, radius_m: float = 0.15) -> BoolArray:
     space" through a wall the lidar itself cannot see through. Up to a cell and a half it is the
     grid's own 3 x 3 dilation (``VisibilityGrid.opaque``, kept up to date incrementally).
     """
-    k = int(math.ceil(radius_m / grid.cell_m - 1e-9))
-    if k <= 1:
+    if opaque_reach(grid.cell_m, radius_m=radius_m) <= 1:
         return opaque_cells(grid)
-    occupied = grid.occ > 0
+    return dilate_disc(grid.occ > 0, grid.cell_m, radius_m=radius_m)
+
+
+def opaque_reach(cell_m: float, *, radius_m: float = OPAQUE_RADIUS_M) -> int:
+    """The half side, in cells, of the disc ``opaque_mask`` dilates by (its 3 x 3 square below 2)."""
+    return max(1, int(math.ceil(radius_m / cell_m - 1e-9)))
+
+
+def dilate_disc(occupied: BoolArray, cell_m: float, *, radius_m: float = OPAQUE_RADIUS_M) -> BoolArray:
+    """``occupied`` dilated by the disc of ``opaque_mask`` (nothing beyond the border).
+
+    A cell's value depends on no cell farther than ``opaque_reach`` cells (each axis).
+    """
+    k = int(math.ceil(radius_m / cell_m - 1e-9))
+    if k <= 1:
+        return dilate_occupied(occupied)
     if not occupied.any():
         return occupied
     yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
-    disc = ((xx * xx + yy * yy) <= (radius_m / grid.cell_m) ** 2 + 1e-9).astype(np.uint8)
+    disc = ((xx * xx + yy * yy) <= (radius_m / cell_m) ** 2 + 1e-9).astype(np.uint8)
     return cv2.dilate(occupied.astype(np.uint8), disc, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
 
 
@@ -116,7 +134,8 @@ def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,
 
 def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, places: PlaceMap, obs: Observation,
                      place_x_m: float, place_y_m: float, config: BeliefConfig, *,
-                     floors: dict[int, float] | None = None) -> tuple[FloatArray | None, tuple[int, ...]]:
+                     floors: dict[int, float] | None = None,
+                     opaque: BoolArray | None = None) -> tuple[FloatArray | None, tuple[int, ...]]:
     """Re-estimate some places' expected novelty after a sweep (nothing without one).
 
     Only a bounded set of places is re-estimated per step (``novelty_budget``): every place never
@@ -134,6 +153,7 @@ def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, pl
         config: Model parameters.
         floors: Place id -> least novelty, m² (the frontier places of ``link_frontiers``: a sight
             line through a slit the dilated ray casting cannot pass still promises that much).
+        opaque: ``opaque_mask(grid)`` if already computed (``gridstate.GridState.opaque``).
 
     Returns:
         ``(novelty, changed)``: per-place novelty (shape (N,)) and the ids of the places whose
@@ -160,7 +180,7 @@ def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, pl
         chosen = np.union1d(chosen, worth)
     range_m = min(config.novelty_range_m, scan.range_max_m)
     fan = ray_fan(range_m, rays=config.novelty_rays, step_m=config.novelty_step_m)
-    values = _place_novelty(grid, places.xy[chosen], fan, range_m, config) if len(chosen) else np.zeros(0)
+    values = _place_novelty(grid, places.xy[chosen], fan, range_m, config, opaque) if len(chosen) else np.zeros(0)
     if floor_ids.size:
         at = np.searchsorted(chosen, floor_ids)
         values[at] = np.maximum(values[at], [floors[int(i)] for i in floor_ids])  # type: ignore[index]
@@ -171,14 +191,15 @@ def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, pl
     return readonly(new), tuple(int(i) for i in chosen[moved])
 
 
-def _place_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, range_m: float,
-                   config: BeliefConfig) -> FloatArray:
+def _place_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, range_m: float, config: BeliefConfig,
+                   opaque: BoolArray | None = None) -> FloatArray:
     """Expected novelty of places (m², shape (P,)): the largest over each place and its probes.
 
     The probes are ``novelty_probes`` points at ``novelty_reach_m`` around the place (those in a
     seen occupied cell are skipped), cast with a fan of half the rays and twice the radial step.
     """
-    opaque = opaque_mask(grid)
+    if opaque is None:
+        opaque = opaque_mask(grid)
     values = expected_novelty(grid, xy, fan, opaque=opaque)
     k = config.novelty_probes
     if k == 0 or config.novelty_reach_m <= 0 or len(xy) == 0:

@@ -60,6 +60,8 @@ class VisibilityGrid:
             state the sweep that made this grid flipped (empty when none did), relative to the grid it
             was integrated into (same shape and origin); None when not known (a new, grown or
             restored grid). What the grid implies (``gridstate``) is recomputed only there.
+        occupied_count: How many cells are occupied (``occ > 0``), None when not counted yet
+            (``occupied_cells``); kept up to date by ``integrate_scan`` from the cells that flipped.
     """
 
     seen: BoolArray
@@ -70,6 +72,7 @@ class VisibilityGrid:
     scans: int = 0
     opaque: BoolArray | None = None
     changed: tuple[int, int, int, int] | None = None
+    occupied_count: int | None = None
 
     @staticmethod
     def empty(centre_x_m: float, centre_y_m: float, *, extent_m: float, cell_m: float) -> VisibilityGrid:
@@ -78,7 +81,8 @@ class VisibilityGrid:
         half = cells * cell_m / 2.0
         return VisibilityGrid(seen=readonly(np.zeros((cells, cells), dtype=bool)),
                               occ=readonly(np.zeros((cells, cells), dtype=np.int8)),
-                              origin_x_m=centre_x_m - half, origin_y_m=centre_y_m - half, cell_m=cell_m)
+                              origin_x_m=centre_x_m - half, origin_y_m=centre_y_m - half, cell_m=cell_m,
+                              occupied_count=0)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -126,6 +130,13 @@ def dilate_occupied(occupied: BoolArray) -> BoolArray:
     if not occupied.any():
         return np.zeros_like(occupied)
     return np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
+
+
+def occupied_cells(grid: VisibilityGrid) -> int:
+    """``np.count_nonzero(grid.occ > 0)``: the grid's count when it carries one."""
+    if grid.occupied_count is not None:
+        return grid.occupied_count
+    return int(np.count_nonzero(grid.occ > 0))
 
 
 def opaque_cells(grid: VisibilityGrid) -> BoolArray:
@@ -201,10 +212,9 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     t = np.arange(0.0, range_max_m, 0.5 * c)
     cos, sin = np.cos(a), np.sin(a)
     free_mask = t[None, :] < (r[:, None] - 0.5 * c)
-    fr, fc, fin = grid.cells(x_m + cos[:, None] * t[None, :], y_m + sin[:, None] * t[None, :])
-    keep = free_mask & fin
+    fr, fc, fin = grid.cells(x_m + (cos[:, None] * t[None, :])[free_mask], y_m + (sin[:, None] * t[None, :])[free_mask])
     h, w = grid.shape
-    free_flat = unique_cells(fr[keep], fc[keep], w)
+    free_flat = unique_cells(fr[fin], fc[fin], w)
     hr, hc, hin = grid.cells(x_m + cos[hit] * r[hit], y_m + sin[hit] * r[hit])
     hit_flat = unique_cells(hr[hin], hc[hin], w)
     free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
@@ -218,14 +228,20 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     was_seen = grid.seen.reshape(-1)[touched]
     oflat[free_flat] = np.maximum(oflat[free_flat].astype(np.int16) - 1, -_CLAMP).astype(np.int8)
     oflat[hit_flat] = np.minimum(oflat[hit_flat].astype(np.int16) + _HIT, _CLAMP).astype(np.int8)
-    flipped = was != (oflat[touched] > 0)
+    now = oflat[touched] > 0
+    flipped = was != now
+    if grid.occupied_count is None:  # a restored grid: counted once
+        count = int(np.count_nonzero(occ > 0))
+    else:
+        count = grid.occupied_count + int(np.count_nonzero(now & ~was)) - int(np.count_nonzero(was & ~now))
     if grid.opaque is None:
         opaque = dilate_occupied(occ > 0)
     else:
         opaque = _update_opaque(grid.opaque, occ, touched[flipped])
     return VisibilityGrid(seen=readonly(seen), occ=readonly(occ), origin_x_m=grid.origin_x_m,
                           origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1,
-                          opaque=readonly(opaque), changed=_box_of(touched[flipped | ~was_seen], w))
+                          opaque=readonly(opaque), changed=_box_of(touched[flipped | ~was_seen], w),
+                          occupied_count=count)
 
 
 def _box_of(flat: npt.NDArray[np.int64], width: int) -> tuple[int, int, int, int]:
@@ -266,10 +282,8 @@ def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArra
     a = np.asarray(angles_rad, dtype=np.float64)
     ok = np.isfinite(r) & (r > 0.05) & (r < range_max_m - 1e-6)
     r, a = r[ok], a[ok]
-    occupied = grid.occ > 0
-    if r.size < 20 or np.count_nonzero(occupied) < 50:
+    if r.size < 20 or occupied_cells(grid) < 50:
         return 0.0, 0.0, 0.0
-    score_map = occupied.astype(np.int8) + opaque_cells(grid).astype(np.int8)
     turns = np.arange(-max_turn_rad, max_turn_rad + 1e-9, turn_step_rad)
     shifts = np.arange(-max_shift_m, max_shift_m + 1e-9, shift_step_m)
     ex = r[None, :] * np.cos(a[None, :] + yaw_rad + turns[:, None])  # (T, B)
@@ -278,7 +292,8 @@ def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArra
     sy = y_m + shifts[None, :, None, None] + ey[None, None, :, :]  # (1, Y, T, B)
     sx, sy = np.broadcast_arrays(sx, sy)
     rows, cols, inside = grid.cells(sx, sy)
-    scores = (score_map[rows, cols] * inside).sum(axis=3)  # (X, Y, T)
+    score = (grid.occ[rows, cols] > 0).astype(np.int8) + opaque_cells(grid)[rows, cols].astype(np.int8)
+    scores = (score * inside).sum(axis=3)  # (X, Y, T)
     zero = scores[len(shifts) // 2, len(shifts) // 2, len(turns) // 2]
     i, j, k = np.unravel_index(int(np.argmax(scores)), scores.shape)
     if scores[i, j, k] - zero < min_gain * 2 * r.size:
@@ -324,7 +339,7 @@ def grown_to_cover(grid: VisibilityGrid, x0_m: float, y0_m: float, x1_m: float, 
     opaque = None if grid.opaque is None else readonly(np.pad(grid.opaque, pad))
     return VisibilityGrid(seen=readonly(np.pad(grid.seen, pad)), occ=readonly(np.pad(grid.occ, pad)),
                           origin_x_m=grid.origin_x_m - left * c, origin_y_m=grid.origin_y_m - below * c, cell_m=c,
-                          scans=grid.scans, opaque=opaque)
+                          scans=grid.scans, opaque=opaque, occupied_count=grid.occupied_count)
 
 
 def integrate_observation(grid: VisibilityGrid | None, obs: Observation, x_m: float, y_m: float, yaw_rad: float,
