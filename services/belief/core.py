@@ -42,7 +42,7 @@ from services.belief.gridstate import GridState, derive
 from services.belief.inference import infer, local_mass, view_conflict
 from services.belief.learning import learn_transitions, top_hypotheses
 from services.belief.novelty import estimate_novelty
-from services.belief.relocalise import Fit, GridFit, global_match, is_kidnapped, scan_fit
+from services.belief.relocalise import CoarseBlocks, Fit, GridFit, global_match, is_kidnapped, scan_fit
 from services.belief.sweep import looked_sectors
 from services.belief.visibility import VisibilityGrid, integrate_observation, scan_correction
 
@@ -237,8 +237,8 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
                                                               config)
     lidar: Fit | None = None
     if config.kidnap_check_enabled and obs.scan is not None and belief.grid is not None:
-        localised, lidar = lidar_verdict(GridFit(belief.grid), belief, obs, editor, int(ids[0]), localised,
-                                         (px, py, pyaw), config)
+        gf = GridFit(belief.grid, blocks=_fit_blocks(belief))
+        localised, lidar = lidar_verdict(gf, belief, obs, editor, int(ids[0]), localised, (px, py, pyaw), config)
     if created >= 0 and not localised:
         return None
     if lidar is not None:  # the lidar says where the robot is: its nearest place is where the belief puts it
@@ -358,6 +358,14 @@ def _derived(belief: Belief, grid: VisibilityGrid | None, config: BeliefConfig) 
     if grid is None:
         return None
     return derive(belief.derived, grid, parent=belief.grid, radius_m=config.body.radius_m)
+
+
+def _fit_blocks(belief: Belief) -> CoarseBlocks | None:
+    """The kept coarse cells of ``belief.grid`` (``GridState.fit_blocks``), if its masks describe it."""
+    d = belief.derived
+    if d is None or belief.grid is None or d.seen is not belief.grid.seen:
+        return None
+    return d.fit_blocks()
 
 
 def _odom_key(obs: Observation) -> tuple[float, float, float, int]:

@@ -20,10 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.belief.frontiers import frontier_band
-from services.belief.graph import BoolArray
+from services.belief.graph import BoolArray, readonly
 from services.belief.novelty import dilate_disc, opaque_reach
 from services.belief.passage import Passage, clearance_cells, free_cells, passage_margin
-from services.belief.visibility import VisibilityGrid, opaque_cells
+from services.belief.relocalise import FIT_CELL_M, CoarseBlocks
+from services.belief.visibility import VisibilityGrid, block_max, opaque_cells
 
 Box = tuple[int, int, int, int]
 """``(row0, row1, col0, col1)``, half-open."""
@@ -39,6 +40,9 @@ class GridState:
         passable: Shape of the grid: ``passage``'s passable cells (False outside its window).
         band: Shape of the grid: the frontier band (``frontiers.frontier_band``) over the whole grid.
         opaque: Shape of the grid: the cells that stop a novelty ray (``novelty.opaque_mask``).
+        fit_seen: ``block_max(seen, f)`` of the whole grid on the scan fit's cells
+            (``relocalise.FIT_CELL_M``, ``f`` grid cells a side), None when they are the grid's.
+        fit_occupied: ``block_max(occ > 0, f)``, likewise.
         seen_box: The box of the seen cells, None when nothing is seen.
     """
 
@@ -48,6 +52,14 @@ class GridState:
     band: BoolArray
     opaque: BoolArray
     seen_box: Box | None
+    fit_seen: BoolArray | None = None
+    fit_occupied: BoolArray | None = None
+
+    def fit_blocks(self) -> CoarseBlocks | None:
+        """The coarse cells ``relocalise.GridFit`` scores on, None when the grid's own cells are."""
+        if self.fit_seen is None or self.fit_occupied is None:
+            return None
+        return self.fit_seen, self.fit_occupied, self.seen_box
 
     def passage(self, grid: VisibilityGrid) -> Passage:
         """``passage.passage(grid, radius_m=self.radius_m)``: the passable cells over the seen window."""
@@ -119,7 +131,7 @@ def derive(state: GridState | None, grid: VisibilityGrid, *, parent: VisibilityG
         whole = (0, grid.shape[0], 0, grid.shape[1])
         return GridState(seen=grid.seen, radius_m=radius_m, passable=free_cells(grid, whole, radius_m),
                          band=_band(grid, whole, radius_m), opaque=_opaque(grid, whole),
-                         seen_box=_seen_box(grid.seen))
+                         seen_box=_seen_box(grid.seen), **_fit_blocks(grid, None, whole))
     assert state is not None
     return _update(state, grid, radius_m, passable_reach=clearance_cells(radius_m, grid.cell_m),
                    band_reach=band_reach(radius_m, grid.cell_m), opaque_reach=opaque_reach(grid.cell_m))
@@ -143,7 +155,8 @@ def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable
     changed = grid.changed
     if changed[0] >= changed[1] or changed[2] >= changed[3]:
         return GridState(seen=grid.seen, radius_m=radius_m, passable=state.passable, band=state.band,
-                         opaque=state.opaque, seen_box=state.seen_box)
+                         opaque=state.opaque, seen_box=state.seen_box, fit_seen=state.fit_seen,
+                         fit_occupied=state.fit_occupied)
     shape = grid.shape
     passable, band, opaque = state.passable.copy(), state.band.copy(), state.opaque.copy()
     out = _grown(changed, passable_reach, shape)
@@ -161,4 +174,26 @@ def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable
                                                   max(state.seen_box[3], changed[3]))
     for mask in (passable, band, opaque):
         mask.setflags(write=False)
-    return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, opaque=opaque, seen_box=box)
+    return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, opaque=opaque, seen_box=box,
+                     **_fit_blocks(grid, state, changed))
+
+
+def _fit_blocks(grid: VisibilityGrid, state: GridState | None, changed: Box) -> dict[str, BoolArray | None]:
+    """``fit_seen`` and ``fit_occupied`` of ``grid``: those of ``state`` with the blocks ``changed`` touches redone."""
+    f = fit_factor(grid.cell_m)
+    if f <= 1:
+        return {"fit_seen": None, "fit_occupied": None}
+    if state is None or state.fit_seen is None or state.fit_occupied is None:
+        return {"fit_seen": readonly(block_max(grid.seen, f)), "fit_occupied": readonly(block_max(grid.occ > 0, f))}
+    h, w = grid.shape
+    b0, b1, a0, a1 = changed[0] // f, -(-changed[1] // f), changed[2] // f, -(-changed[3] // f)
+    rows, cols = slice(b0 * f, min(h, b1 * f)), slice(a0 * f, min(w, a1 * f))
+    seen, occupied = state.fit_seen.copy(), state.fit_occupied.copy()
+    seen[b0:b1, a0:a1] = block_max(grid.seen[rows, cols], f)
+    occupied[b0:b1, a0:a1] = block_max(grid.occ[rows, cols] > 0, f)
+    return {"fit_seen": readonly(seen), "fit_occupied": readonly(occupied)}
+
+
+def fit_factor(cell_m: float) -> int:
+    """Grid cells per side of the scan fit's cells (``relocalise.coarsened``)."""
+    return int(round(FIT_CELL_M / cell_m))

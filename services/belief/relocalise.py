@@ -83,20 +83,38 @@ thresholds were measured at 0.2 m, and a strict fit on 0.05 m cells fails true p
 land a cell off after the scan matcher's 0.1 m steps."""
 
 
-def coarsened(grid: VisibilityGrid, cell_m: float) -> VisibilityGrid:
-    """``grid`` on cells of about ``cell_m`` (an integer multiple): seen if any cell was, occupied if any is."""
+CoarseBlocks = tuple[BoolArray, BoolArray, "tuple[int, int, int, int] | None"]
+"""Of a whole grid: ``block_max(seen, f)``, ``block_max(occ > 0, f)`` and the box of the seen cells."""
+
+
+def coarsened(grid: VisibilityGrid, cell_m: float, *, blocks: CoarseBlocks | None = None) -> VisibilityGrid:
+    """``grid`` on cells of about ``cell_m`` (an integer multiple): seen if any cell was, occupied if any is.
+
+    The window of the seen cells, on the coarse lattice. ``blocks``: the whole grid's coarse cells
+    if already computed (``gridstate.GridState.fit_blocks``): the window is cut from them (the
+    blocks beyond the last seen row or column hold nothing, as the padding of ``block_max`` does);
+    the window's ``occ`` is then 1 where occupied, 0 elsewhere.
+    """
     f = int(round(cell_m / grid.cell_m))
     if f <= 1:
         return grid
-    rows, cols = np.flatnonzero(grid.seen.any(axis=1)), np.flatnonzero(grid.seen.any(axis=0))
-    if rows.size == 0:
+    if blocks is not None:
+        box = blocks[2]
+    else:
+        rows, cols = np.flatnonzero(grid.seen.any(axis=1)), np.flatnonzero(grid.seen.any(axis=0))
+        box = None if rows.size == 0 else (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+    if box is None:
         return VisibilityGrid(seen=np.zeros((1, 1), dtype=bool), occ=np.zeros((1, 1), dtype=np.int8),
                               origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m * f,
                               scans=grid.scans)
-    r0, c0 = (int(rows[0]) // f) * f, (int(cols[0]) // f) * f  # the seen window, on the coarse lattice
-    r1, c1 = int(rows[-1]) + 1, int(cols[-1]) + 1
-    window = (slice(r0, r1), slice(c0, c1))
-    seen, occ = block_max(grid.seen[window], f), block_max(grid.occ[window], f)
+    r0, c0 = (box[0] // f) * f, (box[2] // f) * f  # the seen window, on the coarse lattice
+    r1, c1 = box[1], box[3]
+    if blocks is not None:
+        window = (slice(r0 // f, -(-r1 // f)), slice(c0 // f, -(-c1 // f)))
+        seen, occ = blocks[0][window], blocks[1][window].astype(np.int8)
+    else:
+        window = (slice(r0, r1), slice(c0, c1))
+        seen, occ = block_max(grid.seen[window], f), block_max(grid.occ[window], f)
     return VisibilityGrid(seen=np.asarray(seen, dtype=bool), occ=np.asarray(occ, dtype=np.int8),
                           origin_x_m=grid.origin_x_m + c0 * grid.cell_m, origin_y_m=grid.origin_y_m + r0 * grid.cell_m,
                           cell_m=grid.cell_m * f, scans=grid.scans)
@@ -105,8 +123,8 @@ def coarsened(grid: VisibilityGrid, cell_m: float) -> VisibilityGrid:
 class GridFit:
     """The grid's fit maps, computed once per grid: occupied-or-next-to-it and seen (on ``FIT_CELL_M`` cells)."""
 
-    def __init__(self, grid: VisibilityGrid):
-        grid = coarsened(grid, FIT_CELL_M)
+    def __init__(self, grid: VisibilityGrid, *, blocks: CoarseBlocks | None = None):
+        grid = coarsened(grid, FIT_CELL_M, blocks=blocks)
         self.grid = grid
         occupied = grid.occ > 0
         self.occupied: BoolArray = np.asarray(occupied, dtype=bool)

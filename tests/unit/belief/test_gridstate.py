@@ -21,6 +21,7 @@ from services.belief.frontiers import Frontiers, frontier_band, frontier_regions
 from services.belief.gridstate import GridState, _seen_box, _update, band_reach, derive
 from services.belief.novelty import opaque_mask
 from services.belief.passage import clearance_cells, free_cells, passage
+from services.belief.relocalise import GridFit
 from services.belief.visibility import VisibilityGrid, dilate_occupied, opaque_cells
 from tests.unit.belief import legacy
 from tests.unit.belief.recorded import recorded, same_belief
@@ -47,6 +48,12 @@ def differences(state: GridState, grid: VisibilityGrid) -> list[str]:
         out.append(f"opaque: {int((state.opaque != opaque_mask(grid)).sum())} cells")
     if grid.occupied_count is not None and grid.occupied_count != int(np.count_nonzero(grid.occ > 0)):
         out.append(f"occupied count {grid.occupied_count}")
+    fit, ref = GridFit(grid, blocks=state.fit_blocks()), GridFit(grid)
+    if not (np.array_equal(fit.seen, ref.seen) and np.array_equal(fit.occupied, ref.occupied)
+            and np.array_equal(fit.near, ref.near) and fit.occupied_cells == ref.occupied_cells
+            and (fit.grid.shape, fit.grid.origin_x_m, fit.grid.origin_y_m, fit.grid.cell_m)
+            == (ref.grid.shape, ref.grid.origin_x_m, ref.grid.origin_y_m, ref.grid.cell_m)):
+        out.append("fit blocks")
     if state.seen_box != _seen_box(grid.seen):
         out.append(f"seen box {state.seen_box} != {_seen_box(grid.seen)}")
     p, q = state.passage(grid), passage(grid, radius_m=RADIUS_M)
