@@ -17,6 +17,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from schemas.geometry import reverse_action, sector_of
+from services.belief.cellgraph import forward_edges
 from services.belief.config import BeliefConfig
 from services.belief.graph import BLOCKED, BoolArray, FloatArray, IntArray, MapEditor
 from services.belief.passage import Passage, passage
@@ -218,19 +219,12 @@ def _grid_graph(idx: IntArray, rr: IntArray, cc: IntArray, h: int, w: int, *, ce
 
     Returns:
         Shape (nodes, nodes): the same matrix (indices sorted within rows) as a COO of the edges
-        converted to CSR, built without the conversion.
+        converted to CSR, built without the conversion (``cellgraph.forward_edges``, compiled).
     """
     n = rr.size
-    targets = np.full((n, len(_FORWARD)), -1, dtype=np.int64)
-    for k, (dr, dc, _) in enumerate(_FORWARD):
-        r2, c2 = rr + dr, cc + dc
-        ok = (r2 < h) & (c2 >= 0) & (c2 < w)
-        targets[ok, k] = idx[r2[ok] * w + c2[ok]]
-    present = targets >= 0
-    weights = np.broadcast_to(np.array([length * cell_m for _, _, length in _FORWARD]), targets.shape)
-    indptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(present.sum(axis=1), out=indptr[1:])
-    return csr_matrix((weights[present], targets[present].astype(np.int32), indptr), shape=(n, n))
+    indptr, indices, data = forward_edges(idx, rr, cc, h, w,
+                                          tuple((dr, dc, length * cell_m) for dr, dc, length in _FORWARD))
+    return csr_matrix((data, indices, indptr), shape=(n, n))
 
 
 GEODESIC_CELL_M = 0.15
