@@ -74,3 +74,55 @@ def novelty_weights(xy: FloatArray, dx: FloatArray, dy: FloatArray, opaque_from:
                  int(opaque_from), np.ascontiguousarray(seen, dtype=np.bool_),
                  np.ascontiguousarray(opaque, dtype=np.bool_), float(origin_x_m), float(origin_y_m), float(cell_m), out)
     return out
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _sweep_free_cells(x: float, y: float, cos: FloatArray, sin: FloatArray, limit: FloatArray, t: FloatArray,
+                      origin_x: float, origin_y: float, cell: float, h: int,
+                      w: int) -> tuple[IntArray, IntArray]:  # pragma: no cover - compiled
+    rows = np.empty(cos.shape[0] * t.shape[0], dtype=np.int64)
+    cols = np.empty(cos.shape[0] * t.shape[0], dtype=np.int64)
+    n = 0
+    for i in range(cos.shape[0]):
+        for j in range(t.shape[0]):
+            if not t[j] < limit[i]:
+                break  # t ascends: every later sample is at or beyond the beam's end too
+            row = math.floor((y + sin[i] * t[j] - origin_y) / cell)
+            col = math.floor((x + cos[i] * t[j] - origin_x) / cell)
+            if 0 <= row < h and 0 <= col < w:
+                rows[n] = row
+                cols[n] = col
+                n += 1
+    return rows[:n].copy(), cols[:n].copy()
+
+
+def sweep_free_cells(x_m: float, y_m: float, cos: FloatArray, sin: FloatArray, limit_m: FloatArray, t_m: FloatArray,
+                     *, origin_x_m: float, origin_y_m: float, cell_m: float,
+                     shape: tuple[int, int]) -> tuple[IntArray, IntArray]:
+    """Grid rows and columns of a sweep's samples before each beam's end, beam by beam (duplicates kept).
+
+    The sample ``j`` of beam ``i`` lies at ``(x + cos[i] t[j], y + sin[i] t[j])`` and counts while
+    ``t[j] < limit[i]``; its cell is ``floor((p - origin) / cell)``, the very float operations of
+    ``VisibilityGrid.cells`` on numpy's ``x + cos[:, None] * t[None, :]``; samples outside the grid
+    are left out.
+
+    Args:
+        x_m: Sensor x, metres.
+        y_m: Sensor y, metres.
+        cos: Shape (beams,): cosine of each beam's angle.
+        sin: Shape (beams,): its sine.
+        limit_m: Shape (beams,): samples at or beyond this distance are not free, metres.
+        t_m: Shape (samples,), ascending: distances of the samples along a beam, metres.
+        origin_x_m: The grid's origin x, metres.
+        origin_y_m: Its origin y, metres.
+        cell_m: Its cell side, metres.
+        shape: Its (rows, cols).
+
+    Returns:
+        ``(rows, cols)`` of the free samples inside the grid, in beam then sample order.
+    """
+    def f64(a: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    return _sweep_free_cells(float(x_m), float(y_m), f64(cos), f64(sin), f64(limit_m), f64(t_m), float(origin_x_m),
+                             float(origin_y_m), float(cell_m), int(shape[0]), int(shape[1]))

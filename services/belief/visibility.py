@@ -29,6 +29,7 @@ from schemas.perception import Observation
 from schemas.simulator import LaserScan
 from services.belief.config import BeliefConfig
 from services.belief.graph import readonly
+from services.belief.raycast import sweep_free_cells
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -211,10 +212,10 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     c = grid.cell_m
     t = np.arange(0.0, range_max_m, 0.5 * c)
     cos, sin = np.cos(a), np.sin(a)
-    free_mask = t[None, :] < (r[:, None] - 0.5 * c)
-    fr, fc, fin = grid.cells(x_m + (cos[:, None] * t[None, :])[free_mask], y_m + (sin[:, None] * t[None, :])[free_mask])
+    fr, fc = sweep_free_cells(x_m, y_m, cos, sin, r - 0.5 * c, t, origin_x_m=grid.origin_x_m,
+                              origin_y_m=grid.origin_y_m, cell_m=c, shape=grid.shape)
     h, w = grid.shape
-    free_flat = unique_cells(fr[fin], fc[fin], w)
+    free_flat = unique_cells(fr, fc, w)
     hr, hc, hin = grid.cells(x_m + cos[hit] * r[hit], y_m + sin[hit] * r[hit])
     hit_flat = unique_cells(hr[hin], hc[hin], w)
     free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
