@@ -110,7 +110,7 @@ def _grid_delta(old: VisibilityGrid | None, new: VisibilityGrid | None, x_m: flo
         c0, c1 = max(0, int(cc[0]) - reach), min(w, int(cc[0]) + reach + 1)
     win = (slice(r0, r1), slice(c0, c1))
     moved = (old.seen[win] != new.seen[win]) | (old.occ[win] != new.occ[win])
-    lr, lc = np.nonzero(moved)
+    lr, lc = np.divmod(np.flatnonzero(moved), max(1, c1 - c0))  # raster order, as np.nonzero (several times faster)
     flat = ((lr + r0) * w + (lc + c0)).astype(np.int64)
     return {"full": False, "scans": new.scans, "idx": flat.astype("<i8").tobytes(),
             "seen": new.seen.reshape(-1)[flat].tobytes(), "occ": new.occ.reshape(-1)[flat].astype(np.int8).tobytes()}
