@@ -1,15 +1,16 @@
 """What the visibility grid implies, kept between sweeps and recomputed only where a sweep changed it.
 
-Pure: numpy and OpenCV only. ``passage`` (where the body fits) and the frontier band of
-``frontiers`` (cells within a few steps of unseen space) are *local*: a cell's value depends only
-on the grid's seen and occupied cells within a fixed distance of it (the clearance disc; the
-band's 4-connected steps, plus the one-cell dilation of the occupied cells that closes it). A
-sweep flips the seen or occupied state of cells within its range only (``VisibilityGrid.changed``,
-the box of those cells), so ``derive`` recomputes the two full-grid masks in that box grown by the
-operation's reach, from the inputs in the box grown by twice the reach (every cell of the output
-box then sees all of its inputs), and keeps the rest: the same masks a computation over the whole
-grid gives, cell for cell (``tests/unit/belief/test_gridstate.py`` compares them on recorded and
-random sweeps). A grid that grew, a restored one or one of unknown origin is computed whole.
+Pure: numpy and OpenCV only. ``passage`` (where the body fits), the frontier band of
+``frontiers`` (cells within a few steps of unseen space), novelty's opaque disc and the scan
+fit's 0.2 m blocks (``relocalise.coarsened``) are *local*: a cell's value depends only on the
+grid's seen and occupied cells within a fixed distance of it (the clearance disc; the band's
+4-connected steps; the opaque disc; the block). A sweep flips the seen or occupied state of cells
+within its range only (``VisibilityGrid.changed``, the box of those cells), so ``derive``
+recomputes the whole-grid masks in that box grown by each operation's reach, from the inputs in
+the box grown by twice the reach (every cell of the output box then sees all of its inputs), and
+keeps the rest: the same masks a computation over the whole grid gives, cell for cell
+(``tests/unit/belief/test_gridstate.py`` compares them on recorded and random sweeps). A grid that
+grew, a restored one or one of unknown origin is computed whole.
 """
 
 from __future__ import annotations
