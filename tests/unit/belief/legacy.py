@@ -149,7 +149,7 @@ def frontier_regions_labelled(grid: VisibilityGrid, x_m: float, y_m: float, *, c
     r0, c0 = passable.row0, passable.col0
     r1, c1 = r0 + passable.ok.shape[0], c0 + passable.ok.shape[1]
     k = int(math.ceil(clearance_m / grid.cell_m))
-    labels = cast(IntArray, ndimage.label(passable.ok, structure=eight)[0])
+    labels, _ = cast(tuple[IntArray, int], ndimage.label(passable.ok, structure=eight))
     rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
     if not inside[0]:
         return empty
@@ -166,7 +166,7 @@ def frontier_regions_labelled(grid: VisibilityGrid, x_m: float, y_m: float, *, c
     grown = frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0, opaque_cells(grid)[r0:r1, c0:c1],
                           iterations=2 * k + 2)
     frontier = reachable & grown
-    flab = cast(IntArray, ndimage.label(frontier, structure=eight)[0])
+    flab, _ = cast(tuple[IntArray, int], ndimage.label(frontier, structure=eight))
     fr, fc = np.nonzero(flab)
     lab = flab[fr, fc]
     fcount = int(flab.max()) if flab.size else 0
