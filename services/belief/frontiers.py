@@ -8,6 +8,7 @@ Pure: no I/O. ``frontier_regions`` finds the reachable frontier clusters of the 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -58,7 +59,8 @@ class Frontiers:
 
 
 def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
-                     min_cells: int, passable: Passage | None = None, band: BoolArray | None = None) -> Frontiers:
+                     min_cells: int, passable: Passage | None = None, band: BoolArray | None = None,
+                     most: int | None = None) -> Frontiers:
     """Clusters of reachable free cells that border unseen space (where a new view would reveal most).
 
     A cell is *passable* when the robot's disc fits there (``passage``: seen, not occupied, the
@@ -79,6 +81,7 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         passable: ``passage(grid, radius_m=clearance_m)`` if already computed.
         band: Shape of the grid: ``frontier_band`` of the whole grid if already computed
             (``gridstate.GridState.band``).
+        most: Only the ``most`` largest clusters (None: all of them).
 
     Returns:
         The frontiers (no points when nothing is seen or the robot is not on a passable cell).
@@ -113,7 +116,7 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     points, kept = [], []
     w = frontier.shape[1]
     for members in _clusters_by_size(frontier):
-        if members.size < min_cells:
+        if members.size < min_cells or (most is not None and len(kept) >= most):
             break
         mr, mc = np.divmod(members, w)
         size = members.size
@@ -178,18 +181,20 @@ def _component8(mask: BoolArray, row: int, col: int) -> BoolArray:
     return filled[1:-1, 1:-1].view(bool)
 
 
-def _clusters_by_size(mask: BoolArray) -> list[IntArray]:
+def _clusters_by_size(mask: BoolArray) -> Iterator[IntArray]:
     """The 8-connected clusters of ``mask``, largest first: the flat indices of each one's cells, in raster order.
 
-    Clusters of one size come in the order of their first cell (raster order), as a
-    numbering (``ndimage.label``'s, by first cell) sorted stably by size would give them. The cells are grouped by
-    a stable sort of their labels (a radix sort on 16 bits when the labels fit), not by a pass per
-    cluster.
+    A generator: the cells of a cluster are gathered only when it is asked for.
+
+    Clusters of one size come in the order of their first cell (raster order), as a numbering
+    (``ndimage.label``'s, by first cell) sorted stably by size would give them. The cells are
+    grouped by a stable sort of their labels (a radix sort on 16 bits when the labels fit), not by
+    a pass per cluster.
     """
     raw = _components8(mask)
     flat = np.flatnonzero(mask.reshape(-1))
     if flat.size == 0:
-        return []
+        return
     lab = raw.reshape(-1)[flat]
     key = lab.astype(np.uint16) if int(lab.max()) < 2**16 else lab
     order = np.argsort(key, kind="stable")  # each cluster's cells together, in raster order
@@ -199,7 +204,8 @@ def _clusters_by_size(mask: BoolArray) -> list[IntArray]:
     firsts = flat[order[starts[:-1]]]
     by_first = np.argsort(firsts)  # the clusters in the order of their first cell
     ranked = by_first[np.argsort(-sizes[by_first], kind="stable")]
-    return [flat[order[starts[g]:starts[g + 1]]] for g in ranked]
+    for g in ranked:
+        yield flat[order[starts[g]:starts[g + 1]]]
 
 
 _FORWARD = ((0, 1, 1.0), (1, -1, math.sqrt(2.0)), (1, 0, 1.0), (1, 1, math.sqrt(2.0)))
@@ -371,7 +377,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
     if passable is None:
         passable = passage(grid, radius_m=config.body.radius_m)
     fr = frontier_regions(grid, x_m, y_m, clearance_m=config.body.radius_m, min_cells=config.frontier_min_cells,
-                          passable=passable, band=band)
+                          passable=passable, band=band, most=config.frontier_max)
     if len(fr.points) == 0:
         return linked, {}
     out = set(linked)

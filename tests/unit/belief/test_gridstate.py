@@ -187,6 +187,9 @@ def test_frontiers_are_those_of_the_labelled_window_on_real_sweeps() -> None:
         assert same_frontiers(frontier_regions(grid, x, y, clearance_m=RADIUS_M, min_cells=3), ref)
         assert same_frontiers(frontier_regions(grid, x, y, clearance_m=RADIUS_M, min_cells=3,
                                                passable=state.passage(grid), band=state.band), ref)
+        few = frontier_regions(grid, x, y, clearance_m=RADIUS_M, min_cells=3, passable=state.passage(grid),
+                               band=state.band, most=2)
+        assert np.array_equal(few.points, ref.points[:2]) and np.array_equal(few.sizes, ref.sizes[:2])
         clusters += len(ref.points)
     assert clusters > 40
 

@@ -124,7 +124,7 @@ def test_opencv_morphology_equals_scipy_on_random_masks(seed: int) -> None:
     mask = rng.random(shape) < rng.uniform(0.05, 0.7)
     allowed = mask | (rng.random(shape) < 0.5)
     labels, _ = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
-    clusters = frontiers._clusters_by_size(mask)
+    clusters = list(frontiers._clusters_by_size(mask))
     assert len(clusters) == labels.max()
     sizes = np.bincount(labels.reshape(-1))[1:]
     for members, j in zip(clusters, np.argsort(-sizes, kind="stable") + 1, strict=True):
