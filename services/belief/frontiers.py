@@ -8,6 +8,7 @@ Pure: no I/O. ``frontier_regions`` finds the reachable frontier clusters of the 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -17,6 +18,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from schemas.geometry import reverse_action, sector_of
+from services.belief.cellgraph import forward_edges
 from services.belief.config import BeliefConfig
 from services.belief.graph import BLOCKED, BoolArray, FloatArray, IntArray, MapEditor
 from services.belief.passage import Passage, passage
@@ -57,7 +59,8 @@ class Frontiers:
 
 
 def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
-                     min_cells: int, passable: Passage | None = None) -> Frontiers:
+                     min_cells: int, passable: Passage | None = None, band: BoolArray | None = None,
+                     most: int | None = None) -> Frontiers:
     """Clusters of reachable free cells that border unseen space (where a new view would reveal most).
 
     A cell is *passable* when the robot's disc fits there (``passage``: seen, not occupied, the
@@ -76,6 +79,9 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         clearance_m: Distance to keep from occupied cells, metres (the robot radius).
         min_cells: Smallest cluster kept, cells.
         passable: ``passage(grid, radius_m=clearance_m)`` if already computed.
+        band: Shape of the grid: ``frontier_band`` of the whole grid if already computed
+            (``gridstate.GridState.band``).
+        most: Only the ``most`` largest clusters (None: all of them).
 
     Returns:
         The frontiers (no points when nothing is seen or the robot is not on a passable cell).
@@ -87,51 +93,53 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         return empty
     r0, c0 = passable.row0, passable.col0
     r1, c1 = r0 + passable.ok.shape[0], c0 + passable.ok.shape[1]
-    seen = grid.seen[r0:r1, c0:c1]
-    occupied = grid.occ[r0:r1, c0:c1] > 0
     k = int(math.ceil(clearance_m / grid.cell_m))
-    labels = _components8(passable.ok)  # only which component the robot is in matters: any numbering
     rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
     if not inside[0]:
         return empty
+    ok = passable.ok
     rr0, cc0 = int(rr[0]) - r0, int(cc[0]) - c0
     reach = int(math.ceil(2.0 * max(clearance_m, grid.cell_m) / grid.cell_m))
     lo_r, lo_c = max(0, rr0 - reach), max(0, cc0 - reach)
-    patch = labels[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1]
-    hits = np.argwhere(patch > 0)
+    hits = np.argwhere(ok[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1])
     if hits.size == 0:
         return empty
     d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
-    own = int(patch[tuple(hits[int(np.argmin(d2))])])
-    reachable = labels == own
-    unseen = ~seen
-    # Unseen space grows toward the robot through cells no nearer than a cell to an occupied one: a
-    # wall the beams hit every few centimetres has one- and two-cell holes, and the unseen space
-    # behind it must not leak through them into the room (measured on warehouse_mini: frontiers
-    # along its walls kept the robot driving 27 m after 98.7 % coverage).
-    closed = opaque_cells(grid)[r0:r1, c0:c1]
-    grown = _geodesic_dilation(unseen, (unseen | ~occupied) & ~closed, iterations=2 * k + 2)
+    own_r, own_c = (int(v) for v in hits[int(np.argmin(d2))])
+    reachable = _component8(ok, own_r + lo_r, own_c + lo_c)
+    if band is None:
+        grown = frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0,
+                              opaque_cells(grid)[r0:r1, c0:c1], iterations=2 * k + 2)
+    else:
+        grown = band[r0:r1, c0:c1]
     frontier = reachable & grown
-    fr, fc, lab, fcount = _clusters8(frontier)
-    if fcount == 0:
-        return Frontiers(empty.points, empty.sizes, reachable, r0, c0)
-    sizes = np.bincount(lab, minlength=fcount + 1)
-    cy = np.bincount(lab, weights=fr, minlength=fcount + 1)
-    cx = np.bincount(lab, weights=fc, minlength=fcount + 1)
-    by_label = np.argsort(lab, kind="stable")  # each cluster's cells together, in raster order
-    starts = np.searchsorted(lab[by_label], np.arange(fcount + 2))
     points, kept = [], []
-    for j in np.argsort(-sizes[1:], kind="stable") + 1:
-        if sizes[j] < min_cells:
+    w = frontier.shape[1]
+    for members in _clusters_by_size(frontier):
+        if members.size < min_cells or (most is not None and len(kept) >= most):
             break
-        members = by_label[starts[j]:starts[j + 1]]
-        mr, mc = fr[members], fc[members]
-        best = int(np.argmin((mr - cy[j] / sizes[j]) ** 2 + (mc - cx[j] / sizes[j]) ** 2))
+        mr, mc = np.divmod(members, w)
+        size = members.size
+        best = int(np.argmin((mr - float(mr.sum()) / size) ** 2 + (mc - float(mc.sum()) / size) ** 2))
         points.append((grid.origin_x_m + (mc[best] + c0 + 0.5) * grid.cell_m,
                        grid.origin_y_m + (mr[best] + r0 + 0.5) * grid.cell_m))
-        kept.append(int(sizes[j]))
+        kept.append(size)
     pts = np.array(points, dtype=np.float64).reshape(-1, 2)
     return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)
+
+
+def frontier_band(seen: BoolArray, occupied: BoolArray, closed: BoolArray, *, iterations: int) -> BoolArray:
+    """The cells within ``iterations`` 4-connected steps of unseen space over seen-free cells not ``closed``.
+
+    Unseen space grows toward the robot through cells no nearer than a cell to an occupied one
+    (``closed``: the occupied cells dilated by one): a wall the beams hit every few centimetres has
+    one- and two-cell holes, and the unseen space behind it must not leak through them into the
+    room (measured on warehouse_mini: frontiers along its walls kept the robot driving 27 m after
+    98.7 % coverage). A cell's value depends on the cells within ``iterations`` steps only, so a
+    window gives the same cells as the whole grid wherever the window holds those.
+    """
+    unseen = ~seen
+    return _geodesic_dilation(unseen, (unseen | ~occupied) & ~closed, iterations=iterations)
 
 
 _CROSS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=np.uint8)
@@ -161,22 +169,43 @@ def _components8(mask: BoolArray) -> npt.NDArray[np.int32]:
     return np.asarray(labels, dtype=np.int32)
 
 
-def _clusters8(mask: BoolArray) -> tuple[IntArray, IntArray, IntArray, int]:
-    """The 8-connected clusters of ``mask``: ``(rows, cols, labels, count)`` of its cells, in raster order.
+def _component8(mask: BoolArray, row: int, col: int) -> BoolArray:
+    """The cells of ``mask`` 8-connected to the cell ``(row, col)`` (a cell of it): a flood fill.
 
-    Labels run from 1 to ``count`` in the order of each cluster's first cell (``ndimage.label``'s
-    numbering, so ties between clusters of one size break the same way whatever the labeller).
-    Only the mask's cells are renumbered, not the whole window.
+    The same cells as ``_components8(mask) == _components8(mask)[row, col]``, in time proportional
+    to the component rather than the window.
+    """
+    h, w = mask.shape
+    filled = np.zeros((h + 2, w + 2), dtype=np.uint8)
+    cv2.floodFill(mask.astype(np.uint8), filled, (col, row), 1, 0, 0, 8 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
+    return filled[1:-1, 1:-1].view(bool)
+
+
+def _clusters_by_size(mask: BoolArray) -> Iterator[IntArray]:
+    """The 8-connected clusters of ``mask``, largest first: the flat indices of each one's cells, in raster order.
+
+    A generator: the cells of a cluster are gathered only when it is asked for.
+
+    Clusters of one size come in the order of their first cell (raster order), as a numbering
+    (``ndimage.label``'s, by first cell) sorted stably by size would give them. The cells are
+    grouped by a stable sort of their labels (a radix sort on 16 bits when the labels fit), not by
+    a pass per cluster.
     """
     raw = _components8(mask)
-    rows, cols = np.nonzero(raw)
-    if rows.size == 0:
-        return rows, cols, np.zeros(0, dtype=np.int64), 0
-    lab = raw[rows, cols].astype(np.int64)
-    uniq, first = np.unique(lab, return_index=True)
-    remap = np.zeros(int(uniq[-1]) + 1, dtype=np.int64)
-    remap[uniq[np.argsort(first, kind="stable")]] = np.arange(1, uniq.size + 1)
-    return rows, cols, remap[lab], int(uniq.size)
+    flat = np.flatnonzero(mask.reshape(-1))
+    if flat.size == 0:
+        return
+    lab = raw.reshape(-1)[flat]
+    key = lab.astype(np.uint16) if int(lab.max()) < 2**16 else lab
+    order = np.argsort(key, kind="stable")  # each cluster's cells together, in raster order
+    grouped = lab[order]
+    starts = np.concatenate([[0], np.flatnonzero(grouped[1:] != grouped[:-1]) + 1, [flat.size]])
+    sizes = np.diff(starts)
+    firsts = flat[order[starts[:-1]]]
+    by_first = np.argsort(firsts)  # the clusters in the order of their first cell
+    ranked = by_first[np.argsort(-sizes[by_first], kind="stable")]
+    for g in ranked:
+        yield flat[order[starts[g]:starts[g + 1]]]
 
 
 _FORWARD = ((0, 1, 1.0), (1, -1, math.sqrt(2.0)), (1, 0, 1.0), (1, 1, math.sqrt(2.0)))
@@ -196,19 +225,12 @@ def _grid_graph(idx: IntArray, rr: IntArray, cc: IntArray, h: int, w: int, *, ce
 
     Returns:
         Shape (nodes, nodes): the same matrix (indices sorted within rows) as a COO of the edges
-        converted to CSR, built without the conversion.
+        converted to CSR, built without the conversion (``cellgraph.forward_edges``, compiled).
     """
     n = rr.size
-    targets = np.full((n, len(_FORWARD)), -1, dtype=np.int64)
-    for k, (dr, dc, _) in enumerate(_FORWARD):
-        r2, c2 = rr + dr, cc + dc
-        ok = (r2 < h) & (c2 >= 0) & (c2 < w)
-        targets[ok, k] = idx[r2[ok] * w + c2[ok]]
-    present = targets >= 0
-    weights = np.broadcast_to(np.array([length * cell_m for _, _, length in _FORWARD]), targets.shape)
-    indptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(present.sum(axis=1), out=indptr[1:])
-    return csr_matrix((weights[present], targets[present].astype(np.int32), indptr), shape=(n, n))
+    indptr, indices, data = forward_edges(idx, rr, cc, h, w,
+                                          tuple((dr, dc, length * cell_m) for dr, dc, length in _FORWARD))
+    return csr_matrix((data, indices, indptr), shape=(n, n))
 
 
 GEODESIC_CELL_M = 0.15
@@ -313,8 +335,8 @@ def frontier_length_m(cells: int, cell_m: float, config: BeliefConfig) -> float:
 
 
 def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y_m: float,
-                   linked: frozenset[tuple[int, int]], config: BeliefConfig, *,
-                   passable: Passage | None = None) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
+                   linked: frozenset[tuple[int, int]], config: BeliefConfig, *, passable: Passage | None = None,
+                   band: BoolArray | None = None) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
     """Make the grid's reachable frontier regions places the planner can reach, in place on ``editor``.
 
     The place graph only grows along free sectors from where the robot stood, so unseen space can
@@ -345,6 +367,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         linked: Pairs chained before.
         config: ``frontier_*``, ``body``, ``influence_radius_m``, ``learning``.
         passable: ``passage(grid, radius_m=body.radius_m)`` if already computed.
+        band: The grid's frontier band if already computed (``frontier_regions``).
 
     Returns:
         ``linked`` plus the pairs chained now, and the novelty floor of the frontier places (m²).
@@ -354,7 +377,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
     if passable is None:
         passable = passage(grid, radius_m=config.body.radius_m)
     fr = frontier_regions(grid, x_m, y_m, clearance_m=config.body.radius_m, min_cells=config.frontier_min_cells,
-                          passable=passable)
+                          passable=passable, band=band, most=config.frontier_max)
     if len(fr.points) == 0:
         return linked, {}
     out = set(linked)

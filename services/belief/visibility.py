@@ -31,6 +31,7 @@ from schemas.perception import Observation
 from schemas.simulator import LaserScan
 from services.belief.config import BeliefConfig
 from services.belief.graph import readonly
+from services.belief.raycast import sweep_free_cells
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -59,6 +60,12 @@ class VisibilityGrid:
         scans: Scans integrated.
         opaque: Shape (rows, cols), occupied cells dilated by one cell; None until first asked for
             (``opaque_cells``).
+        changed: ``(row0, row1, col0, col1)``, half-open: the box of the cells whose seen or occupied
+            state the sweep that made this grid flipped (empty when none did), relative to the grid it
+            was integrated into (same shape and origin); None when not known (a new, grown or
+            restored grid). What the grid implies (``gridstate``) is recomputed only there.
+        occupied_count: How many cells are occupied (``occ > 0``), None when not counted yet
+            (``occupied_cells``); kept up to date by ``integrate_scan`` from the cells that flipped.
     """
 
     seen: BoolArray
@@ -68,6 +75,8 @@ class VisibilityGrid:
     cell_m: float
     scans: int = 0
     opaque: BoolArray | None = None
+    changed: tuple[int, int, int, int] | None = None
+    occupied_count: int | None = None
 
     @staticmethod
     def empty(centre_x_m: float, centre_y_m: float, *, extent_m: float, cell_m: float) -> VisibilityGrid:
@@ -76,7 +85,8 @@ class VisibilityGrid:
         half = cells * cell_m / 2.0
         return VisibilityGrid(seen=readonly(np.zeros((cells, cells), dtype=bool)),
                               occ=readonly(np.zeros((cells, cells), dtype=np.int8)),
-                              origin_x_m=centre_x_m - half, origin_y_m=centre_y_m - half, cell_m=cell_m)
+                              origin_x_m=centre_x_m - half, origin_y_m=centre_y_m - half, cell_m=cell_m,
+                              occupied_count=0)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -124,6 +134,13 @@ def dilate_occupied(occupied: BoolArray) -> BoolArray:
     if not occupied.any():
         return np.zeros_like(occupied)
     return np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
+
+
+def occupied_cells(grid: VisibilityGrid) -> int:
+    """``np.count_nonzero(grid.occ > 0)``: the grid's count when it carries one."""
+    if grid.occupied_count is not None:
+        return grid.occupied_count
+    return int(np.count_nonzero(grid.occ > 0))
 
 
 def opaque_cells(grid: VisibilityGrid) -> BoolArray:
@@ -198,44 +215,71 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     c = grid.cell_m
     t = np.arange(0.0, range_max_m, 0.5 * c)
     cos, sin = np.cos(a), np.sin(a)
-    free_mask = t[None, :] < (r[:, None] - 0.5 * c)
-    fr, fc, fin = grid.cells(x_m + cos[:, None] * t[None, :], y_m + sin[:, None] * t[None, :])
-    keep = free_mask & fin
+    fr, fc = sweep_free_cells(x_m, y_m, cos, sin, r - 0.5 * c, t, origin_x_m=grid.origin_x_m,
+                              origin_y_m=grid.origin_y_m, cell_m=c, shape=grid.shape)
     h, w = grid.shape
-    free_flat = unique_cells(fr[keep], fc[keep], w)
+    free_flat = unique_cells(fr, fc, w)
     hr, hc, hin = grid.cells(x_m + cos[hit] * r[hit], y_m + sin[hit] * r[hit])
     hit_flat = unique_cells(hr[hin], hc[hin], w)
     free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
     seen = grid.seen.copy()
     occ = grid.occ.copy()
-    _fill_sweep(seen, grid, x_m, y_m, a, r)
+    filled = _fill_sweep(seen, grid, x_m, y_m, a, r)
     sflat, oflat = seen.reshape(-1), occ.reshape(-1)
     sflat[free_flat] = True
     sflat[hit_flat] = True
     touched = np.concatenate([free_flat, hit_flat])
     was = oflat[touched] > 0
+    was_seen = grid.seen.reshape(-1)[touched]
     oflat[free_flat] = np.maximum(oflat[free_flat].astype(np.int16) - 1, -_CLAMP).astype(np.int8)
     oflat[hit_flat] = np.minimum(oflat[hit_flat].astype(np.int16) + _HIT, _CLAMP).astype(np.int8)
+    now = oflat[touched] > 0
+    flipped = was != now
+    if grid.occupied_count is None:  # a restored grid: counted once
+        count = int(np.count_nonzero(occ > 0))
+    else:
+        count = grid.occupied_count + int(np.count_nonzero(now & ~was)) - int(np.count_nonzero(was & ~now))
     if grid.opaque is None:
         opaque = dilate_occupied(occ > 0)
     else:
-        opaque = _update_opaque(grid.opaque, occ, touched[was != (oflat[touched] > 0)])
+        opaque = _update_opaque(grid.opaque, occ, touched[flipped])
     return VisibilityGrid(seen=readonly(seen), occ=readonly(occ), origin_x_m=grid.origin_x_m,
                           origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1,
-                          opaque=readonly(opaque))
+                          opaque=readonly(opaque), changed=_union(_box_of(touched[flipped | ~was_seen], w), filled),
+                          occupied_count=count)
+
+
+def _box_of(flat: npt.NDArray[np.int64], width: int) -> tuple[int, int, int, int]:
+    """The half-open ``(row0, row1, col0, col1)`` box of flat cells (``(0, 0, 0, 0)`` for none)."""
+    if flat.size == 0:
+        return 0, 0, 0, 0
+    rows, cols = np.divmod(flat, width)
+    return int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1
+
+
+def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """The smallest half-open box holding boxes ``a`` and ``b`` (an empty box adds nothing)."""
+    if a[0] >= a[1] or a[2] >= a[3]:
+        return b
+    if b[0] >= b[1] or b[2] >= b[3]:
+        return a
+    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])
 
 
 def _fill_sweep(seen: BoolArray, grid: VisibilityGrid, x_m: float, y_m: float, angles_rad: FloatArray,
-                ranges_m: FloatArray) -> None:
+                ranges_m: FloatArray) -> tuple[int, int, int, int]:
     """Mark seen, in place, the cells inside the sweep's polygon (its beams' end points, in angle order).
+
+    Returns the half-open box of the cells it newly marked (``(0, 0, 0, 0)`` for none).
 
     Beams 1 degree apart leave the cells between them unseen beyond about 3 m (``cell_m / 1 degree``
     at 0.05 m cells): holes a frontier would grow into, in a room the sweep has plainly seen (on
     warehouse_large, frontier clusters of 1,700 cells in space the simulator's coverage, which fills
     the same polygon, counted as seen). A sweep narrower than a circle adds the sensor as a vertex.
     """
+    none = (0, 0, 0, 0)
     if angles_rad.size < 3:
-        return
+        return none
     order = np.argsort(angles_rad, kind="stable")
     a, r = angles_rad[order], ranges_m[order]
     u = (x_m + r * np.cos(a) - grid.origin_x_m) / grid.cell_m - 0.5
@@ -250,12 +294,18 @@ def _fill_sweep(seen: BoolArray, grid: VisibilityGrid, x_m: float, y_m: float, a
     c0, c1 = max(0, int(math.floor(u.min()))), min(w, int(math.ceil(u.max())) + 1)
     r0, r1 = max(0, int(math.floor(v.min()))), min(h, int(math.ceil(v.max())) + 1)
     if c1 <= c0 or r1 <= r0:
-        return
+        return none
     scale = float(1 << _SHIFT)
     vertices = np.round(np.stack([(u - c0) * scale, (v - r0) * scale], axis=1)).astype(np.int32)
     patch = np.zeros((r1 - r0, c1 - c0), np.uint8)
     cv2.fillPoly(patch, [vertices], 1, lineType=cv2.LINE_8, shift=_SHIFT)
-    seen[r0:r1, c0:c1] |= patch.astype(bool)
+    window = seen[r0:r1, c0:c1]
+    new = patch.astype(bool) & ~window
+    window |= new
+    rows, cols = np.nonzero(new.any(axis=1))[0], np.nonzero(new.any(axis=0))[0]
+    if rows.size == 0:
+        return none
+    return r0 + int(rows[0]), r0 + int(rows[-1]) + 1, c0 + int(cols[0]), c0 + int(cols[-1]) + 1
 
 
 def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float, y_m: float,
@@ -288,10 +338,8 @@ def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArra
     a = np.asarray(angles_rad, dtype=np.float64)
     ok = np.isfinite(r) & (r > 0.05) & (r < range_max_m - 1e-6)
     r, a = r[ok], a[ok]
-    occupied = grid.occ > 0
-    if r.size < 20 or np.count_nonzero(occupied) < 50:
+    if r.size < 20 or occupied_cells(grid) < 50:
         return 0.0, 0.0, 0.0
-    score_map = occupied.astype(np.int8) + opaque_cells(grid).astype(np.int8)
     turns = np.arange(-max_turn_rad, max_turn_rad + 1e-9, turn_step_rad)
     shifts = np.arange(-max_shift_m, max_shift_m + 1e-9, shift_step_m)
     ex = r[None, :] * np.cos(a[None, :] + yaw_rad + turns[:, None])  # (T, B)
@@ -300,7 +348,8 @@ def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArra
     sy = y_m + shifts[None, :, None, None] + ey[None, None, :, :]  # (1, Y, T, B)
     sx, sy = np.broadcast_arrays(sx, sy)
     rows, cols, inside = grid.cells(sx, sy)
-    scores = (score_map[rows, cols] * inside).sum(axis=3)  # (X, Y, T)
+    score = (grid.occ[rows, cols] > 0).astype(np.int8) + opaque_cells(grid)[rows, cols].astype(np.int8)
+    scores = (score * inside).sum(axis=3)  # (X, Y, T)
     zero = scores[len(shifts) // 2, len(shifts) // 2, len(turns) // 2]
     i, j, k = np.unravel_index(int(np.argmax(scores)), scores.shape)
     if scores[i, j, k] - zero < min_gain * 2 * r.size:
@@ -346,7 +395,7 @@ def grown_to_cover(grid: VisibilityGrid, x0_m: float, y0_m: float, x1_m: float, 
     opaque = None if grid.opaque is None else readonly(np.pad(grid.opaque, pad))
     return VisibilityGrid(seen=readonly(np.pad(grid.seen, pad)), occ=readonly(np.pad(grid.occ, pad)),
                           origin_x_m=grid.origin_x_m - left * c, origin_y_m=grid.origin_y_m - below * c, cell_m=c,
-                          scans=grid.scans, opaque=opaque)
+                          scans=grid.scans, opaque=opaque, occupied_count=grid.occupied_count)
 
 
 def integrate_observation(grid: VisibilityGrid | None, obs: Observation, x_m: float, y_m: float, yaw_rad: float,
