@@ -81,7 +81,7 @@ class EfeConfig(_Section):
     min_novelty_gain_nats: float = Field(default=0.1, ge=0)
     explore_probability: float = Field(default=0.05, gt=0, le=1)
     explore_by_path: bool = True
-    explore_stop_cost_nats: float = Field(default=0.1, ge=0)
+    explore_stop_cost_nats: float = Field(default=0.2, ge=0)
 
 
 class MctsConfig(_Section):
