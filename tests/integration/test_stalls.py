@@ -65,7 +65,11 @@ def test_a_ten_second_stall_changes_nothing_that_matters(tmp_path, monkeypatch, 
     metrics = run_exploration(run_args(), tmp_path / "run", show_progress=False, during=stall)
     assert stall.resumed, "the run ended before the stall was over"
     assert metrics["finished"] == clean["finished"] == "complete"
-    assert abs(metrics["coverage_fraction"] - clean["coverage_fraction"]) <= 0.01, (metrics, clean)
+    # another way may end the run a little earlier (the stop rule weighs what is left against the way
+    # there; measured: a stalled perception's run ended at 97.5 % against the clean 98.5 %), but never
+    # below the 97 % of the ceiling every exploration must reach (issue 12); the bug ended at 92.8 %
+    assert metrics["coverage_of_ceiling"] >= 0.97, (metrics, clean)
+    assert abs(metrics["coverage_fraction"] - clean["coverage_fraction"]) <= 0.02, (metrics, clean)
     # doubled moves (the bug) made hundreds of extra decisions; a stalled perception re-observing its
     # last move after its session dropped may add a few and send the robot another way (measured: 37
     # against 32 on a loaded machine, 29 against 22 in a quiet CI run once the clean run got shorter)
