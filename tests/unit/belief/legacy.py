@@ -45,6 +45,23 @@ def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,
     return np.einsum("prs,s->p", (visible & unknown).astype(np.float64), fan.area)
 
 
+def _own_component(labels: IntArray, grid: VisibilityGrid, x_m: float, y_m: float, r0: int, c0: int,
+                   clearance_m: float) -> BoolArray | None:
+    """The labelled component the robot is in (or nearest within two clearances), None if none."""
+    rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
+    if not inside[0]:
+        return None
+    rr0, cc0 = int(rr[0]) - r0, int(cc[0]) - c0
+    reach = int(math.ceil(2.0 * max(clearance_m, grid.cell_m) / grid.cell_m))
+    lo_r, lo_c = max(0, rr0 - reach), max(0, cc0 - reach)
+    patch = labels[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1]
+    hits = np.argwhere(patch > 0)
+    if hits.size == 0:
+        return None
+    d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
+    return labels == int(patch[tuple(hits[int(np.argmin(d2))])])
+
+
 def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
                      min_cells: int) -> Frontiers:
     """Reachable frontier clusters, scipy.ndimage version."""
@@ -67,22 +84,12 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         blocked = occupied
     passable = seen & ~np.asarray(blocked, dtype=bool)
     labels, _count = cast(tuple[IntArray, int], ndimage.label(passable, structure=np.ones((3, 3), dtype=bool)))
-    rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
-    if not inside[0]:
+    reachable = _own_component(labels, grid, x_m, y_m, r0, c0, clearance_m)
+    if reachable is None:
         return empty
-    rr0, cc0 = int(rr[0]) - r0, int(cc[0]) - c0
-    reach = int(math.ceil(2.0 * max(clearance_m, grid.cell_m) / grid.cell_m))
-    lo_r, lo_c = max(0, rr0 - reach), max(0, cc0 - reach)
-    patch = labels[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1]
-    hits = np.argwhere(patch > 0)
-    if hits.size == 0:
-        return empty
-    d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
-    own = int(patch[tuple(hits[int(np.argmin(d2))])])
-    reachable = labels == own
     unseen = ~seen
-    grown = ndimage.binary_dilation(unseen, structure=ndimage.generate_binary_structure(2, 1), iterations=2 * k + 2,
-                                    mask=unseen | ~occupied)
+    grown = np.asarray(ndimage.binary_dilation(unseen, structure=ndimage.generate_binary_structure(2, 1),
+                                               iterations=2 * k + 2, mask=unseen | ~occupied), dtype=bool)
     frontier = reachable & grown
     flabels, fcount = cast(tuple[IntArray, int], ndimage.label(frontier, structure=np.ones((3, 3), dtype=bool)))
     if fcount == 0:
@@ -150,19 +157,9 @@ def frontier_regions_labelled(grid: VisibilityGrid, x_m: float, y_m: float, *, c
     r1, c1 = r0 + passable.ok.shape[0], c0 + passable.ok.shape[1]
     k = int(math.ceil(clearance_m / grid.cell_m))
     labels, _ = cast(tuple[IntArray, int], ndimage.label(passable.ok, structure=eight))
-    rr, cc, inside = grid.cells(np.array([x_m]), np.array([y_m]))
-    if not inside[0]:
+    reachable = _own_component(labels, grid, x_m, y_m, r0, c0, clearance_m)
+    if reachable is None:
         return empty
-    rr0, cc0 = int(rr[0]) - r0, int(cc[0]) - c0
-    reach = int(math.ceil(2.0 * max(clearance_m, grid.cell_m) / grid.cell_m))
-    lo_r, lo_c = max(0, rr0 - reach), max(0, cc0 - reach)
-    patch = labels[lo_r:rr0 + reach + 1, lo_c:cc0 + reach + 1]
-    hits = np.argwhere(patch > 0)
-    if hits.size == 0:
-        return empty
-    d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
-    own = int(patch[tuple(hits[int(np.argmin(d2))])])
-    reachable = labels == own
     grown = frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0, opaque_cells(grid)[r0:r1, c0:c1],
                           iterations=2 * k + 2)
     frontier = reachable & grown
