@@ -296,7 +296,7 @@ class PerceptionHandler:
         self._place_look(belief.step, place, (belief.believed.x_m, belief.believed.y_m))
 
     def _place_look(self, step: int, place_id: int, xy: tuple[float, float]) -> None:
-        """File the belief's place and position on the look of ``step``, and save the look places."""
+        """File the belief's place and position on the look of ``step``, and save the look places if they changed."""
         if self.looks.annotate(step, place_id, xy) and self.config.state_dir is not None:
             try:
                 save_look_places(self.looks, self.config.state_dir)

@@ -213,11 +213,17 @@ class LookLog:
         return index
 
     def annotate(self, step: int, place_id: int, xy: tuple[float, float]) -> bool:
-        """Set the place and believed position of the look of ``step`` (the latest such); whether there was one."""
+        """Set the place and believed position of the look of ``step`` (the latest such); whether that changed them.
+
+        False when there is no such look, or it already had them (a goal picture's query filed them
+        before the same ``BeliefState`` came): nothing new to save.
+        """
         for i in range(len(self.steps) - 1, -1, -1):
             if self.steps[i] == step:
-                self.place_ids[i] = int(place_id)
-                self.xy[i] = (float(xy[0]), float(xy[1]))
+                new = (int(place_id), (float(xy[0]), float(xy[1])))
+                if (self.place_ids[i], self.xy[i]) == new:
+                    return False
+                self.place_ids[i], self.xy[i] = new
                 return True
             if self.steps[i] < step:
                 return False

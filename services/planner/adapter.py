@@ -192,7 +192,7 @@ class PlannerHandler:
         if mission is None or goal is None or goal.picture is None or mission.goal_image is None:
             return
         place = belief.current_place_id if belief.localised else -1
-        query = ViewQuery(image=mission.goal_image, at_step=belief.step, at_place_id=max(-1, place),
+        query = ViewQuery(image=mission.goal_image, at_step=belief.step, at_place_id=place,
                           at_x_m=belief.believed.x_m, at_y_m=belief.believed.y_m)
         match = self.bus.query(query, ViewMatch,
                                timeout_s=self.config.view_query_timeout_s)

@@ -34,6 +34,7 @@ def test_looks_are_saved_one_file_each_and_restored_with_their_places(tmp_path):
                 rng.integers(0, 255, (48, 256, 3), dtype=np.uint8), view_id=step)
         save_look(log, step, tmp_path)
     assert log.annotate(1, 7, (1.5, -2.0)) and not log.annotate(9, 7, (0.0, 0.0))
+    assert not log.annotate(1, 7, (1.5, -2.0)), "the same place again changes nothing (nothing to save)"
     save_look_places(log, tmp_path)
     back = load_looks(tmp_path, LookConfig(), ViewMemoryConfig(), height_px=48, width_px=256)
     assert len(back) == 3 and back.steps == [0, 1, 2] and back.view_ids == [0, 1, 2]
