@@ -22,13 +22,13 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
 from schemas.perception import Observation
 from schemas.simulator import LaserScan
+from schemas.sweep import sweep_cells
 from services.belief.config import BeliefConfig
 from services.belief.graph import readonly
 from services.belief.raycast import sweep_free_cells
@@ -39,7 +39,6 @@ Int8Array = npt.NDArray[np.int8]
 
 _HIT = 2
 _CLAMP = 6
-_SHIFT = 4  # fractional bits of the sweep polygon's vertices (cv2.fillPoly)
 
 
 def scan_angles(scan: LaserScan) -> FloatArray:
@@ -268,39 +267,20 @@ def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[
 
 def _fill_sweep(seen: BoolArray, grid: VisibilityGrid, x_m: float, y_m: float, angles_rad: FloatArray,
                 ranges_m: FloatArray) -> tuple[int, int, int, int]:
-    """Mark seen, in place, the cells inside the sweep's polygon (its beams' end points, in angle order).
+    """Mark seen, in place, the cells inside the sweep's polygon (``schemas.sweep``).
 
-    Returns the half-open box of the cells it newly marked (``(0, 0, 0, 0)`` for none).
-
-    Beams 1 degree apart leave the cells between them unseen beyond about 3 m (``cell_m / 1 degree``
-    at 0.05 m cells): holes a frontier would grow into, in a room the sweep has plainly seen (on
-    warehouse_large, frontier clusters of 1,700 cells in space the simulator's coverage, which fills
-    the same polygon, counted as seen). A sweep narrower than a circle adds the sensor as a vertex.
+    Returns the half-open box of the cells it newly marked (``(0, 0, 0, 0)`` for none). Without it,
+    on warehouse_large, frontier clusters of 1,700 cells grew in space the simulator's coverage
+    (which fills the same polygon) counted as seen.
     """
     none = (0, 0, 0, 0)
-    if angles_rad.size < 3:
+    drawn = sweep_cells(seen.shape, origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m,
+                        x_m=x_m, y_m=y_m, angles_rad=angles_rad, ranges_m=ranges_m)
+    if drawn is None:
         return none
-    order = np.argsort(angles_rad, kind="stable")
-    a, r = angles_rad[order], ranges_m[order]
-    u = (x_m + r * np.cos(a) - grid.origin_x_m) / grid.cell_m - 0.5
-    v = (y_m + r * np.sin(a) - grid.origin_y_m) / grid.cell_m - 0.5
-    gaps = np.diff(np.concatenate([a, a[:1] + 2 * math.pi]))
-    if gaps.max() > 3.0 * float(np.median(gaps)):  # a field of view with a gap: the sweep is a fan from the sensor
-        at = int(np.argmax(gaps)) + 1
-        sx, sy = (x_m - grid.origin_x_m) / grid.cell_m - 0.5, (y_m - grid.origin_y_m) / grid.cell_m - 0.5
-        u = np.concatenate([u[at:], u[:at], [sx]])
-        v = np.concatenate([v[at:], v[:at], [sy]])
-    h, w = seen.shape
-    c0, c1 = max(0, int(math.floor(u.min()))), min(w, int(math.ceil(u.max())) + 1)
-    r0, r1 = max(0, int(math.floor(v.min()))), min(h, int(math.ceil(v.max())) + 1)
-    if c1 <= c0 or r1 <= r0:
-        return none
-    scale = float(1 << _SHIFT)
-    vertices = np.round(np.stack([(u - c0) * scale, (v - r0) * scale], axis=1)).astype(np.int32)
-    patch = np.zeros((r1 - r0, c1 - c0), np.uint8)
-    cv2.fillPoly(patch, [vertices], 1, lineType=cv2.LINE_8, shift=_SHIFT)
-    window = seen[r0:r1, c0:c1]
-    new = patch.astype(bool) & ~window
+    r0, c0, inside = drawn
+    window = seen[r0:r0 + inside.shape[0], c0:c0 + inside.shape[1]]
+    new = inside & ~window
     window |= new
     rows, cols = np.nonzero(new.any(axis=1))[0], np.nonzero(new.any(axis=0))[0]
     if rows.size == 0:

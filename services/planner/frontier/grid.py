@@ -16,6 +16,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from schemas.base import Pose2D
+from schemas.sweep import sweep_cells
 from services.planner.config import FrontierConfig
 from services.planner.errors import NoPathFound
 
@@ -121,12 +122,34 @@ class OccupancyGrid:
         flat[free] -= cfg.miss_log_odds
         flat[np.unique(occ)] += cfg.hit_log_odds
         np.clip(flat, -cfg.clamp_log_odds, cfg.clamp_log_odds, out=flat)
-        touched = np.concatenate([free, occ])
+        touched = np.concatenate([free, occ, self._fill_sweep(pose, a, np.where(hit, r - res, r))])
         if touched.size:
             rows, cols = np.divmod(touched, self.shape[1])
             self._lo = np.minimum(self._lo, [rows.min(), cols.min()])
             self._hi = np.maximum(self._hi, [rows.max(), cols.max()])
         self.scans += 1
+
+    def _fill_sweep(self, pose: Pose2D, angles_rad: np.ndarray, ranges_m: np.ndarray) -> np.ndarray:
+        """Give the unknown cells inside the sweep's polygon one miss each (``schemas.sweep``); their flat indices.
+
+        Beams 1 degree apart leave most cells between two far beams untouched: unknown slivers whose
+        edges split a frontier toward a room seen from afar into pieces below ``min_frontier_size_m``
+        (office_60 start 1: the baseline never entered the west room and stopped at 79 %). A robot
+        that scans while driving, as explore_lite's does, sees those cells; this one looks once per
+        move. The end points of beams with a return are pulled back one cell, so the wall between
+        two of them stays as the beams left it. Only unknown cells (log-odds 0) change.
+        """
+        drawn = sweep_cells(self.shape, origin_x_m=self.origin_x_m, origin_y_m=self.origin_y_m,
+                            cell_m=self.resolution_m, x_m=pose.x_m, y_m=pose.y_m, angles_rad=angles_rad,
+                            ranges_m=ranges_m)
+        if drawn is None:
+            return np.zeros(0, dtype=np.int64)
+        r0, c0, inside = drawn
+        window = self.log_odds[r0:r0 + inside.shape[0], c0:c0 + inside.shape[1]]
+        new = inside & (window == 0)
+        window[new] = -self.config.miss_log_odds
+        rows, cols = np.nonzero(new)
+        return (rows + r0) * self.shape[1] + (cols + c0)
 
     def _flat(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         rows = np.floor((y - self.origin_y_m) / self.resolution_m).astype(np.int64)

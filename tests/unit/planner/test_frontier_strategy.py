@@ -11,7 +11,14 @@ from schemas.simulator import LaserScan, Odometry
 from services.planner.config import FrontierConfig, PlannerConfig
 from services.planner.core import decide
 from services.planner.errors import NoPathFound
-from services.planner.frontier.grid import OccupancyGrid, extract_path, passable_mask, path_costs
+from services.planner.frontier.grid import (
+    OccupancyGrid,
+    classify,
+    extract_path,
+    frontier_clusters,
+    passable_mask,
+    path_costs,
+)
 from services.planner.frontier.strategy import FrontierState, rank_frontiers
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
@@ -198,6 +205,28 @@ def test_scan_integration_marks_free_and_occupied_cells():
     opened.integrate(far, angles, Pose2D(x_m=0.0, y_m=0.0), range_min_m=0.12, range_max_m=12.0)
     ranked, _ = rank_frontiers(FrontierState(grid=opened, pose=Pose2D(x_m=0.0, y_m=0.0)), opened.config)
     assert ranked and ranked[0].target_xy_m[0] > 2.5  # the open sector, beyond the ring
+
+
+def test_a_sweep_sees_the_cells_between_its_beams_but_not_the_wall_between_two_returns() -> None:
+    angles = np.linspace(-math.pi, math.pi, 60, endpoint=False)  # 6 degrees apart: 0.84 m at 8 m
+    grid = OccupancyGrid(0.0, 0.0, FrontierConfig(extent_m=20.0))
+    grid.integrate(np.full(60, 8.0), angles, Pose2D(x_m=0.0, y_m=0.0), range_min_m=0.12, range_max_m=12.0)
+    between = 3.0 * math.pi / 180.0  # midway between the beams at 0 and 6 degrees
+    assert grid.log_odds[grid.cell_of(7.5 * math.cos(between), 7.5 * math.sin(between))] < 0  # no beam crossed it
+    assert grid.log_odds[grid.cell_of(8.0 * math.cos(between), 8.0 * math.sin(between))] == 0  # the wall: unknown
+    assert grid.log_odds[grid.cell_of(8.0, 0.0)] > 0  # a return stays a hit
+
+
+def test_a_doorway_seen_from_afar_is_one_frontier_not_the_ends_of_its_beams() -> None:
+    """A room with a 57-degree opening seen to 12 m: its frontier is one arc (office_60 start 1 stopped at 79 %)."""
+    grid = OccupancyGrid(0.0, 0.0, FrontierConfig(extent_m=30.0))
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    grid.integrate(np.where(np.abs(angles) < 0.5, 12.0, 3.0), angles, Pose2D(x_m=0.0, y_m=0.0), range_min_m=0.12,
+                   range_max_m=12.0)
+    rows, cols = grid.window()
+    free, occupied = classify(grid.log_odds[rows, cols], grid.config)
+    clusters = frontier_clusters(free, occupied, grid.config)
+    assert len(clusters) == 1 and clusters[0][0].size * grid.resolution_m > 12.0 * 0.9  # the whole 11.5 m arc
 
 
 def test_the_grid_grows_when_a_scan_reaches_beyond_it_and_keeps_what_it_knew() -> None:
