@@ -43,8 +43,15 @@ def test_the_tree_follows_the_architecture():
     assert check(REPO) == []
 
 
+NUMERIC_SCHEMAS = {"sweep.py": {"numpy", "cv2"}}
+"""The one module of ``schemas`` that computes on arrays: what a ``LaserScan`` saw, the polygon fill both
+grids built from scans share (a service may not import another service, and only the simulator imports
+``worlds``)."""
+
+
 def test_schemas_import_only_pydantic_msgpack_and_stdlib():
     allowed = {"pydantic", "msgpack", "schemas", "__future__", "typing", "enum", "math", "array", "re", "struct",
                "collections", "dataclasses"}
     for path in (REPO / "schemas").rglob("*.py"):
-        assert _imports(path) <= allowed, path
+        assert _imports(path) <= allowed | NUMERIC_SCHEMAS.get(path.name, set()), path
+    assert all((REPO / "schemas" / name).exists() for name in NUMERIC_SCHEMAS)
