@@ -1,8 +1,9 @@
-"""Compiled construction of the 8-connected graph of grid cells the frontier paths are searched on (numba).
+"""Compiled loops of the 8-connected graph of grid cells the frontier paths are searched on (numba).
 
-Pure: no I/O. ``forward_edges`` lists, cell by cell in node order, the edges to the neighbours
-after it in raster order (right, then down-left, down, down-right of the next row), as the three
-arrays of a canonical CSR matrix. Why compiled: the numpy version built (nodes, 4) arrays of
+Pure: no I/O. ``distances`` and ``walk_back`` are the bounded search of ``geodesic`` (why they
+give scipy's paths: its module docstring). ``forward_edges`` lists, cell by cell in node order,
+the edges to the neighbours after it in raster order (right, then down-left, down, down-right of
+the next row), as the three arrays of a canonical CSR matrix. Why compiled: the numpy version built (nodes, 4) arrays of
 neighbour indices and masks, ~5 ms a step for the ~40k coarse cells of a building's search box,
 for a loop that allocates nothing (numba, ``cache=True``: compiled once per machine).
 """
@@ -14,6 +15,8 @@ import numpy.typing as npt
 from numba import njit
 
 IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
 
 
 @njit(cache=True, nogil=True, fastmath=False)
@@ -62,3 +65,162 @@ def forward_edges(idx: IntArray, rr: IntArray, cc: IntArray, h: int, w: int,
     lengths = np.array([s[2] for s in steps], dtype=np.float64)
     return _edges(np.ascontiguousarray(idx, dtype=np.int64), np.ascontiguousarray(rr, dtype=np.int64),
                   np.ascontiguousarray(cc, dtype=np.int64), int(h), int(w), drs, dcs, lengths)
+
+
+_SLACK_M = 1e-9
+"""Rounding allowance of the pruning bound, metres: pruning is safe, never tight (sums of ~100 steps err by ~1e-14)."""
+
+_DR = np.array([0, 1, 1, 1, 0, -1, -1, -1], dtype=np.int64)
+_DC = np.array([1, 1, 0, -1, -1, -1, 0, 1], dtype=np.int64)
+_DIAGONAL = np.array([False, True, False, True, False, True, False, True])
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _push(keys: FloatArray, cells: IntArray, n: int, key: float,
+          cell: int) -> tuple[FloatArray, IntArray, int]:  # pragma: no cover - compiled
+    """Add ``(key, cell)`` to the binary heap of the first ``n`` entries (grown when full)."""
+    if n == keys.shape[0]:
+        keys = np.concatenate((keys, np.empty_like(keys)))
+        cells = np.concatenate((cells, np.empty_like(cells)))
+    i = n
+    while i > 0:
+        parent = (i - 1) >> 1
+        if keys[parent] <= key:
+            break
+        keys[i] = keys[parent]
+        cells[i] = cells[parent]
+        i = parent
+    keys[i] = key
+    cells[i] = cell
+    return keys, cells, n + 1
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _pop(keys: FloatArray, cells: IntArray, n: int) -> int:  # pragma: no cover - compiled
+    """Remove the least entry (moved to index ``n - 1``) of the heap of ``n`` entries; returns ``n - 1``."""
+    n -= 1
+    key, cell = keys[n], cells[n]
+    top_key, top_cell = keys[0], cells[0]
+    i = 0
+    while True:
+        child = 2 * i + 1
+        if child >= n:
+            break
+        if child + 1 < n and keys[child + 1] < keys[child]:
+            child += 1
+        if keys[child] >= key:
+            break
+        keys[i] = keys[child]
+        cells[i] = cells[child]
+        i = child
+    if n > 0:
+        keys[i] = key
+        cells[i] = cell
+    keys[n] = top_key
+    cells[n] = top_cell
+    return n
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def distances(reach: BoolArray, src_r: IntArray, src_c: IntArray, tgt_r: IntArray, tgt_c: IntArray,
+              orth_m: float, diag_m: float, limit_m: float) -> FloatArray:  # pragma: no cover - compiled
+    """Distance from the nearest source of each cell that matters for a target within ``limit_m`` (``geodesic``).
+
+    Args:
+        reach: Shape (h, w): the cells of the graph.
+        src_r: Rows of the source cells (cells of ``reach``).
+        src_c: Their columns.
+        tgt_r: Rows of the target cells (cells of ``reach``).
+        tgt_c: Their columns.
+        orth_m: Weight of an edge to a 4-neighbour, metres (the float scipy's graph holds).
+        diag_m: Weight of a diagonal edge, metres.
+        limit_m: No distance beyond this, metres.
+
+    Returns:
+        Shape (h, w): scipy's distance for every cell on a shortest path to a target within the
+        limit and for their neighbours that are as near; an upper bound or inf elsewhere.
+    """
+    h, w = reach.shape
+    dist = np.full((h, w), np.inf)
+    settled = np.zeros((h, w), dtype=np.bool_)
+    is_target = np.zeros((h, w), dtype=np.bool_)
+    for k in range(tgt_r.shape[0]):
+        is_target[tgt_r[k], tgt_c[k]] = True
+    open_targets = np.ones(tgt_r.shape[0], dtype=np.bool_)
+    remaining = tgt_r.shape[0]
+    keys = np.empty(1024, dtype=np.float64)
+    cells = np.empty(1024, dtype=np.int64)
+    n = 0
+    for k in range(src_r.shape[0]):
+        if dist[src_r[k], src_c[k]] > 0.0:
+            dist[src_r[k], src_c[k]] = 0.0
+            keys, cells, n = _push(keys, cells, n, 0.0, src_r[k] * w + src_c[k])
+    while n > 0 and remaining > 0:
+        n = _pop(keys, cells, n)
+        d, cell = keys[n], cells[n]
+        r, c = cell // w, cell % w
+        if settled[r, c] or d > dist[r, c]:
+            continue
+        settled[r, c] = True
+        if is_target[r, c]:
+            for k in range(tgt_r.shape[0]):
+                if open_targets[k] and tgt_r[k] == r and tgt_c[k] == c:
+                    open_targets[k] = False
+                    remaining -= 1
+        bound = np.inf
+        for k in range(tgt_r.shape[0]):
+            if open_targets[k]:
+                dr, dc = abs(tgt_r[k] - r), abs(tgt_c[k] - c)
+                lo, hi = min(dr, dc), max(dr, dc)
+                bound = min(bound, lo * diag_m + (hi - lo) * orth_m)
+        if d + bound > limit_m + _SLACK_M:
+            continue
+        for j in range(8):
+            r2, c2 = r + _DR[j], c + _DC[j]
+            if r2 < 0 or r2 >= h or c2 < 0 or c2 >= w or not reach[r2, c2] or settled[r2, c2]:
+                continue
+            nd = d + (diag_m if _DIAGONAL[j] else orth_m)
+            if nd <= limit_m and nd < dist[r2, c2]:
+                dist[r2, c2] = nd
+                keys, cells, n = _push(keys, cells, n, nd, r2 * w + c2)
+    return dist
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def walk_back(dist: FloatArray, reach: BoolArray, row: int, col: int, orth_m: float,
+              diag_m: float) -> tuple[IntArray, bool]:  # pragma: no cover - compiled
+    """The cells (flat, target first, source last) of scipy's predecessor chain from ``(row, col)``.
+
+    Args:
+        dist: ``distances`` (finite at ``(row, col)``).
+        reach: The cells of the graph.
+        row: The target's row.
+        col: Its column.
+        orth_m: Weight of a 4-neighbour edge, metres.
+        diag_m: Weight of a diagonal edge, metres.
+
+    Returns:
+        The chain and True; or a partial chain and False when two neighbours of equal distance tie
+        for a cell's predecessor (scipy's heap decides) or none is found.
+    """
+    h, w = reach.shape
+    chain = [row * w + col]
+    r, c = row, col
+    while dist[r, c] > 0.0:
+        best, best_d, tie = -1, np.inf, False
+        for j in range(8):
+            r2, c2 = r + _DR[j], c + _DC[j]
+            if r2 < 0 or r2 >= h or c2 < 0 or c2 >= w or not reach[r2, c2]:
+                continue
+            du = dist[r2, c2]
+            if du + (diag_m if _DIAGONAL[j] else orth_m) != dist[r, c]:
+                continue
+            if du < best_d:
+                best, best_d, tie = r2 * w + c2, du, False
+            elif du == best_d:
+                tie = True
+        if best < 0 or tie:
+            return np.array(chain, dtype=np.int64), False
+        chain.append(best)
+        r, c = best // w, best % w
+    return np.array(chain, dtype=np.int64), True

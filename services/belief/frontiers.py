@@ -1,7 +1,7 @@
 """Frontiers: where seen free space meets unseen space, made into places the planner can reach.
 
 Pure: no I/O. ``frontier_regions`` finds the reachable frontier clusters of the visibility grid,
-``geodesic_paths`` the grid paths to them, and ``link_frontiers`` chains them into the place graph
+``geodesic.geodesic_paths`` the grid paths to them, and ``link_frontiers`` chains them into the place graph
 (a frontier is where the novelty behind it lives).
 """
 
@@ -14,15 +14,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from schemas.geometry import reverse_action, sector_of
-from services.belief.cellgraph import forward_edges
 from services.belief.config import BeliefConfig
+from services.belief.geodesic import geodesic_paths
 from services.belief.graph import BLOCKED, BoolArray, FloatArray, IntArray, MapEditor
 from services.belief.passage import Passage, passage
-from services.belief.visibility import VisibilityGrid, block_max, opaque_cells
+from services.belief.visibility import VisibilityGrid, opaque_cells
 
 
 @dataclass(frozen=True, slots=True)
@@ -208,117 +206,6 @@ def _clusters_by_size(mask: BoolArray) -> Iterator[IntArray]:
         yield flat[order[starts[g]:starts[g + 1]]]
 
 
-_FORWARD = ((0, 1, 1.0), (1, -1, math.sqrt(2.0)), (1, 0, 1.0), (1, 1, math.sqrt(2.0)))
-"""A cell's edges to the cells after it (raster order), in the order of their indices: right, then the next row."""
-
-
-def _grid_graph(idx: IntArray, rr: IntArray, cc: IntArray, h: int, w: int, *, cell_m: float) -> csr_matrix:
-    """The 8-connected graph of cells as a canonical CSR matrix (each edge once, from the earlier cell).
-
-    Args:
-        idx: Node index of every cell of the window (flat), -1 for a cell not in the graph.
-        rr: Row of every node, in node order (raster order).
-        cc: Column of every node.
-        h: Rows of the window.
-        w: Columns.
-        cell_m: Cell side: edges weigh ``cell_m`` (4-neighbours) or ``sqrt(2) cell_m``.
-
-    Returns:
-        Shape (nodes, nodes): the same matrix (indices sorted within rows) as a COO of the edges
-        converted to CSR, built without the conversion (``cellgraph.forward_edges``, compiled).
-    """
-    n = rr.size
-    indptr, indices, data = forward_edges(idx, rr, cc, h, w,
-                                          tuple((dr, dc, length * cell_m) for dr, dc, length in _FORWARD))
-    return csr_matrix((data, indices, indptr), shape=(n, n))
-
-
-GEODESIC_CELL_M = 0.15
-"""The paths to frontiers are searched on cells of about this side (whole multiples of the grid's).
-
-Reachable cells on the two sides of a wall are at least 2 (radius + spare - cell / 2) = 0.47 m
-apart (``passage``), and two neighbouring 0.15 m cells hold points at most 0.42 m apart, so the
-coarse search joins no cells a wall separates; it visits 9 times fewer cells than the 0.05 m grid
-(at 1,000 places the search took 144 ms a step).
-"""
-
-
-def geodesic_paths(fr: Frontiers, grid: VisibilityGrid, sources_xy: FloatArray, targets_xy: FloatArray, *,
-                   limit_m: float) -> list[tuple[int, FloatArray] | None]:
-    """Shortest paths over ``fr.reachable`` cells (8-connected) from the nearest source to each target.
-
-    Args:
-        fr: The frontiers (their ``reachable`` window).
-        grid: The grid they were computed on.
-        sources_xy: Shape (S, 2), believed frame, metres (e.g. visited places).
-        targets_xy: Shape (T, 2), metres.
-        limit_m: Paths longer than this are not searched, metres.
-
-    Returns:
-        Per target, ``(source index, waypoints)`` with waypoints of shape (k, 2), metres, from the
-        source's cell centre to the target's, every cell on the way; None when no source is within
-        ``limit_m`` or the target's (or every source's) cell is not reachable.
-    """
-    h, w = fr.reachable.shape
-    sources_xy = np.asarray(sources_xy, dtype=np.float64).reshape(-1, 2)
-    targets_xy = np.asarray(targets_xy, dtype=np.float64).reshape(-1, 2)
-    out: list[tuple[int, FloatArray] | None] = [None] * len(targets_xy)
-    if h == 0 or len(sources_xy) == 0 or len(targets_xy) == 0:
-        return out
-    f = max(1, int(GEODESIC_CELL_M / grid.cell_m + 1e-9))
-    cell_m = grid.cell_m * f
-    # A path no longer than the limit stays within the limit of its target: search that box only.
-    tr, tc, t_in = grid.cells(targets_xy[:, 0], targets_xy[:, 1])
-    if not t_in.any():
-        return out
-    margin = int(math.ceil(limit_m / cell_m)) + 2
-    b0 = max(0, int((tr[t_in] - fr.row0).min()) // f - margin)
-    b1 = min(-(-h // f), int((tr[t_in] - fr.row0).max()) // f + margin + 1)
-    a0 = max(0, int((tc[t_in] - fr.col0).min()) // f - margin)
-    a1 = min(-(-w // f), int((tc[t_in] - fr.col0).max()) // f + margin + 1)
-    if b1 <= b0 or a1 <= a0:
-        return out
-    reach: BoolArray = fr.reachable[b0 * f:b1 * f, a0 * f:a1 * f]
-    if f > 1:  # search on coarse cells: any reachable fine cell makes its coarse cell reachable
-        reach = block_max(reach, f)
-    ch, cw = int(reach.shape[0]), int(reach.shape[1])
-    idx = np.full(ch * cw, -1, dtype=np.int64)
-    flat = np.flatnonzero(reach.reshape(-1))
-    idx[flat] = np.arange(flat.size)
-    rr, cc = np.divmod(flat, cw)
-    graph = _grid_graph(idx, rr, cc, ch, cw, cell_m=cell_m)
-
-    def node(xy: FloatArray) -> npt.NDArray[np.int64]:
-        r, c, inside = grid.cells(xy[:, 0], xy[:, 1])
-        r, c = r - fr.row0, c - fr.col0
-        ok = inside & (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        r, c = r // f - b0, c // f - a0
-        ok &= (r >= 0) & (r < ch) & (c >= 0) & (c < cw)
-        n = np.full(len(xy), -1, dtype=np.int64)
-        n[ok] = idx[r[ok] * cw + c[ok]]
-        return n
-
-    src_nodes = node(sources_xy)
-    usable = np.flatnonzero(src_nodes >= 0)
-    if usable.size == 0:
-        return out
-    dist, pred, origin = dijkstra(graph, directed=False, indices=src_nodes[usable], return_predecessors=True,
-                                  min_only=True, limit=limit_m)
-    first_source = {int(n): int(i) for i, n in zip(usable[::-1], src_nodes[usable][::-1], strict=True)}
-    for t, tn in enumerate(node(targets_xy)):
-        if tn < 0 or not np.isfinite(dist[tn]):
-            continue
-        chain = [int(tn)]
-        while pred[chain[-1]] >= 0:
-            chain.append(int(pred[chain[-1]]))
-        cells = flat[np.array(chain[::-1])]
-        pr, pc = np.divmod(cells, cw)
-        pts = np.stack([grid.origin_x_m + fr.col0 * grid.cell_m + (pc + a0 + 0.5) * cell_m,
-                        grid.origin_y_m + fr.row0 * grid.cell_m + (pr + b0 + 0.5) * cell_m], axis=1)
-        out[t] = (first_source[int(origin[tn])], pts)
-    return out
-
-
 def frontier_length_m(cells: int, cell_m: float, config: BeliefConfig) -> float:
     """The length of a frontier cluster of ``cells`` cells: its area over the width of the frontier band.
 
@@ -349,7 +236,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
       frontier place before, else the nearest place, else a new hypothetical place there (a visited
       one: nothing to do);
     - the nearest visited place within ``frontier_link_m`` along reachable cells
-      (``visibility.geodesic_paths``) is chained to it: places every ``step_m`` along the path (merged with a
+      (``geodesic.geodesic_paths``) is chained to it: places every ``step_m`` along the path (merged with a
       place within the influence radius: this re-links an orphaned chain), each consecutive pair
       getting the predicted rates, the forward count raised to at least the row's BLOCKED count so
       the link is not below the planner's reachability cut-off;

@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 from scipy.sparse import csr_matrix
 
-from services.belief import frontiers
+from services.belief import geodesic
 
 
 def numpy_graph(mask: np.ndarray, cell_m: float) -> csr_matrix:
-    """The 8-connected graph of ``mask``'s cells as ``frontiers._grid_graph`` built it before it was compiled."""
+    """The 8-connected graph of ``mask``'s cells as ``geodesic._grid_graph`` built it before it was compiled."""
     h, w = mask.shape
     idx = np.full(h * w, -1, dtype=np.int64)
     flat = np.flatnonzero(mask.reshape(-1))
     idx[flat] = np.arange(flat.size)
     rr, cc = np.divmod(flat, w)
     n = rr.size
-    steps = frontiers._FORWARD
+    steps = geodesic._FORWARD
     targets = np.full((n, len(steps)), -1, dtype=np.int64)
     for k, (dr, dc, _) in enumerate(steps):
         r2, c2 = rr + dr, cc + dc
@@ -39,7 +39,7 @@ def test_the_compiled_graph_is_the_numpy_one(seed: int) -> None:
     flat = np.flatnonzero(mask.reshape(-1))
     idx[flat] = np.arange(flat.size)
     rr, cc = np.divmod(flat, w)
-    new = frontiers._grid_graph(idx, rr, cc, h, w, cell_m=0.15)
+    new = geodesic._grid_graph(idx, rr, cc, h, w, cell_m=0.15)
     old = numpy_graph(mask, 0.15)
     for name in ("indptr", "indices", "data"):
         a, b = getattr(new, name), getattr(old, name)

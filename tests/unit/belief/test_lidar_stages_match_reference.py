@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.belief import frontiers, novelty, visibility
+from services.belief import frontiers, geodesic, novelty, visibility
 from services.belief.adapter import BeliefHandler
 from services.belief.config import BeliefConfig, BeliefServiceConfig
 from services.belief.core import Belief
@@ -109,7 +109,7 @@ def test_the_geodesic_graph_is_the_same_matrix(beliefs: list[Belief]) -> None:
         flat = np.flatnonzero(fr.reachable.reshape(-1))
         idx[flat] = np.arange(flat.size)
         rr, cc = np.divmod(flat, w)
-        new = frontiers._grid_graph(idx, rr, cc, h, w, cell_m=b.grid.cell_m)
+        new = geodesic._grid_graph(idx, rr, cc, h, w, cell_m=b.grid.cell_m)
         old = legacy.geodesic_graph(fr, b.grid.cell_m)
         for name in ("indptr", "indices", "data"):
             np.testing.assert_array_equal(getattr(new, name), getattr(old, name), err_msg=name)
