@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from services.belief.graph import BoolArray, FloatArray
+from services.belief.raycast import segments_clear
 from services.belief.visibility import VisibilityGrid
 
 
@@ -67,17 +68,9 @@ class Passage:
         Returns:
             Shape (M,).
         """
-        offsets = np.asarray(offsets, dtype=np.float64).reshape(-1, 2)
-        if offsets.shape[0] == 0:
-            return np.zeros(0, dtype=bool)
-        length = np.hypot(offsets[:, 0], offsets[:, 1])
-        samples = max(2, int(math.ceil(2.0 * float(length.max()) / self.cell_m)) + 1)
-        t = np.linspace(0.0, 1.0, samples)
-        px = x_m + offsets[:, 0, None] * t[None, :]
-        py = y_m + offsets[:, 1, None] * t[None, :]
-        ok = self.at(px, py)
-        near = (length[:, None] * t[None, :]) < skip_m
-        return np.all(ok | near, axis=1)
+        offsets = np.ascontiguousarray(offsets, dtype=np.float64).reshape(-1, 2)
+        return segments_clear(self.ok, self.row0, self.col0, self.origin_x_m, self.origin_y_m, self.cell_m,
+                              float(x_m), float(y_m), offsets, float(skip_m))
 
     def clear(self, a_xy: tuple[float, float], b_xy: tuple[float, float], *, skip_m: float = 0.0) -> bool:
         """Whether the segment ``a``-``b`` is passable (see ``clear_many``)."""

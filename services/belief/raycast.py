@@ -11,6 +11,10 @@ Why compiled: the numpy version built (points, rays, samples) arrays of cell ind
 every sample, also those behind the first wall, with temporaries of ~10 MB per step; it was 60 %
 of a belief step. The loop stops at the first wall and allocates nothing (numba, ``cache=True``:
 compiled once per machine, then loaded).
+
+``segments_clear`` is the loop of ``passage.Passage.clear_many`` (the same float operations, so
+the same answers; it stops at a segment's first impassable sample): the expansion asks it ~70
+times a step, and the numpy version spent ~70 us a call building its arrays of samples.
 """
 
 from __future__ import annotations
@@ -126,3 +130,54 @@ def sweep_free_cells(x_m: float, y_m: float, cos: FloatArray, sin: FloatArray, l
 
     return _sweep_free_cells(float(x_m), float(y_m), f64(cos), f64(sin), f64(limit_m), f64(t_m), float(origin_x_m),
                              float(origin_y_m), float(cell_m), int(shape[0]), int(shape[1]))
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def segments_clear(ok: npt.NDArray[np.bool_], row0: int, col0: int, origin_x: float, origin_y: float, cell_m: float,
+                   x_m: float, y_m: float, offsets: FloatArray,
+                   skip_m: float) -> npt.NDArray[np.bool_]:  # pragma: no cover - compiled
+    """``passage.Passage.clear_many``'s answer by its float operations, sample by sample, stopping at the first miss.
+
+    Every segment is sampled at the same fractions ``np.linspace(0, 1, n)`` (``i / (n - 1)`` as
+    numpy computes it: ``i * (1 / (n - 1))``, the last exactly 1), ``n`` from the longest segment.
+
+    Args:
+        ok: The passable cells of the window.
+        row0: Grid row of the window's first row.
+        col0: Grid column of its first column.
+        origin_x: The grid's origin x, metres.
+        origin_y: Its origin y, metres.
+        cell_m: Its cell side, metres.
+        x_m: Start x, metres.
+        y_m: Start y, metres.
+        offsets: Shape (M, 2), metres.
+        skip_m: Samples nearer the start than this are not checked, metres.
+
+    Returns:
+        Shape (M,): True where every sample is on a passable cell (or nearer than ``skip_m``).
+    """
+    m = offsets.shape[0]
+    out = np.zeros(m, dtype=np.bool_)
+    if m == 0:
+        return out
+    lengths = np.empty(m)
+    longest = 0.0
+    for k in range(m):
+        lengths[k] = np.hypot(offsets[k, 0], offsets[k, 1])
+        longest = max(longest, lengths[k])
+    samples = max(2, int(math.ceil(2.0 * longest / cell_m)) + 1)
+    step = 1.0 / (samples - 1)
+    h, w = ok.shape
+    for k in range(m):
+        clear = True
+        for i in range(samples):
+            t = 1.0 if i == samples - 1 else i * step
+            if lengths[k] * t < skip_m:
+                continue
+            r = int(math.floor(((y_m + offsets[k, 1] * t) - origin_y) / cell_m)) - row0
+            c = int(math.floor(((x_m + offsets[k, 0] * t) - origin_x) / cell_m)) - col0
+            if r < 0 or r >= h or c < 0 or c >= w or not ok[r, c]:
+                clear = False
+                break
+        out[k] = clear
+    return out

@@ -16,6 +16,7 @@ from scipy import ndimage
 from services.belief.frontiers import Frontiers
 from services.belief.graph import BoolArray, FloatArray, IntArray
 from services.belief.novelty import RayFan
+from services.belief.passage import Passage
 from services.belief.visibility import VisibilityGrid
 
 
@@ -186,3 +187,18 @@ def frontier_regions_labelled(grid: VisibilityGrid, x_m: float, y_m: float, *, c
         kept.append(int(sizes[j]))
     pts = np.array(points, dtype=np.float64).reshape(-1, 2)
     return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)
+
+
+def clear_many(p: Passage, x_m: float, y_m: float, offsets: FloatArray, *, skip_m: float = 0.0) -> BoolArray:
+    """``passage.Passage.clear_many`` before it was compiled (issue 14): every sample of every segment at once."""
+    offsets = np.asarray(offsets, dtype=np.float64).reshape(-1, 2)
+    if offsets.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    length = np.hypot(offsets[:, 0], offsets[:, 1])
+    samples = max(2, int(math.ceil(2.0 * float(length.max()) / p.cell_m)) + 1)
+    t = np.linspace(0.0, 1.0, samples)
+    px = x_m + offsets[:, 0, None] * t[None, :]
+    py = y_m + offsets[:, 1, None] * t[None, :]
+    ok = p.at(px, py)
+    near = (length[:, None] * t[None, :]) < skip_m
+    return np.all(ok | near, axis=1)
