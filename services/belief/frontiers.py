@@ -43,17 +43,13 @@ class Frontiers:
     row0: int
     col0: int
 
-    def passable(self, grid: VisibilityGrid, a_xy: tuple[float, float], b_xy: tuple[float, float]) -> bool:
-        """Whether every cell of the segment a-b (sampled every half cell) is in ``reachable``."""
-        length = math.hypot(b_xy[0] - a_xy[0], b_xy[1] - a_xy[1])
-        t = np.linspace(0.0, 1.0, max(2, int(math.ceil(2.0 * length / grid.cell_m)) + 1))
-        rows, cols, inside = grid.cells(a_xy[0] + t * (b_xy[0] - a_xy[0]), a_xy[1] + t * (b_xy[1] - a_xy[1]))
-        rows, cols = rows - self.row0, cols - self.col0
-        h, w = self.reachable.shape
-        ok = inside & (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-        if not ok.all():
-            return False
-        return bool(self.reachable[rows, cols].all())
+    def reaches(self, grid: VisibilityGrid, x_m: float, y_m: float) -> bool:
+        """Whether the cell of the point ``(x_m, y_m)`` is in ``reachable`` (False off the grid or the window)."""
+        row = math.floor((y_m - grid.origin_y_m) / grid.cell_m)
+        col = math.floor((x_m - grid.origin_x_m) / grid.cell_m)
+        r, c = row - self.row0, col - self.col0
+        return (0 <= row < grid.shape[0] and 0 <= col < grid.shape[1] and 0 <= r < self.reachable.shape[0]
+                and 0 <= c < self.reachable.shape[1] and bool(self.reachable[r, c]))
 
 
 def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
@@ -279,8 +275,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         if target >= 0 and editor.visited(target):
             continue
         if target in targets:  # chained before: no new path search (the costly part) while still reachable
-            if not fr.passable(grid, (float(editor.xy[target, 0]), float(editor.xy[target, 1])),
-                               (float(editor.xy[target, 0]), float(editor.xy[target, 1]))):
+            if not fr.reaches(grid, float(editor.xy[target, 0]), float(editor.xy[target, 1])):
                 continue
             floors[target] = max(floors.get(target, 0.0),
                                  config.frontier_depth_m * frontier_length_m(int(size), grid.cell_m, config))

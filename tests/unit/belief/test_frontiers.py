@@ -129,3 +129,16 @@ def test_a_door_in_a_holey_wall_is_a_frontier():
     assert len(fr.points) == 1
     x, y = fr.points[0]
     assert 4.3 < x < 5.05 and 1.9 < y < 2.9
+
+
+def test_reaches_is_the_reachable_cell_of_the_point():
+    g = _corridor_into_the_unknown()
+    fr = frontier_regions(g, 1.0, 1.2, clearance_m=0.22, min_cells=3)
+    rng = np.random.default_rng(0)
+    h, w = fr.reachable.shape
+    for x, y in rng.uniform(-1.0, 9.0, size=(400, 2)):
+        r, c = math.floor(y / CELL) - fr.row0, math.floor(x / CELL) - fr.col0
+        inside = 0 <= math.floor(y / CELL) < g.shape[0] and 0 <= math.floor(x / CELL) < g.shape[1]
+        expected = inside and 0 <= r < h and 0 <= c < w and bool(fr.reachable[r, c])
+        assert fr.reaches(g, float(x), float(y)) == expected
+    assert fr.reaches(g, 1.0, 1.2) and not fr.reaches(g, -0.1, 1.2)
