@@ -14,8 +14,8 @@ does. The predecessor scipy keeps for ``x`` is the first settled neighbour ``u``
 order of distance, so of those neighbours it is the one of least ``d(u)``; only two of equal
 ``d(u)`` (and so of equal edge weight) are ordered by the Fibonacci heap's internals, which
 depend on every cell in the heap. ``cellgraph.walk_back`` follows that rule from the distances
-and says when it meets such a tie; the caller then runs scipy's search itself (1 call of the 58
-recorded at 100 and 1,000 places in the quick benchmark).
+and says when it meets such a tie; the caller then runs scipy's search itself (1 call in 56 on
+office, 196 on campus, 298 on warehouse: the first 200-300 steps of ``benchmarks.drive``).
 
 So the distances may come from any search that gets them right where they matter: the cells on
 a shortest path to a target within the limit. ``cellgraph.distances`` is a Dijkstra that does not

@@ -6,7 +6,8 @@ import numpy as np
 
 from schemas.geometry import sector_of
 from services.belief.config import BeliefConfig
-from services.belief.frontiers import frontier_regions, geodesic_paths, link_frontiers
+from services.belief.frontiers import frontier_regions, link_frontiers
+from services.belief.geodesic import geodesic_paths
 from services.belief.graph import BLOCKED, MapEditor, PlaceMap, row_probabilities
 from services.belief.visibility import VisibilityGrid
 
