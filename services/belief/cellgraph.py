@@ -3,9 +3,10 @@
 Pure: no I/O. ``distances`` and ``walk_back`` are the bounded search of ``geodesic`` (why they
 give scipy's paths: its module docstring). ``forward_edges`` lists, cell by cell in node order,
 the edges to the neighbours after it in raster order (right, then down-left, down, down-right of
-the next row), as the three arrays of a canonical CSR matrix. Why compiled: the numpy version built (nodes, 4) arrays of
-neighbour indices and masks, ~5 ms a step for the ~40k coarse cells of a building's search box,
-for a loop that allocates nothing (numba, ``cache=True``: compiled once per machine).
+the next row), as the three arrays of a canonical CSR matrix. Why compiled: the numpy version
+built (nodes, 4) arrays of neighbour indices and masks, ~5 ms a step for the ~40k coarse cells of
+a building's search box, for a loop that allocates nothing (numba, ``cache=True``: compiled once
+per machine).
 """
 
 from __future__ import annotations
