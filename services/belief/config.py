@@ -96,6 +96,13 @@ class BeliefConfig(_Model):
             its own and that of ``novelty_probes`` points this far away (a coarser fan of half the
             rays), so a place next to a narrow opening is not valued by a single sight line.
         novelty_probes: Points around a place probed for novelty (0: the place itself only).
+        novelty_gap_weight: What a novelty ray sees after it slipped between occupied cells closer
+            than twice ``novelty.SCREEN_RADIUS_M`` (0.5 m: a gap no door is, where the hits of a
+            surface seen at a grazing angle lie apart) counts this much: the probability that such a
+            gap is a real opening. 1 counts it fully, as before: on a generated 150 m² house the
+            robot then toured 100 m after 94 % to places whose novelty was the inside of furniture
+            seen through its grazed face. Measured on 29 runs (11 worlds): 0.5 is best; 0.3 made
+            one run drive to its distance cap, 0.7 and 0.85 stopped one at 94 %.
         novelty_publish_delta_m2: A place is republished when its novelty changed by more than this.
         scan_match_enabled: Correct the believed pose by matching each sweep against the grid, so
             that odometry drift does not smear the grid (and the novelty built on it).
@@ -174,6 +181,7 @@ class BeliefConfig(_Model):
     novelty_floor_m2: float = Field(default=0.05, ge=0.0)
     novelty_reach_m: float = Field(default=0.35, ge=0.0)
     novelty_probes: int = Field(default=0, ge=0, le=16)
+    novelty_gap_weight: float = Field(default=0.5, ge=0.0, le=1.0)
     novelty_publish_delta_m2: float = Field(default=0.1, ge=0.0)
     scan_match_enabled: bool = True
     scan_match_shift_m: float = Field(default=0.2, ge=0.0, le=2.0)

@@ -200,7 +200,8 @@ def _first_step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple
                                    band=derived.band if derived is not None else None)
     places = editor.freeze()
     novelty, touched = estimate_novelty(grid, belief.novelty_m2, places, obs, bx, by, config, floors=floors,
-                                        opaque=derived.opaque if derived is not None else None)
+                                        opaque=derived.opaque if derived is not None else None,
+                                        screen=derived.screen if derived is not None else None)
     new = Belief(places=places, q_ids=readonly(np.array([origin], dtype=np.int64)),
                  q_probs=readonly(np.array([1.0])), believed_x_m=bx, believed_y_m=by, believed_yaw_rad=byaw,
                  localised=True, last_step=obs.step, observations=belief.observations + 1,
@@ -281,7 +282,8 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
     if localised:
         novelty, touched = estimate_novelty(grid, novelty, places, obs, float(editor.xy[place, 0]),
                                             float(editor.xy[place, 1]), config, floors=floors,
-                                            opaque=derived.opaque if derived is not None else None)
+                                            opaque=derived.opaque if derived is not None else None,
+                                            screen=derived.screen if derived is not None else None)
     new = Belief(places=places, q_ids=readonly(ids), q_probs=readonly(probs), believed_x_m=float(bx),
                  believed_y_m=float(by), believed_yaw_rad=pyaw, localised=localised, last_step=obs.step,
                  observations=belief.observations + 1, view_count=max(belief.view_count, obs.view_count),

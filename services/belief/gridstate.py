@@ -4,7 +4,7 @@ Pure: numpy and OpenCV only. ``passage`` (where the body fits), the frontier ban
 ``frontiers`` (cells within a few steps of unseen space), novelty's opaque disc and the scan
 fit's 0.2 m blocks (``relocalise.coarsened``) are *local*: a cell's value depends only on the
 grid's seen and occupied cells within a fixed distance of it (the clearance disc; the band's
-4-connected steps; the opaque disc; the block). A sweep flips the seen or occupied state of cells
+4-connected steps; the opaque and screen discs; the block). A sweep flips the seen or occupied state of cells
 within its range only (``VisibilityGrid.changed``, the box of those cells), so ``derive``
 recomputes the whole-grid masks in that box grown by each operation's reach, from the inputs in
 the box grown by twice the reach (every cell of the output box then sees all of its inputs), and
@@ -22,7 +22,7 @@ import numpy as np
 
 from services.belief.frontiers import frontier_band
 from services.belief.graph import BoolArray, readonly
-from services.belief.novelty import dilate_disc, opaque_reach
+from services.belief.novelty import SCREEN_RADIUS_M, dilate_disc, opaque_reach
 from services.belief.passage import Passage, clearance_cells, free_cells, passage_margin
 from services.belief.relocalise import FIT_CELL_M, CoarseBlocks
 from services.belief.visibility import VisibilityGrid, block_max, opaque_cells
@@ -41,6 +41,7 @@ class GridState:
         passable: Shape of the grid: ``passage``'s passable cells (False outside its window).
         band: Shape of the grid: the frontier band (``frontiers.frontier_band``) over the whole grid.
         opaque: Shape of the grid: the cells that stop a novelty ray (``novelty.opaque_mask``).
+        screen: Shape of the grid: the cells that screen one (``novelty.screen_mask``).
         fit_seen: ``block_max(seen, f)`` of the whole grid on the scan fit's cells
             (``relocalise.FIT_CELL_M``, ``f`` grid cells a side), None when they are the grid's.
         fit_occupied: ``block_max(occ > 0, f)``, likewise.
@@ -52,6 +53,7 @@ class GridState:
     passable: BoolArray
     band: BoolArray
     opaque: BoolArray
+    screen: BoolArray
     seen_box: Box | None
     fit_seen: BoolArray | None = None
     fit_occupied: BoolArray | None = None
@@ -99,6 +101,11 @@ def _opaque(grid: VisibilityGrid, box: Box) -> BoolArray:
     return dilate_disc(grid.occ[r0:r1, c0:c1] > 0, grid.cell_m)
 
 
+def _screen(grid: VisibilityGrid, box: Box) -> BoolArray:
+    r0, r1, c0, c1 = box
+    return dilate_disc(grid.occ[r0:r1, c0:c1] > 0, grid.cell_m, radius_m=SCREEN_RADIUS_M)
+
+
 def _patch(full: BoolArray, out: Box, inner: Box, values: BoolArray) -> None:
     """``full[out] = values[out - inner]`` (``values`` computed on the box ``inner`` containing ``out``)."""
     r0, r1, c0, c1 = out
@@ -132,14 +139,15 @@ def derive(state: GridState | None, grid: VisibilityGrid, *, parent: VisibilityG
         whole = (0, grid.shape[0], 0, grid.shape[1])
         return GridState(seen=grid.seen, radius_m=radius_m, passable=free_cells(grid, whole, radius_m),
                          band=_band(grid, whole, radius_m), opaque=_opaque(grid, whole),
-                         seen_box=_seen_box(grid.seen), **_fit_blocks(grid, None, whole))
+                         screen=_screen(grid, whole), seen_box=_seen_box(grid.seen), **_fit_blocks(grid, None, whole))
     assert state is not None
     return _update(state, grid, radius_m, passable_reach=clearance_cells(radius_m, grid.cell_m),
-                   band_reach=band_reach(radius_m, grid.cell_m), opaque_reach=opaque_reach(grid.cell_m))
+                   band_reach=band_reach(radius_m, grid.cell_m), opaque_reach=opaque_reach(grid.cell_m),
+                   screen_reach=opaque_reach(grid.cell_m, radius_m=SCREEN_RADIUS_M))
 
 
 def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable_reach: int, band_reach: int,
-            opaque_reach: int) -> GridState:
+            opaque_reach: int, screen_reach: int) -> GridState:
     """``state`` (of the grid before the sweep) updated in the box the sweep changed, grown by each mask's reach.
 
     A cell is passable from its own state and the occupied cells of the clearance disc around it
@@ -150,13 +158,14 @@ def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable
     changed lies within ``band_reach`` of the box: on the path, an unseen end inside the box is at
     most ``band_reach`` steps away, an allowed cell beyond it at most ``band_reach - 1``. A cell
     stops a novelty ray when an occupied cell lies in the disc around it (``opaque_reach``: its
-    half side). Each value is recomputed from the cells within its reach, all inside the inner box.
+    half side), screens one likewise (``screen_reach``). Each value is recomputed from the cells
+    within its reach, all inside the inner box.
     """
     assert grid.changed is not None
     changed = grid.changed
     if changed[0] >= changed[1] or changed[2] >= changed[3]:
         return GridState(seen=grid.seen, radius_m=radius_m, passable=state.passable, band=state.band,
-                         opaque=state.opaque, seen_box=state.seen_box, fit_seen=state.fit_seen,
+                         opaque=state.opaque, screen=state.screen, seen_box=state.seen_box, fit_seen=state.fit_seen,
                          fit_occupied=state.fit_occupied)
     shape = grid.shape
     passable, band, opaque = state.passable.copy(), state.band.copy(), state.opaque.copy()
@@ -169,14 +178,18 @@ def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable
     out = _grown(changed, opaque_reach, shape)
     inner = _grown(out, opaque_reach, shape)
     _patch(opaque, out, inner, _opaque(grid, inner))
+    screen = state.screen.copy()
+    out = _grown(changed, screen_reach, shape)
+    inner = _grown(out, screen_reach, shape)
+    _patch(screen, out, inner, _screen(grid, inner))
     box = changed if state.seen_box is None else (min(state.seen_box[0], changed[0]),
                                                   max(state.seen_box[1], changed[1]),
                                                   min(state.seen_box[2], changed[2]),
                                                   max(state.seen_box[3], changed[3]))
-    for mask in (passable, band, opaque):
+    for mask in (passable, band, opaque, screen):
         mask.setflags(write=False)
-    return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, opaque=opaque, seen_box=box,
-                     **_fit_blocks(grid, state, changed))
+    return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, opaque=opaque, screen=screen,
+                     seen_box=box, **_fit_blocks(grid, state, changed))
 
 
 def _fit_blocks(grid: VisibilityGrid, state: GridState | None, changed: Box) -> dict[str, BoolArray | None]:

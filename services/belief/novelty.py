@@ -26,7 +26,7 @@ import numpy as np
 from schemas.perception import Observation
 from services.belief.config import BeliefConfig
 from services.belief.graph import BoolArray, FloatArray, PlaceMap, readonly
-from services.belief.raycast import novelty_weights
+from services.belief.raycast import novelty_weights, screened_weights
 from services.belief.visibility import VisibilityGrid, dilate_occupied, opaque_cells
 
 
@@ -69,6 +69,21 @@ OPAQUE_RADIUS_M = 0.15
 """Occupied cells stop a novelty ray within this distance, metres (``opaque_mask``)."""
 
 
+SCREEN_RADIUS_M = 0.25
+"""Cells within this of an occupied cell screen a novelty ray (``screen_mask``, ``BeliefConfig.novelty_gap_weight``).
+
+Twice it, 0.5 m, is narrower than any door the robot passes (0.8 m) and wider than the gaps
+between the hits of a surface seen at a grazing angle (beams 0.1 m apart at 6 m, 0.3 m apart on
+a face seen at 20 degrees), where a ray with the 0.15 m disc alone slips into the unknown space
+behind the face: inside a piece of furniture or outside the building, never to be seen.
+"""
+
+
+def screen_mask(grid: VisibilityGrid) -> BoolArray:
+    """Cells that screen a novelty ray: occupied cells dilated by a disc of ``SCREEN_RADIUS_M``."""
+    return dilate_disc(grid.occ > 0, grid.cell_m, radius_m=SCREEN_RADIUS_M)
+
+
 def opaque_mask(grid: VisibilityGrid, *, radius_m: float = OPAQUE_RADIUS_M) -> BoolArray:
     """Cells that stop a novelty ray: occupied cells dilated by a disc of ``radius_m`` (at least one cell).
 
@@ -102,15 +117,21 @@ def dilate_disc(occupied: BoolArray, cell_m: float, *, radius_m: float = OPAQUE_
     return cv2.dilate(occupied.astype(np.uint8), disc, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
 
 
-def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,
-                     opaque: BoolArray | None = None) -> FloatArray:
+def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *, opaque: BoolArray | None = None,
+                     gap_weight: float = 1.0, screen: BoolArray | None = None) -> FloatArray:
     """Unknown area (m²) visible from each point, unknown cells transparent, occupied ones opaque.
+
+    What a ray sees after it crossed a screen cell (``screen_mask``: it slipped through a gap
+    narrower than a door) counts ``gap_weight``: the expectation over "the gap is an opening"
+    (``gap_weight``) and "it is a surface the lidar hit too sparsely" (the rest).
 
     Args:
         grid: The visibility grid.
         xy: Points, shape (P, 2), believed frame, metres.
         fan: The ray fan (range, angular and radial resolution).
         opaque: ``opaque_mask(grid)`` if already computed.
+        gap_weight: In [0, 1]; 1 counts what lies beyond a screen fully (no screen is needed).
+        screen: ``screen_mask(grid)`` if already computed.
 
     Returns:
         Shape (P,), m², non-negative; samples outside the grid count as unknown but nothing beyond
@@ -127,15 +148,22 @@ def expected_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, *,
         return np.zeros(0)
     if opaque is None:
         opaque = opaque_mask(grid)
-    weights = novelty_weights(pts, fan.dx, fan.dy, fan.opaque_from, seen=grid.seen, opaque=opaque,
-                              origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m)
-    return weights.astype(np.float64) * fan.unit_m2
+    if gap_weight >= 1.0:
+        weights = novelty_weights(pts, fan.dx, fan.dy, fan.opaque_from, seen=grid.seen, opaque=opaque,
+                                  origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m, cell_m=grid.cell_m)
+        return weights.astype(np.float64) * fan.unit_m2
+    if screen is None:
+        screen = screen_mask(grid)
+    total, open_ = screened_weights(pts, fan.dx, fan.dy, fan.opaque_from, seen=grid.seen, opaque=opaque,
+                                    screen=screen, origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m,
+                                    cell_m=grid.cell_m)
+    return (gap_weight * total + (1.0 - gap_weight) * open_).astype(np.float64) * fan.unit_m2
 
 
 def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, places: PlaceMap, obs: Observation,
                      place_x_m: float, place_y_m: float, config: BeliefConfig, *,
-                     floors: dict[int, float] | None = None,
-                     opaque: BoolArray | None = None) -> tuple[FloatArray | None, tuple[int, ...]]:
+                     floors: dict[int, float] | None = None, opaque: BoolArray | None = None,
+                     screen: BoolArray | None = None) -> tuple[FloatArray | None, tuple[int, ...]]:
     """Re-estimate some places' expected novelty after a sweep (nothing without one).
 
     Only a bounded set of places is re-estimated per step (``novelty_budget``): every place never
@@ -154,6 +182,7 @@ def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, pl
         floors: Place id -> least novelty, m² (the frontier places of ``link_frontiers``: a sight
             line through a slit the dilated ray casting cannot pass still promises that much).
         opaque: ``opaque_mask(grid)`` if already computed (``gridstate.GridState.opaque``).
+        screen: ``screen_mask(grid)`` if already computed (``gridstate.GridState.screen``).
 
     Returns:
         ``(novelty, changed)``: per-place novelty (shape (N,)) and the ids of the places whose
@@ -180,7 +209,8 @@ def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, pl
         chosen = np.union1d(chosen, worth)
     range_m = min(config.novelty_range_m, scan.range_max_m)
     fan = ray_fan(range_m, rays=config.novelty_rays, step_m=config.novelty_step_m)
-    values = _place_novelty(grid, places.xy[chosen], fan, range_m, config, opaque) if len(chosen) else np.zeros(0)
+    values = (_place_novelty(grid, places.xy[chosen], fan, range_m, config, opaque, screen) if len(chosen)
+              else np.zeros(0))
     if floor_ids.size:
         at = np.searchsorted(chosen, floor_ids)
         values[at] = np.maximum(values[at], [floors[int(i)] for i in floor_ids])  # type: ignore[index]
@@ -192,7 +222,7 @@ def estimate_novelty(grid: VisibilityGrid | None, novelty: FloatArray | None, pl
 
 
 def _place_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, range_m: float, config: BeliefConfig,
-                   opaque: BoolArray | None = None) -> FloatArray:
+                   opaque: BoolArray | None = None, screen: BoolArray | None = None) -> FloatArray:
     """Expected novelty of places (m², shape (P,)): the largest over each place and its probes.
 
     The probes are ``novelty_probes`` points at ``novelty_reach_m`` around the place (those in a
@@ -200,7 +230,10 @@ def _place_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, range_m: f
     """
     if opaque is None:
         opaque = opaque_mask(grid)
-    values = expected_novelty(grid, xy, fan, opaque=opaque)
+    gap = config.novelty_gap_weight
+    if gap < 1.0 and screen is None:
+        screen = screen_mask(grid)
+    values = expected_novelty(grid, xy, fan, opaque=opaque, gap_weight=gap, screen=screen)
     k = config.novelty_probes
     if k == 0 or config.novelty_reach_m <= 0 or len(xy) == 0:
         return values
@@ -212,5 +245,5 @@ def _place_novelty(grid: VisibilityGrid, xy: FloatArray, fan: RayFan, range_m: f
     coarse = ray_fan(range_m, rays=max(8, config.novelty_rays // 2), step_m=2.0 * config.novelty_step_m)
     probed = np.zeros(len(probes))
     if ok.any():
-        probed[ok] = expected_novelty(grid, probes[ok], coarse, opaque=opaque)
+        probed[ok] = expected_novelty(grid, probes[ok], coarse, opaque=opaque, gap_weight=gap, screen=screen)
     return np.maximum(values, probed.reshape(len(xy), k).max(axis=1))

@@ -81,6 +81,66 @@ def novelty_weights(xy: FloatArray, dx: FloatArray, dy: FloatArray, opaque_from:
 
 
 @njit(cache=True, nogil=True, fastmath=False)
+def _weights_screened(px: FloatArray, py: FloatArray, dx: FloatArray, dy: FloatArray, opaque_from: int,
+                      seen: npt.NDArray[np.bool_], opaque: npt.NDArray[np.bool_], screen: npt.NDArray[np.bool_],
+                      origin_x: float, origin_y: float, cell: float, out: IntArray,
+                      out_open: IntArray) -> None:  # pragma: no cover - compiled
+    h, w = seen.shape
+    rays, samples = dx.shape
+    for p in range(px.shape[0]):
+        total = 0
+        open_ = 0
+        for r in range(rays):
+            clear = False  # the ray has left the screen it may have started in
+            screened = False  # ... and crossed one since
+            for s in range(samples):
+                row = math.floor((py[p] + dy[r, s] - origin_y) / cell)
+                col = math.floor((px[p] + dx[r, s] - origin_x) / cell)
+                if 0 <= row < h and 0 <= col < w:
+                    if s >= opaque_from:
+                        if opaque[row, col]:
+                            break
+                        if screen[row, col]:
+                            screened = screened or clear
+                        else:
+                            clear = True
+                    if not seen[row, col]:
+                        total += 2 * s + 1
+                        if not screened:
+                            open_ += 2 * s + 1
+                else:
+                    total += 2 * s + 1
+                    if not screened:
+                        open_ += 2 * s + 1
+        out[p] = total
+        out_open[p] = open_
+
+
+def screened_weights(xy: FloatArray, dx: FloatArray, dy: FloatArray, opaque_from: int, *,
+                     seen: npt.NDArray[np.bool_], opaque: npt.NDArray[np.bool_], screen: npt.NDArray[np.bool_],
+                     origin_x_m: float, origin_y_m: float, cell_m: float) -> tuple[IntArray, IntArray]:
+    """``novelty_weights``, and the same sums over the samples before the ray crossed a ``screen`` cell.
+
+    A ray that starts among screen cells (a point near a wall) is screened only by one it meets
+    after it has left them. ``screen`` holds ``opaque`` (the wider disc around the same occupied
+    cells), so the second sum is at most the first.
+
+    Returns:
+        ``(total, open)``, each shape (P,), non-negative integers.
+    """
+    pts = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(pts), dtype=np.int64)
+    out_open = np.zeros(len(pts), dtype=np.int64)
+    if len(pts):
+        _weights_screened(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
+                          np.ascontiguousarray(dx, dtype=np.float64), np.ascontiguousarray(dy, dtype=np.float64),
+                          int(opaque_from), np.ascontiguousarray(seen, dtype=np.bool_),
+                          np.ascontiguousarray(opaque, dtype=np.bool_), np.ascontiguousarray(screen, dtype=np.bool_),
+                          float(origin_x_m), float(origin_y_m), float(cell_m), out, out_open)
+    return out, out_open
+
+
+@njit(cache=True, nogil=True, fastmath=False)
 def _sweep_free_cells(x: float, y: float, cos: FloatArray, sin: FloatArray, limit: FloatArray, t: FloatArray,
                       origin_x: float, origin_y: float, cell: float, h: int,
                       w: int) -> tuple[IntArray, IntArray]:  # pragma: no cover - compiled

@@ -19,7 +19,7 @@ from services.belief import core
 from services.belief.config import BeliefConfig, BeliefServiceConfig
 from services.belief.frontiers import Frontiers, frontier_band, frontier_regions
 from services.belief.gridstate import GridState, _seen_box, _update, band_reach, derive
-from services.belief.novelty import opaque_mask
+from services.belief.novelty import SCREEN_RADIUS_M, opaque_mask, opaque_reach, screen_mask
 from services.belief.passage import clearance_cells, free_cells, passage
 from services.belief.relocalise import GridFit
 from services.belief.visibility import VisibilityGrid, dilate_occupied, opaque_cells
@@ -46,6 +46,8 @@ def differences(state: GridState, grid: VisibilityGrid) -> list[str]:
         out.append(f"band: {int((state.band != band).sum())} cells")
     if not np.array_equal(state.opaque, opaque_mask(grid)):
         out.append(f"opaque: {int((state.opaque != opaque_mask(grid)).sum())} cells")
+    if not np.array_equal(state.screen, screen_mask(grid)):
+        out.append(f"screen: {int((state.screen != screen_mask(grid)).sum())} cells")
     if grid.occupied_count is not None and grid.occupied_count != int(np.count_nonzero(grid.occ > 0)):
         out.append(f"occupied count {grid.occupied_count}")
     fit, ref = GridFit(grid, blocks=state.fit_blocks()), GridFit(grid)
@@ -137,19 +139,21 @@ def test_masks_follow_random_sweeps(seed: int) -> None:
         grid = VisibilityGrid(seen=seen, occ=occ, origin_x_m=grid.origin_x_m, origin_y_m=grid.origin_y_m,
                               cell_m=grid.cell_m, opaque=dilate_occupied(occ > 0))
     state = derive(None, grid, parent=None, radius_m=RADIUS_M)
-    caught = {"passable": 0, "band": 0, "opaque": 0}
+    caught = {"passable": 0, "band": 0, "opaque": 0, "screen": 0}
+    screen = opaque_reach(grid.cell_m, radius_m=SCREEN_RADIUS_M)
     for _ in range(60):
         nxt = random_sweep(grid, rng)
         reach = clearance_cells(RADIUS_M, grid.cell_m), band_reach(RADIUS_M, grid.cell_m)
-        for name, short in (("passable", (reach[0] - 1, reach[1], 3)), ("band", (reach[0], reach[1] - 1, 3)),
-                            ("opaque", (*reach, 2))):
+        for name, short in (("passable", (reach[0] - 1, reach[1], 3, screen)),
+                            ("band", (reach[0], reach[1] - 1, 3, screen)), ("opaque", (*reach, 2, screen)),
+                            ("screen", (*reach, 3, screen - 1))):
             wrong = _update(state, nxt, RADIUS_M, passable_reach=short[0], band_reach=short[1],
-                            opaque_reach=short[2])
+                            opaque_reach=short[2], screen_reach=short[3])
             caught[name] += any(d.startswith(name) for d in differences(wrong, nxt))
         state = derive(state, nxt, parent=grid, radius_m=RADIUS_M)
         assert differences(state, nxt) == []
         grid = nxt
-    assert caught["passable"] > 0 and caught["opaque"] > 0  # the comparison sees a reach one cell short
+    assert caught["passable"] > 0 and caught["opaque"] > 0 and caught["screen"] > 0  # a reach one cell short
     if seed % 2:
         assert caught["band"] > 0
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from services.belief.novelty import expected_novelty, ray_fan
+from services.belief.raycast import novelty_weights, screened_weights
 from services.belief.visibility import VisibilityGrid, integrate_scan, match_scan
 
 ANGLES = np.linspace(-math.pi, math.pi, 360, endpoint=False)
@@ -152,3 +153,49 @@ def test_a_fan_sweep_sees_nothing_behind_the_sensor():
     cy = grid.origin_y_m + (rows + 0.5) * grid.cell_m
     blind = (cx < -0.5) & (np.abs(cy) < 0.5 * np.abs(cx)) & (np.hypot(cx, cy) < 7.5)
     assert not grid.seen[blind].any(), "the blind quarter behind the sensor stays unseen"
+
+
+def _room_with_east_wall(*, hit_every: int = 1, door_cells: int = 0) -> VisibilityGrid:
+    """A seen room (|x|, |y| <= 2 m, 0.05 m cells) with unknown space behind its east wall.
+
+    The east wall is hit every ``hit_every`` cells only (a face grazed by the beams) or holds a door
+    of ``door_cells`` cells in its middle.
+    """
+    g = VisibilityGrid.empty(0.0, 0.0, extent_m=20.0, cell_m=0.05)
+    seen, occ = np.zeros(g.shape, dtype=bool), np.zeros(g.shape, dtype=np.int8)
+    rows, cols, _ = g.cells(np.array([-2.0, 2.0]), np.array([-2.0, 2.0]))
+    r0, r1, c0, c1 = int(rows[0]), int(rows[1]), int(cols[0]), int(cols[1])
+    seen[r0:r1 + 1, c0:c1 + 1] = True
+    occ[r0:r1 + 1, c0] = occ[r0, c0:c1 + 1] = occ[r1, c0:c1 + 1] = 2
+    occ[r0:r1 + 1:hit_every, c1] = 2
+    mid = (r0 + r1) // 2
+    occ[mid - door_cells // 2:mid + door_cells // 2, c1] = 0
+    return VisibilityGrid(seen=seen, occ=occ, origin_x_m=g.origin_x_m, origin_y_m=g.origin_y_m, cell_m=g.cell_m)
+
+
+def test_novelty_through_gaps_narrower_than_a_door_counts_the_gap_weight_a_door_stays_open():
+    """A face whose hits lie 0.4 m apart hides what is behind it (a house: 100 m of tour to furniture)."""
+    fan = ray_fan(12.0, rays=360, step_m=0.05)
+    at = np.array([[0.0, 0.0], [1.5, 0.0]])
+    grazed, door = _room_with_east_wall(hit_every=8), _room_with_east_wall(door_cells=16)
+    full, weighed = expected_novelty(grazed, at, fan), expected_novelty(grazed, at, fan, gap_weight=0.3)
+    assert np.all(full > 5.0) and np.allclose(weighed, 0.3 * full, rtol=0.1)
+    full, weighed = expected_novelty(door, at, fan), expected_novelty(door, at, fan, gap_weight=0.3)
+    assert np.all(full > 15.0) and np.all(weighed > 0.65 * full)  # most rays pass the middle of a 0.8 m door
+    assert np.all(expected_novelty(_room_with_east_wall(), at, fan, gap_weight=0.3) == 0.0)
+
+
+def test_the_screened_ray_casting_counts_what_the_plain_one_does_and_less_behind_a_screen():
+    rng = np.random.default_rng(5)
+    seen, opaque = rng.random((120, 120)) < 0.6, rng.random((120, 120)) < 0.02
+    screen = opaque | (rng.random((120, 120)) < 0.05)
+    fan = ray_fan(4.0, rays=72, step_m=0.1)
+    xy = rng.uniform(1.0, 5.0, (40, 2))
+    grid = {"origin_x_m": 0.0, "origin_y_m": 0.0, "cell_m": 0.05}
+    plain = novelty_weights(xy, fan.dx, fan.dy, fan.opaque_from, seen=seen, opaque=opaque, **grid)
+    total, open_ = screened_weights(xy, fan.dx, fan.dy, fan.opaque_from, seen=seen, opaque=opaque, screen=screen,
+                                    **grid)
+    assert np.array_equal(total, plain) and np.all(open_ <= total) and np.any(open_ < total)
+    _, unscreened = screened_weights(xy, fan.dx, fan.dy, fan.opaque_from, seen=seen, opaque=opaque,
+                                     screen=np.zeros_like(screen), **grid)
+    assert np.array_equal(unscreened, plain)
