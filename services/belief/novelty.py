@@ -12,7 +12,11 @@ a polar integral (``r dtheta dr`` is the area a sample stands for), so cells cro
 are not counted twice. The samples sit at ``r = (s + 1/2) dr``, so the sum is an integer times
 ``dtheta dr^2 / 2`` (``raycast.novelty_weights``, compiled, each ray stopping at its first wall).
 A place inside a seen room reveals ~0; one at the door of an unseen room
-reveals about that room's area. ``estimate_novelty`` re-estimates a bounded set of places per step.
+reveals about that room's area. What a ray sees after it slipped between occupied cells closer
+than a door is wide (through a cell of ``screen_mask``) counts ``novelty_gap_weight``: such a gap
+is more often the sparse hits of a face the beams grazed than an opening, and behind a face lies
+unknown space no look will ever show. ``estimate_novelty`` re-estimates a bounded set of places per
+step.
 """
 
 from __future__ import annotations
