@@ -29,28 +29,6 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 
-@njit(cache=True, nogil=True, fastmath=False)
-def _weights(px: FloatArray, py: FloatArray, dx: FloatArray, dy: FloatArray, opaque_from: int,
-             seen: npt.NDArray[np.bool_], opaque: npt.NDArray[np.bool_], origin_x: float, origin_y: float,
-             cell: float, out: IntArray) -> None:  # pragma: no cover - compiled
-    h, w = seen.shape
-    rays, samples = dx.shape
-    for p in range(px.shape[0]):
-        total = 0
-        for r in range(rays):
-            for s in range(samples):
-                row = math.floor((py[p] + dy[r, s] - origin_y) / cell)
-                col = math.floor((px[p] + dx[r, s] - origin_x) / cell)
-                if 0 <= row < h and 0 <= col < w:
-                    if s >= opaque_from and opaque[row, col]:
-                        break
-                    if not seen[row, col]:
-                        total += 2 * s + 1
-                else:
-                    total += 2 * s + 1
-        out[p] = total
-
-
 def novelty_weights(xy: FloatArray, dx: FloatArray, dy: FloatArray, opaque_from: int, *,
                     seen: npt.NDArray[np.bool_], opaque: npt.NDArray[np.bool_], origin_x_m: float, origin_y_m: float,
                     cell_m: float) -> IntArray:
@@ -70,14 +48,9 @@ def novelty_weights(xy: FloatArray, dx: FloatArray, dy: FloatArray, opaque_from:
     Returns:
         Shape (P,), non-negative integers.
     """
-    pts = np.ascontiguousarray(xy, dtype=np.float64).reshape(-1, 2)
-    out = np.zeros(len(pts), dtype=np.int64)
-    if len(pts):
-        _weights(np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
-                 np.ascontiguousarray(dx, dtype=np.float64), np.ascontiguousarray(dy, dtype=np.float64),
-                 int(opaque_from), np.ascontiguousarray(seen, dtype=np.bool_),
-                 np.ascontiguousarray(opaque, dtype=np.bool_), float(origin_x_m), float(origin_y_m), float(cell_m), out)
-    return out
+    total, _ = screened_weights(xy, dx, dy, opaque_from, seen=seen, opaque=opaque, screen=opaque,
+                                origin_x_m=origin_x_m, origin_y_m=origin_y_m, cell_m=cell_m)
+    return total  # a screen of the opaque cells screens nothing: a ray stops at them first
 
 
 @njit(cache=True, nogil=True, fastmath=False)
