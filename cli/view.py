@@ -27,7 +27,7 @@ from pathlib import Path
 
 from evaluation.view import BusFeed, ViewServer
 from evaluation.viewmodel import ViewModel
-from runtime.bus import ZenohBus
+from runtime.bus import ZenohBus, describe_zenoh_error
 from runtime.settings import add_connection_args, zenoh_settings_from_args
 from runtime.supervisor import running_compositions
 from schemas.errors import CogmapError
@@ -104,7 +104,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     except Exception as exc:  # zenoh raises its own ZError type when it cannot connect
         if type(exc).__module__.startswith("zenoh") or "zenoh" in type(exc).__name__.lower():
-            sys.stderr.write(f"cogmap view: cannot connect to {', '.join(args.connect or ['the router'])}: {exc}\n")
+            sys.stderr.write(f"cogmap view: cannot connect to {', '.join(args.connect or ['the router'])}: "
+                             f"{describe_zenoh_error(exc)}\n")
             return 1
         raise
     return 0

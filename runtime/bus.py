@@ -8,6 +8,7 @@ error, never raw bytes.
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Protocol, TypeVar
@@ -264,4 +265,36 @@ def key_matches(key_expr: str, key: str) -> bool:
                          "trailing '/')") from exc
 
 
-__all__ = ["Bus", "Closeable", "Responder", "SchemaMismatch", "ZenohBus", "encoding_for", "key_matches"]
+def check_key_expr(key_expr: str) -> None:
+    """Raise ``ValueError`` saying why, if ``key_expr`` is not a valid zenoh key expression.
+
+    Examples:
+        >>> check_key_expr("cogmap/*/sim/**")
+        >>> check_key_expr("cogmap/#")
+        Traceback (most recent call last):
+        ...
+        ValueError: invalid key expression 'cogmap/#': `#` and `?` are forbidden characters
+    """
+    try:
+        zenoh.KeyExpr(key_expr)
+    except zenoh.ZError as exc:
+        reason = describe_zenoh_error(exc).removeprefix(f"Invalid Key Expr `{key_expr}`: ")
+        raise ValueError(f"invalid key expression {key_expr!r}: {reason}") from exc
+
+
+_RUST_LOCATION = re.compile(r"\s+at\s+\S+\.rs:\d+\.?$")
+
+
+def describe_zenoh_error(exc: BaseException) -> str:
+    """Zenoh's message of ``exc`` without the Rust source location it ends with (for one-line errors).
+
+    Examples:
+        >>> describe_zenoh_error(RuntimeError("Unable to connect to any of [Single(tcp/127.0.0.1:7447)]. "
+        ...                                   "Timeout! at /root/.cargo/zenoh/src/net/runtime/orchestrator.rs:388."))
+        'Unable to connect to any of [Single(tcp/127.0.0.1:7447)]. Timeout!'
+    """
+    return _RUST_LOCATION.sub("", str(exc)) or type(exc).__name__
+
+
+__all__ = ["Bus", "Closeable", "Responder", "SchemaMismatch", "ZenohBus", "check_key_expr", "describe_zenoh_error",
+           "encoding_for", "key_matches"]

@@ -25,7 +25,7 @@ from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 
-from runtime.bus import ZenohBus
+from runtime.bus import ZenohBus, check_key_expr, describe_zenoh_error
 from runtime.settings import add_connection_args, zenoh_settings_from_args
 from schemas.codec import CodecError, decode_any
 from schemas.health import Health
@@ -153,6 +153,11 @@ def main_monitor(argv: Sequence[str]) -> int:
     args = parser.parse_args(argv)
     monitor = Monitor(echo=args.echo)
     key = args.keyexpr or robot_keyspace(args.robot_id)
+    try:
+        check_key_expr(key)  # before connecting: a typo is not a connection error
+    except ValueError as exc:
+        sys.stderr.write(f"cogmap monitor: {exc}\n")
+        return 2
     deadline = time.monotonic() + args.duration if args.duration > 0 else float("inf")
     show_table = not args.json and not args.echo
     console = Console(file=sys.stdout)
@@ -174,7 +179,7 @@ def main_monitor(argv: Sequence[str]) -> int:
                 if live is not None:
                     live.stop()
     except Exception as exc:  # zenoh raises its own ZError type
-        sys.stderr.write(f"cogmap monitor: cannot connect: {exc}\n")
+        sys.stderr.write(f"cogmap monitor: cannot connect: {describe_zenoh_error(exc)}\n")
         return 1
     if args.json:
         sys.stdout.write(json.dumps(monitor.snapshot(), indent=1) + "\n")
@@ -206,7 +211,7 @@ def main_graph(argv: Sequence[str]) -> int:
             alive = sorted(bus.alive_services())
             sub.undeclare()
     except Exception as exc:  # zenoh raises its own ZError type
-        sys.stderr.write(f"cogmap graph: cannot connect: {exc}\n")
+        sys.stderr.write(f"cogmap graph: cannot connect: {describe_zenoh_error(exc)}\n")
         return 1
     observed: dict[str, list[str]] = {}
     prefix = f"cogmap/{args.robot_id}/"

@@ -6,7 +6,8 @@ import io
 
 from rich.console import Console
 
-from runtime.monitor import Monitor
+from runtime.bus import ZenohBus
+from runtime.monitor import Monitor, main_monitor
 from schemas.codec import encode
 from schemas.health import Health
 from schemas.motion import Twist
@@ -35,3 +36,14 @@ def test_table_without_health_has_only_keys():
     out = io.StringIO()
     Console(file=out, width=120).print(Monitor().table())
     assert "keys" in out.getvalue() and "services" not in out.getvalue()
+
+
+def test_a_bad_key_expression_is_one_line_before_connecting(monkeypatch, capsys):
+    def refuse(*args, **kwargs):
+        raise AssertionError("connected")
+
+    monkeypatch.setattr(ZenohBus, "open", refuse)
+    assert main_monitor(["cogmap//tb3", "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err == "cogmap monitor: invalid key expression 'cogmap//tb3': empty chunks are forbidden, as well as " \
+                  "leading and trailing slashes\n", err
