@@ -15,8 +15,8 @@ Every message's log time is the run's **simulated** time (the latest ``stamp_ns`
 in file order). Chunks are
 flushed and synced to disk every second; SIGINT or SIGTERM finishes the file (summary and index).
 A SIGKILL (or a power cut) leaves every chunk flushed before it, without the summary: the file is
-then read in streaming mode (``cogmap replay``, ``cogmap replay --info``, this module's
-``RecordingReader``) and loses at most the last second; ``cogmap replay --repair OUT.mcap FILE``
+then read in streaming mode (``cogmap replay``, ``cogmap replay --info``,
+``evaluation/recorded.py``) and loses at most the last second; ``cogmap replay --repair OUT.mcap FILE``
 (or the mcap CLI's ``mcap recover``) writes a finished copy for tools that need an index.
 
 Queries and their replies (camera frames, map snapshots) are not published samples, so they are
@@ -30,8 +30,8 @@ import logging
 import os
 import queue
 import signal
-import struct
 import sys
+import tempfile
 import threading
 import time
 from collections import Counter
@@ -42,19 +42,15 @@ from pathlib import Path
 from typing import IO, Any
 
 import mcap
-import zstandard
-from mcap.exceptions import McapError
-from mcap.records import Channel, Metadata, Schema
-from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
 from evaluation import foxglove
 from evaluation.errors import RecordingError
-from runtime.bus import Bus, Closeable, ZenohBus
+from runtime.bus import Bus, Closeable, ZenohBus, check_key_expr, describe_zenoh_error
 from runtime.settings import add_connection_args, zenoh_settings_from_args
 from schemas.base import REGISTRY, Message
 from schemas.codec import CodecError, decode_body, parse_encoding
+from schemas.errors import ConfigError
 from schemas.keys import ROOT, robot_keyspace
 from schemas.simulator import LaserScan, Odometry, TruthState
 
@@ -76,6 +72,33 @@ def robot_of(key: str) -> str | None:
     """The robot id segment of a cogmap key (``cogmap/<robot>/...``), None for a foreign key."""
     parts = key.split("/")
     return parts[1] if len(parts) > 2 and parts[0] == ROOT else None
+
+
+def _check_folder(path: Path) -> None:
+    """Raise ``RecordingError`` if ``path`` is a folder or lies under a file (mkdir would say "File exists")."""
+    if path.is_dir():
+        raise RecordingError(f"cannot create {path}: it is a folder; name the .mcap file to write")
+    for folder in path.parents:
+        if folder.exists():
+            if not folder.is_dir():
+                raise RecordingError(f"cannot create {path}: {folder} is a file, not a folder")
+            return
+
+
+def check_output(path: Path) -> None:
+    """Raise ``RecordingError`` now if ``path`` cannot be written, leaving an existing file as it is.
+
+    ``cogmap record`` calls it before it connects, so a bad path is its own error, not a connection
+    timeout, and the folder is probed with a temporary file (a read-only disk shows here).
+    """
+    _check_folder(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".cogmap-probe-", dir=path.parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise RecordingError(f"cannot create {path}: {exc.strerror or exc}") from exc
 
 
 class RecordingWriter:
@@ -104,6 +127,7 @@ class RecordingWriter:
         self._raw_channels: dict[tuple[str, str], int] = {}
         self._fox_channels: dict[str, int] = {}
         self._fox_schemas: dict[str, int] = {}
+        _check_folder(path)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             self._file: IO[bytes] = open(path, "wb")  # closed by close()
@@ -325,128 +349,6 @@ def free_path(path: Path) -> Path:
     return candidate
 
 
-# --- reading ------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class RecordedMessage:
-    """One message of a recording, with its channel's description."""
-
-    topic: str
-    message_encoding: str
-    schema: str
-    metadata: dict[str, str]
-    log_time_ns: int
-    publish_time_ns: int
-    data: bytes
-    channel_id: int = 0
-
-    @property
-    def is_raw(self) -> bool:
-        """A raw cogmap channel (the bytes that were on the wire), as opposed to a Foxglove one."""
-        return self.message_encoding == RAW_ENCODING and "encoding" in self.metadata
-
-
-class RecordingReader:
-    """Reads a recording front to back in streaming mode, so a file cut short by a crash still reads.
-
-    Iterate it for the messages in file order (the order they arrived in). After the iteration,
-    ``truncated`` tells whether the file ended before its footer, and ``metadata`` holds the
-    file's metadata records.
-
-    Raises:
-        RecordingError: the file cannot be opened or is not an MCAP file.
-    """
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.truncated = False
-        self.metadata: dict[str, dict[str, str]] = {}
-        self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, Channel] = {}
-
-    def __iter__(self) -> Iterator[RecordedMessage]:
-        try:
-            stream = open(self.path, "rb")  # closed below
-        except OSError as exc:
-            raise RecordingError(f"cannot open {self.path}: {exc.strerror or exc}") from exc
-        with stream:
-            magic = stream.read(len(MAGIC))
-            if len(magic) < len(MAGIC) and MAGIC.startswith(magic):
-                self.truncated = True  # killed before its header reached the disk
-                return
-            if magic != MAGIC:
-                raise RecordingError(f"{self.path} is not an MCAP file")
-            stream.seek(0)
-            records = StreamReader(stream, validate_crcs=False).records
-            while True:
-                try:
-                    record = next(records)
-                except StopIteration:
-                    return
-                except (McapError, struct.error, zstandard.ZstdError, EOFError, ValueError):
-                    self.truncated = True
-                    return
-                if isinstance(record, Schema):
-                    self.schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    self.channels[record.id] = record
-                elif isinstance(record, Metadata):
-                    self.metadata[record.name] = dict(record.metadata)
-                elif isinstance(record, McapMessage):
-                    channel = self.channels.get(record.channel_id)
-                    if channel is None:
-                        continue
-                    schema = self.schemas.get(channel.schema_id)
-                    yield RecordedMessage(
-                        topic=channel.topic, message_encoding=channel.message_encoding,
-                        schema=schema.name if schema is not None else channel.metadata.get("schema", ""),
-                        metadata=dict(channel.metadata), log_time_ns=record.log_time,
-                        publish_time_ns=record.publish_time, data=record.data, channel_id=record.channel_id)
-
-
-def repair_recording(source: Path, target: Path) -> tuple[int, bool]:
-    """Copy every readable message of ``source`` into a finished ``target`` with summary and index.
-
-    A recording cut by a SIGKILL has no summary; tools that need an index (seeking readers) read
-    the copy. Returns the number of messages copied and whether ``source`` was truncated.
-
-    Raises:
-        RecordingError: ``source`` cannot be read or ``target`` written (or they are the same file).
-    """
-    if target.resolve() == source.resolve():
-        raise RecordingError(f"repair {source} into another file, not itself")
-    reader = RecordingReader(source)
-    schema_ids: dict[int, int] = {}
-    channel_ids: dict[int, int] = {}
-    copied = 0
-    try:
-        with open(target, "wb") as f:
-            writer = Writer(f)
-            writer.start(profile=PROFILE, library=LIBRARY)
-            for msg in reader:
-                if msg.channel_id not in channel_ids:
-                    channel = reader.channels[msg.channel_id]
-                    schema_id = 0
-                    if channel.schema_id:
-                        if channel.schema_id not in schema_ids:
-                            schema = reader.schemas[channel.schema_id]
-                            schema_ids[channel.schema_id] = writer.register_schema(
-                                name=schema.name, encoding=schema.encoding, data=schema.data)
-                        schema_id = schema_ids[channel.schema_id]
-                    channel_ids[msg.channel_id] = writer.register_channel(
-                        topic=channel.topic, message_encoding=channel.message_encoding, schema_id=schema_id,
-                        metadata=dict(channel.metadata))
-                writer.add_message(channel_id=channel_ids[msg.channel_id], log_time=msg.log_time_ns,
-                                   publish_time=msg.publish_time_ns, data=msg.data)
-                copied += 1
-            for name, data in reader.metadata.items():
-                writer.add_metadata(name, data)
-            writer.finish()
-    except OSError as exc:
-        raise RecordingError(f"cannot write {target}: {exc.strerror or exc}") from exc
-    return copied, reader.truncated
-
-
 # --- the command --------------------------------------------------------------------------------
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -464,6 +366,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--raw-only", action="store_true", help="only the raw channels, no Foxglove channels")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s record %(levelname)s %(message)s")
+    try:  # everything a user can get wrong fails before connecting
+        if not args.duration >= 0:
+            raise ConfigError(f"--duration must be >= 0 (0: until Ctrl-C), got {args.duration}")
+        if args.keys is not None:
+            try:
+                check_key_expr(args.keys)
+            except ValueError as exc:
+                raise ConfigError(f"--keys: {exc}") from exc
+        check_output(args.out)
+    except (ConfigError, RecordingError) as exc:
+        sys.stderr.write(f"cogmap record: {exc}\n")
+        return 2 if isinstance(exc, ConfigError) else 1
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
@@ -481,7 +395,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write(f"cogmap record: {exc}\n")
         return 1
     except Exception as exc:  # zenoh raises its own ZError type when it cannot connect
-        sys.stderr.write(f"cogmap record: cannot record: {exc}\n")
+        sys.stderr.write(f"cogmap record: cannot record: {describe_zenoh_error(exc)}\n")
         return 1
     sys.stderr.write(f"recorded {stats.messages} messages on {stats.channels} channels "
                      f"({stats.size_bytes / 1e6:.2f} MB, {stats.sim_time_s:.1f} s of simulated time) to {stats.path}\n")

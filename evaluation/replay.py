@@ -31,8 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.errors import RecordingError
-from evaluation.record import RecordedMessage, RecordingReader, repair_recording
-from runtime.bus import Bus, ZenohBus, key_matches
+from evaluation.recorded import RecordedMessage, RecordingReader, repair_recording
+from runtime.bus import Bus, ZenohBus, check_key_expr, describe_zenoh_error, key_matches
 from runtime.settings import add_connection_args, zenoh_settings_from_args
 from schemas.errors import ConfigError
 from schemas.keys import check_segment
@@ -85,8 +85,7 @@ def replay(path: Path, bus: Bus, *, speed: float = 1.0, robot_id: str | None = N
         RecordingError: the file cannot be read.
         ConfigError: ``speed`` is negative or a key expression is invalid.
     """
-    if speed < 0:
-        raise ConfigError(f"--speed must be >= 0 (0: as fast as possible), got {speed}")
+    check_speed(speed)
     check_key_exprs(keys)
     stats = ReplayStats()
     reader = RecordingReader(path)
@@ -118,11 +117,17 @@ def replay(path: Path, bus: Bus, *, speed: float = 1.0, robot_id: str | None = N
     return stats
 
 
+def check_speed(speed: float) -> None:
+    """Raise ``ConfigError`` if ``speed`` is no replay speed (negative or NaN)."""
+    if not speed >= 0:
+        raise ConfigError(f"--speed must be >= 0 (0: as fast as possible), got {speed}")
+
+
 def check_key_exprs(keys: Sequence[str]) -> None:
     """Raise ``ConfigError`` if one of ``keys`` is not a valid key expression."""
     for expr in keys:
         try:
-            key_matches(expr, "cogmap")
+            check_key_expr(expr)
         except ValueError as exc:
             raise ConfigError(f"--keys: {exc}") from exc
 
@@ -223,9 +228,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.write(f"wrote {copied} messages to {args.repair}"
                              f"{' (the source was truncated)' if truncated else ''}\n")
             return 0
+        # everything a user can get wrong fails before connecting (a missing file is not a timeout)
         if args.rewrite_robot:
             check_segment(args.rewrite_robot, what="--robot")
-        check_key_exprs(args.keys)  # a bad expression fails before connecting
+        check_speed(args.speed)
+        check_key_exprs(args.keys)
+        RecordingReader(args.file).check()
         with ZenohBus.open(zenoh_settings_from_args(args), robot_id=args.rewrite_robot or args.robot_id) as bus:
             deadline = time.monotonic() + 10.0
             while not bus.is_connected() and time.monotonic() < deadline:
@@ -241,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write("cogmap replay: interrupted\n")
         return 130
     except Exception as exc:  # zenoh raises its own ZError type when it cannot connect
-        sys.stderr.write(f"cogmap replay: cannot replay: {exc}\n")
+        sys.stderr.write(f"cogmap replay: cannot replay: {describe_zenoh_error(exc)}\n")
         return 1
     note = f", {stats.skipped_truth} ground-truth messages left out (--with-truth)" if stats.skipped_truth else ""
     note += ", the recording is truncated" if stats.truncated else ""

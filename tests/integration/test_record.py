@@ -14,7 +14,8 @@ import pytest
 from mcap.reader import make_reader
 
 from evaluation import foxglove
-from evaluation.record import RecordingReader, RecordingWriter
+from evaluation.record import RecordingWriter
+from evaluation.recorded import RecordingReader
 from schemas import REGISTRY
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate, OccupancyGrid
 from schemas.codec import decode, decode_body, encode

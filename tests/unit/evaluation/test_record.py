@@ -7,8 +7,12 @@ from mcap.reader import make_reader
 
 from evaluation import foxglove
 from evaluation.errors import RecordingError
-from evaluation.record import Recorder, RecordingReader, RecordingWriter, free_path, repair_recording
+from evaluation.record import Recorder, RecordingWriter, free_path
+from evaluation.record import main as record_main
+from evaluation.recorded import RecordingReader, repair_recording
 from evaluation.replay import format_info, recording_info, replay, rewrite_robot
+from evaluation.replay import main as replay_main
+from runtime.bus import ZenohBus
 from schemas.codec import encode
 from schemas.mission import Mission
 from schemas.perception import Observation
@@ -211,3 +215,66 @@ def test_free_path_never_replaces_a_recording(tmp_path):
     assert free_path(first) == first
     first.write_bytes(b"")
     assert free_path(first) == tmp_path / "run-2.mcap"
+
+
+@pytest.fixture
+def no_connection(monkeypatch):
+    """Every zenoh session a command opens fails the test: its checks must come before connecting."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the command connected before checking its arguments")
+
+    monkeypatch.setattr(ZenohBus, "open", refuse)
+
+
+@pytest.mark.parametrize("case", ["missing", "not_mcap", "folder", "negative_speed", "bad_keys"])
+def test_replay_fails_on_a_bad_argument_in_one_line_before_connecting(tmp_path, capsys, no_connection, case):
+    path = tmp_path / "run.mcap"
+    _timed_recording(path)
+    not_mcap = tmp_path / "map.yaml"
+    not_mcap.write_text("image: map.pgm\n")
+    argv, code, expected = {
+        "missing": ([str(tmp_path / "missing.mcap")], 1, "cannot open"),
+        "not_mcap": ([str(not_mcap)], 1, "is not an MCAP file"),
+        "folder": ([str(tmp_path)], 1, "Is a directory"),
+        "negative_speed": ([str(path), "--speed", "-1"], 2, "--speed must be >= 0"),
+        "bad_keys": ([str(path), "--keys", "cogmap//sim"], 2, "--keys: invalid key expression 'cogmap//sim': empty"),
+    }[case]
+    assert replay_main(argv) == code
+    err = capsys.readouterr().err
+    assert err.startswith("cogmap replay: ") and expected in err and err.count("\n") == 1, err
+
+
+def test_repair_with_its_arguments_swapped_leaves_the_crashed_recording_as_it_was(tmp_path, capsys):
+    cut = tmp_path / "cut.mcap"
+    _timed_recording(cut)
+    cut.write_bytes(cut.read_bytes()[:-200])  # a recording without its summary
+    before = cut.read_bytes()
+    # 'cogmap replay --repair cut.mcap fixed.mcap': the OUT file is the recording, the source missing
+    assert replay_main(["--repair", str(cut), str(tmp_path / "fixed.mcap")]) == 1
+    assert "cannot open" in capsys.readouterr().err
+    assert cut.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.mcap"], "no partial or temporary file is left"
+    not_mcap = tmp_path / "notes.txt"
+    not_mcap.write_text("hello")
+    with pytest.raises(RecordingError, match="not an MCAP file"):
+        repair_recording(not_mcap, cut)
+    assert cut.read_bytes() == before
+    copied, truncated = repair_recording(cut, tmp_path / "fixed.mcap")
+    assert truncated and copied == len(list(RecordingReader(tmp_path / "fixed.mcap")))
+
+
+@pytest.mark.parametrize("case", ["folder", "under_a_file", "negative_duration", "bad_keys"])
+def test_record_fails_on_a_bad_argument_in_one_line_before_connecting(tmp_path, capsys, no_connection, case):
+    a_file = tmp_path / "map.yaml"
+    a_file.write_text("image: map.pgm\n")
+    argv, code, expected = {
+        "folder": ([str(tmp_path)], 1, "it is a folder"),
+        "under_a_file": ([str(a_file / "run.mcap")], 1, f"{a_file} is a file, not a folder"),
+        "negative_duration": ([str(tmp_path / "r.mcap"), "--duration", "-1"], 2, "--duration must be >= 0"),
+        "bad_keys": ([str(tmp_path / "r.mcap"), "--keys", "cogmap/#"], 2, "--keys: invalid key expression"),
+    }[case]
+    assert record_main(argv) == code
+    err = capsys.readouterr().err
+    assert err.startswith("cogmap record: ") and expected in err and err.count("\n") == 1, err
+    assert a_file.read_text() == "image: map.pgm\n" and not (tmp_path / "r.mcap").exists()
