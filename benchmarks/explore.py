@@ -12,7 +12,8 @@ motion, simulator) and writes, under ``--out``:
   ceiling; per world the ratios aif/frontier, aif/oracle, frontier/oracle of those medians, and
   the median of each ratio over the worlds (``benchmarks/suite_report.py``);
 - ``table.md``: the same as one Markdown table, the ratios and the overall figures, then what the
-  runs cost (median decision time, handle times and peak memory of the services);
+  runs cost (median decision time, handle times and peak memory of the services); ``table.png``
+  the suite's tables as a figure;
 - ``coverage_<world>.png``: coverage of the ceiling against distance, every run, one colour per planner;
 - with goals (default for ``--worlds``, ``--goals`` for a suite): after each aif run, ``cogmap reach``
   to a near and a far place of the run (``goals.json``, ``goals_<world>.png``; Fig. 7).
@@ -41,8 +42,8 @@ from typing import Any, NoReturn
 
 from benchmarks.goals import goal_chart, goal_runs
 from benchmarks.suite import PLANNERS, RunLimits, WorldRun, adhoc_suite, load_suite, prepare, suite_names
-from benchmarks.suite_report import service_table, summarise, table, to_json
-from evaluation.charts import PLANNER_COLOURS, Curve, coverage_figure, write_figure
+from benchmarks.suite_report import service_table, suite_tables, summarise, table, to_json
+from evaluation.charts import PLANNER_COLOURS, Curve, coverage_figure, tables_figure, write_figure
 from evaluation.explore import add_run_args, build_compose, cache_dir, run_exploration
 from schemas.errors import CogmapError
 from services.simulator.checkpoint import ensure_ceiling
@@ -251,6 +252,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         out["goal_reaching"] = goals
     (args.out / "summary.json").write_text(json.dumps(out, indent=1) + "\n")
     (args.out / "table.md").write_text(table(summary) + "\n" + service_table(by_world))
+    write_figure(args.out / "table.png", tables_figure([(t.caption, t.header, t.rows) for t in suite_tables(summary)],
+                                                       title=f"cogmap bench explore: {out['suite']}"))
     if goals:
         (args.out / "goals.json").write_text(json.dumps(goals, indent=1) + "\n")
     sys.stdout.write(json.dumps(out) + "\n")

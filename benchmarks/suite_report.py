@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 THRESHOLDS = (("d90", "distance_to_90_m"), ("d95", "distance_to_95_m"), ("d99", "distance_to_99_m"))
@@ -147,39 +148,65 @@ def _ratio(value: float | None) -> str:
     return "∞" if math.isinf(value) else f"{value:.2f}"
 
 
-def table(summary: Mapping[str, Any]) -> str:
-    """The suite as Markdown: one row per world and planner, then the ratios, then the overall figures."""
-    lines = ["| world | planner | runs | d90 (m) | d95 (m) | d99 (m) | coverage of ceiling, median [min] | "
-             "ended by itself | interventions (total) |", "|---|---|---|---|---|---|---|---|---|"]
+@dataclass(frozen=True)
+class TextTable:
+    """One table of text cells with an optional caption: written as Markdown and drawn as a figure."""
+
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    caption: str = ""
+
+
+def suite_tables(summary: Mapping[str, Any]) -> list[TextTable]:
+    """The suite's tables: one row per world and planner, the ratios (if any), the overall figures."""
+    rows = []
     for world, item in summary["worlds"].items():
         for planner, s in item["planners"].items():
             n = s["runs"]
-            lines.append(
-                f"| {world} | {planner} | {n} | {_metres(s['d90'], s['d90_failed'], n)} | "
-                f"{_metres(s['d95'], s['d95_failed'], n)} | {_metres(s['d99'], s['d99_failed'], n)} | "
-                f"{s['coverage_of_ceiling_median'] * 100:.1f} % [{s['coverage_of_ceiling_min'] * 100:.1f} %] | "
-                f"{s['ended_by_itself']}/{n} | {s['interventions_total']} |")
+            rows.append((world, planner, str(n), _metres(s["d90"], s["d90_failed"], n),
+                         _metres(s["d95"], s["d95_failed"], n), _metres(s["d99"], s["d99_failed"], n),
+                         f"{s['coverage_of_ceiling_median'] * 100:.1f} % [{s['coverage_of_ceiling_min'] * 100:.1f} %]",
+                         f"{s['ended_by_itself']}/{n}", str(s["interventions_total"])))
+    tables = [TextTable(("world", "planner", "runs", "d90 (m)", "d95 (m)", "d99 (m)",
+                         "coverage of ceiling, median [min]", "ended by itself", "interventions (total)"),
+                        tuple(rows))]
     worlds = summary["worlds"].values()
     ratio_keys = [f"{a}/{b}" for a, b in RATIOS if any(f"{a}/{b}_d95" in w["ratios"] for w in worlds)]
     if ratio_keys:
-        lines += ["", "Ratios of medians (d90 / d95 / d99; ∞: only the first planner failed, 0: only the second, "
-                  "-: both):", "", "| world | " + " | ".join(ratio_keys) + " |",
-                  "|---|" + "---|" * len(ratio_keys)]
-        for world, item in summary["worlds"].items():
-            cells = [" / ".join(_ratio(item["ratios"].get(f"{key}_{short}")) for short, _ in THRESHOLDS)
-                     for key in ratio_keys]
-            lines.append(f"| {world} | " + " | ".join(cells) + " |")
+        rows = [(world, *(" / ".join(_ratio(item["ratios"].get(f"{key}_{short}")) for short, _ in THRESHOLDS)
+                          for key in ratio_keys)) for world, item in summary["worlds"].items()]
         overall = summary["overall"]["ratios"]
-        cells = [" / ".join(_ratio((overall.get(f"{key}_{short}") or {}).get("median")) for short, _ in THRESHOLDS)
-                 for key in ratio_keys]
-        lines.append("| **median over worlds** | " + " | ".join(cells) + " |")
-    lines += ["", "| planner | runs | ended by itself | interventions (total) | runs below 97 % of the ceiling | "
-              "median over worlds d90 / d95 / d99 (m) | wall (s) |", "|---|---|---|---|---|---|---|"]
+        rows.append(("**median over worlds**",
+                     *(" / ".join(_ratio((overall.get(f"{key}_{short}") or {}).get("median"))
+                                  for short, _ in THRESHOLDS) for key in ratio_keys)))
+        tables.append(TextTable(("world", *ratio_keys), tuple(rows),
+                                caption="Ratios of medians (d90 / d95 / d99; ∞: only the first planner failed, "
+                                        "0: only the second, -: both):"))
+    rows = []
     for planner, s in summary["overall"]["planners"].items():
         medians = " / ".join(_metres(s[f"{short}_median_over_worlds"], 0, 0) for short, _ in THRESHOLDS)
-        lines.append(f"| {planner} | {s['runs']} | {s['ended_by_itself']} | {s['interventions_total']} | "
-                     f"{s['runs_below_97_percent_of_ceiling']} | {medians} | {s['wall_s_total']:.0f} |")
-    return "\n".join(lines) + "\n"
+        rows.append((planner, str(s["runs"]), str(s["ended_by_itself"]), str(s["interventions_total"]),
+                     str(s["runs_below_97_percent_of_ceiling"]), medians, f"{s['wall_s_total']:.0f}"))
+    tables.append(TextTable(("planner", "runs", "ended by itself", "interventions (total)",
+                             "runs below 97 % of the ceiling", "median over worlds d90 / d95 / d99 (m)", "wall (s)"),
+                            tuple(rows)))
+    return tables
+
+
+def markdown(tables: Sequence[TextTable]) -> str:
+    """``tables`` as Markdown, a blank line between them and around each caption."""
+    blocks = []
+    for t in tables:
+        lines = ([t.caption, ""] if t.caption else []) + ["| " + " | ".join(t.header) + " |",
+                                                          "|---|" + "---|" * (len(t.header) - 1)]
+        lines += ["| " + " | ".join(row) + " |" for row in t.rows]
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks) + "\n"
+
+
+def table(summary: Mapping[str, Any]) -> str:
+    """The suite as Markdown: one row per world and planner, then the ratios, then the overall figures."""
+    return markdown(suite_tables(summary))
 
 
 def service_table(runs: Runs) -> str:

@@ -1,4 +1,4 @@
-"""Charts of runs and benchmarks as matplotlib figures: coverage curves and goal reaching.
+"""Charts of runs and benchmarks as matplotlib figures: coverage curves, goal reaching, bench tables.
 
 Figures are built with ``matplotlib.figure.Figure`` on an explicit Agg canvas, never through
 ``pyplot``: no display is needed, no global figure state is kept, and nothing here depends on the
@@ -204,3 +204,44 @@ def goals_figure(world: World, goals: Sequence[dict[str, Any]], *, title: str) -
     ax_len.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), fontsize=8, frameon=False)
     figure.suptitle(title)
     return figure
+
+
+def tables_figure(tables: Sequence[tuple[str, Sequence[str], Sequence[Sequence[str]]]], *, title: str) -> Figure:
+    """Tables of text as one figure (a bench's ``table.md`` as a picture), stacked top to bottom.
+
+    Each column is as wide as its longest cell; each line of text gets the same height.
+
+    Args:
+        tables: ``(caption, header, rows)`` per table; an empty caption draws none. Markdown bold
+            (``**x**``) is drawn as bold text.
+        title: Figure title.
+    """
+    char_in, line_in = 0.075, 0.24  # one character and one row at 8 points
+    widths = [[max(len(_plain(c)) for c in column) + 2 for column in zip(header, *rows, strict=True)]
+              for _, header, rows in tables]
+    width_in = max([8.0, *(sum(w) * char_in + 0.4 for w in widths)])
+    heights = [len(rows) + 1 + (1.3 if caption else 0.4) for caption, _, rows in tables]
+    figure = new_figure(width_in, 0.6 + line_in * sum(heights))
+    axes = list(figure.subplots(len(tables), 1, height_ratios=heights, squeeze=False)[:, 0]) if tables else []
+    for ax, (caption, header, rows), cols, lines in zip(axes, tables, widths, heights, strict=True):
+        ax.axis("off")
+        fill = (len(rows) + 1) / lines  # the top of its axes; the caption is the title above, a gap below
+        drawn = ax.table(cellText=[[_plain(c) for c in row] for row in rows] or None, colLabels=list(header),
+                         cellLoc="left", colLoc="left", colWidths=[w / sum(cols) for w in cols],
+                         bbox=(0.0, 1.0 - fill, min(1.0, sum(cols) * char_in / (width_in - 0.4)), fill))
+        drawn.auto_set_font_size(False)
+        drawn.set_fontsize(8)
+        bold = {0, *(k + 1 for k, cells in enumerate(rows) if any(c.startswith("**") for c in cells))}
+        for (line, _), cell in drawn.get_celld().items():
+            if line in bold:
+                cell.set_text_props(fontweight="bold")
+            if line == 0:
+                cell.set_facecolor("0.9")
+        if caption:
+            ax.set_title(caption, fontsize=9, loc="left")
+    figure.suptitle(title)
+    return figure
+
+
+def _plain(cell: str) -> str:
+    return cell.removeprefix("**").removesuffix("**")

@@ -151,5 +151,5 @@ def test_bench_explore_quick_writes_the_comparison(tmp_path):
         for level in ("d90", "d95", "d99"):
             assert (planner[level] is None) == (planner[f"{level}_failed"] * 2 >= planner["runs"])
     assert "| warehouse_mini | aif |" in (out / "table.md").read_text()
-    assert (out / "coverage_warehouse_mini.png").exists()
+    assert (out / "coverage_warehouse_mini.png").exists() and (out / "table.png").exists()
     assert json.loads((out / "goals.json").read_text()).get("warehouse_mini") is not None

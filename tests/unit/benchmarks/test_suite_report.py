@@ -5,9 +5,12 @@ from __future__ import annotations
 import json
 import math
 
+import cv2
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from benchmarks.suite_report import median_with_failures, ratio, summarise, table, to_json
+from benchmarks.suite_report import markdown, median_with_failures, ratio, suite_tables, summarise, table, to_json
+from evaluation.charts import tables_figure, write_figure
 
 
 def run(d95: float | None, *, d90: float | None = 1.0, d99: float | None = None, interventions: int = 0,
@@ -75,3 +78,27 @@ def test_the_table_shows_failures_totals_and_ratios() -> None:
     assert "| 3 |" in text  # interventions: the total
     assert "| a | 1.00 / ∞ / - |" in text  # aif/frontier d90, d95, d99
     assert "median over worlds" in text
+
+
+def test_the_tables_are_a_matplotlib_figure_with_the_same_cells(tmp_path) -> None:
+    runs = {"a": {"aif": [run(30.0, interventions=2), run(None)], "frontier": [run(45.0), run(50.0)]},
+            "b": {"aif": [run(10.0)], "frontier": [run(None)]}}
+    tables = suite_tables(summarise(runs))
+    assert markdown(tables) == table(summarise(runs))
+    figure = tables_figure([(t.caption, t.header, t.rows) for t in tables], title="bench explore: worlds")
+    assert isinstance(figure.canvas, FigureCanvasAgg)
+    drawn = [ax.tables[0] for ax in figure.axes]
+    assert len(drawn) == len(tables) == 3
+    for t, d in zip(tables, drawn, strict=True):
+        cells = d.get_celld()
+        assert [cells[0, c].get_text().get_text() for c in range(len(t.header))] == list(t.header)
+        for r, row in enumerate(t.rows, start=1):
+            assert [cells[r, c].get_text().get_text() for c in range(len(row))] == [x.strip("*") for x in row]
+    ratios = drawn[1].get_celld()
+    last = len(tables[1].rows)
+    assert ratios[last, 0].get_text().get_text() == "median over worlds"
+    assert ratios[last, 0].get_text().get_fontweight() == "bold" and ratios[1, 0].get_text().get_fontweight() != "bold"
+    assert figure.axes[1].get_title(loc="left").startswith("Ratios of medians")
+    write_figure(tmp_path / "table.png", figure)
+    image = cv2.imread(str(tmp_path / "table.png"))
+    assert image is not None and image.shape[1] >= 800
