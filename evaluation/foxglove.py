@@ -311,8 +311,9 @@ def decision_log(msg: Decision, *, stamp_ns: int) -> Json:
         head += " (done)"
     if msg.reason:
         head += f"; {msg.reason}"
-    terms = [f"a{c.action}->{c.target_place_id}: value {c.value:.3f} = info {c.info_gain:.3f} + utility "
-             f"{c.utility:.3f} - collision {c.collision_cost:.3f} (p {c.probability:.2f}, {c.visits} visits)"
+    # value is the tree search's value of the whole path; the terms are the first move's alone
+    terms = [f"a{c.action}->{c.target_place_id}: value {c.value:.3f}, first move: info {c.info_gain:.3f}, utility "
+             f"{c.utility:.3f}, collision {c.collision_cost:.3f} (p {c.probability:.2f}, {c.visits} visits)"
              for c in sorted(msg.candidates, key=lambda c: -c.value)]
     text = head + ("\n" + "\n".join(terms) if terms else "") + f"\n{msg.latency_ms:.1f} ms"
     return {"timestamp": timestamp(stamp_ns), "level": LOG_INFO, "message": text, "name": "planner",

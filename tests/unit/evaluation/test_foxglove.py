@@ -145,6 +145,9 @@ def test_a_decision_log_names_its_efe_terms():
     out = foxglove.decision_log(decision, stamp_ns=STAMP)
     assert out["level"] == foxglove.LOG_INFO and out["name"] == "planner"
     assert "step 4 explore: action 2 -> place 7 (goal 3)" in out["message"]
-    assert "value 1.100 = info 1.200 + utility 0.000 - collision 0.100" in out["message"]
+    assert "value 1.100, first move: info 1.200, utility 0.000, collision 0.100" in out["message"]
+    # a tree search's value is not the sum of the first move's terms: the log must not say it is
+    deep = decision.model_copy(update={"candidates": [decision.candidates[0].model_copy(update={"value": 24.4})]})
+    assert " = " not in foxglove.decision_log(deep, stamp_ns=STAMP)["message"]
     done = decision.model_copy(update={"done": True, "reason": "nothing left", "believed_pose": Pose2D(x_m=0, y_m=0)})
     assert "(done); nothing left" in foxglove.decision_log(done, stamp_ns=STAMP)["message"]
