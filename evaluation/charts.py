@@ -11,7 +11,6 @@ Pure functions of plain data, except ``write_figure``, which writes a PNG.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import PercentFormatter
 
+from runtime.files import write_atomic
 from worlds.maps import World
 
 GUIDES = (0.90, 0.95, 0.99)
@@ -58,11 +58,8 @@ def new_figure(width_in: float = 8.0, height_in: float = 5.0) -> Figure:
 
 
 def write_figure(path: Path, figure: Figure) -> None:
-    """Write ``figure`` as a PNG, atomically (a temporary file, then a rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    figure.savefig(tmp, format="png", dpi=DPI)
-    os.replace(tmp, path)
+    """Write ``figure`` as a PNG, durably and atomically (``runtime.files.write_atomic``)."""
+    write_atomic(path, lambda f: figure.savefig(f, format="png", dpi=DPI))
 
 
 def first_reached(curve: Curve, fraction: float) -> float | None:

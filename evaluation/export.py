@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
+from runtime.files import write_atomic
 from schemas.belief import MapSnapshot, OccupancyGrid
 
 Pose = tuple[float, float, float]
@@ -95,12 +95,6 @@ def grid_to_world(grid: OccupancyGrid, start: Pose, *, resolution_m: float | Non
     return np.ascontiguousarray(image[::-1]), x0, y0, res
 
 
-def _replace(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def write_ros_map(out_dir: Path, grid: OccupancyGrid, start: Pose, *, world: str, name: str = "map") -> Path:
     """Write ``NAME.pgm`` and ``NAME.yaml`` (world frame, trinary) into ``out_dir``; returns the yaml path.
 
@@ -113,7 +107,7 @@ def write_ros_map(out_dir: Path, grid: OccupancyGrid, start: Pose, *, world: str
     if not ok:
         raise OSError(f"could not encode {name}.pgm")
     out_dir.mkdir(parents=True, exist_ok=True)
-    _replace(out_dir / f"{name}.pgm", pgm.tobytes())
+    write_atomic(out_dir / f"{name}.pgm", pgm.tobytes())
     fields = {"image": f"{name}.pgm", "mode": "trinary", "resolution": round(res, 6),
               "origin": [round(x0, 4), round(y0, 4), 0.0], "negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.196}
     header = (f"# What cogmap's lidar saw exploring {world} (the belief's occupancy grid at step {grid.step}).\n"
@@ -122,7 +116,7 @@ def write_ros_map(out_dir: Path, grid: OccupancyGrid, start: Pose, *, world: str
               "# resampled. Trinary: 0 occupied, 254 free, 205 unknown. Loads with 'cogmap explore --map' and\n"
               "# Nav2's map_server.\n")
     body = yaml.safe_dump(fields, sort_keys=False, default_flow_style=None)
-    _replace(out_dir / f"{name}.yaml", (header + body).encode())
+    write_atomic(out_dir / f"{name}.yaml", (header + body).encode())
     return out_dir / f"{name}.yaml"
 
 
@@ -164,4 +158,4 @@ def cognitive_map(snapshot: MapSnapshot, start: Pose, *, world: str) -> dict[str
 
 def write_cognitive_map(path: Path, snapshot: MapSnapshot, start: Pose, *, world: str) -> None:
     """Write ``cognitive_map`` as JSON to ``path`` (atomically)."""
-    _replace(path, (json.dumps(cognitive_map(snapshot, start, world=world), indent=1) + "\n").encode())
+    write_atomic(path, (json.dumps(cognitive_map(snapshot, start, world=world), indent=1) + "\n").encode())

@@ -37,7 +37,8 @@ class DamagedFile(CogmapError):
     """A verified file and its previous generation are both damaged (or the previous one is missing)."""
 
 
-def _fsync_dir(directory: Path) -> None:
+def fsync_dir(directory: Path) -> None:
+    """Make a folder's entries (new, renamed, removed files) durable."""
     fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
     try:
         os.fsync(fd)
@@ -84,7 +85,7 @@ def write_atomic(path: Path | str, data: bytes | Writer, *, mode: int = 0o644, d
         Path(tmp).unlink(missing_ok=True)
         raise
     if durable:
-        _fsync_dir(path.parent)
+        fsync_dir(path.parent)
 
 
 def write_text_atomic(path: Path | str, text: str, *, mode: int = 0o644) -> None:

@@ -30,13 +30,13 @@ from typing import Any
 
 import numpy as np
 
-from runtime.files import write_atomic
+from runtime.files import fsync_dir, write_atomic
 from services.belief.config import BeliefConfig
 from services.belief.core import Belief, StepReport, initial_belief
 from services.belief.delta import Replay, step_delta
 from services.belief.errors import CheckpointError
 from services.belief.graph import MapEditor, PlaceMap
-from services.belief.storage import Damage, Journal, encode_record, fsync_dir, read_records, set_aside
+from services.belief.storage import Damage, Journal, encode_record, read_records, set_aside
 from services.belief.visibility import VisibilityGrid
 
 FORMAT_VERSION = 2

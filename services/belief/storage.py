@@ -21,6 +21,8 @@ from typing import Any
 
 import msgpack
 
+from runtime.files import fsync_dir
+
 MAGIC = b"CBJ1"
 """Start of every record (cogmap belief journal, format 1)."""
 HEADER = struct.Struct("<4sII")
@@ -102,15 +104,6 @@ def set_aside(path: Path, damage: Damage) -> Path:
         os.fsync(f.fileno())
     fsync_dir(path.parent)
     return aside
-
-
-def fsync_dir(directory: Path) -> None:
-    """Make a folder's entries (new, renamed, removed files) durable."""
-    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class Journal:

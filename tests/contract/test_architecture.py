@@ -55,3 +55,36 @@ def test_schemas_import_only_pydantic_msgpack_and_stdlib():
     for path in (REPO / "schemas").rglob("*.py"):
         assert _imports(path) <= allowed | NUMERIC_SCHEMAS.get(path.name, set()), path
     assert all((REPO / "schemas" / name).exists() for name in NUMERIC_SCHEMAS)
+
+
+FILES_MODULE = Path("runtime/files.py")
+"""The one implementation of durable atomic writes (``write_atomic``) and of a folder's fsync (``fsync_dir``)."""
+
+
+def file_replacements(source: str) -> list[int]:
+    """Lines of ``source`` that rename a file over another (``os.replace``, ``os.rename``) or open a folder to
+    fsync it (``os.O_DIRECTORY``): what only ``runtime/files.py`` may do."""
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "os"
+                and node.attr in ("replace", "rename", "O_DIRECTORY")):
+            lines.append(node.lineno)
+    return sorted(set(lines))
+
+
+def test_files_are_replaced_only_through_runtime_files():
+    found = {}
+    for package in ("schemas", "runtime", "worlds", "services", "evaluation", "benchmarks", "cli"):
+        for path in sorted((REPO / package).rglob("*.py")):
+            rel = path.relative_to(REPO)
+            if rel != FILES_MODULE and (lines := file_replacements(path.read_text())):
+                found[str(rel)] = lines
+    assert found == {}, "write through runtime.files.write_atomic / fsync_dir instead"
+
+
+def test_the_replacement_check_sees_a_hand_made_atomic_write():
+    by_hand = ("import os\ndef save(tmp, path, data):\n    tmp.write_bytes(data)\n    os.replace(tmp, path)\n"
+               "def sync(d):\n    fd = os.open(d, os.O_RDONLY | os.O_DIRECTORY)\n    os.fsync(fd)\n")
+    assert file_replacements(by_hand) == [4, 6]
+    assert file_replacements("from runtime.files import write_atomic\nwrite_atomic('x', b'')\n") == []
+    assert file_replacements((REPO / FILES_MODULE).read_text()) != []  # it does look at the real thing

@@ -83,3 +83,30 @@ def test_goals_figure_shows_goals_ends_and_path_lengths(tmp_path):
     assert len(paths) == 1 and list(paths[0].get_xdata()) == [0.0, 0.6, 1.1], "the path driven is drawn"
     write_figure(tmp_path / "g.png", figure)
     assert cv2.imread(str(tmp_path / "g.png")) is not None
+
+
+def test_a_figure_is_written_durably_and_a_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
+    """``write_figure`` goes through ``runtime.files.write_atomic``: fsync'd, and nothing half-written left."""
+    import os
+
+    import pytest
+
+    from evaluation.charts import new_figure
+
+    synced: list[int] = []
+    fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), fsync(fd))[1])
+    path = tmp_path / "coverage.png"
+    write_figure(path, new_figure())
+    assert len(synced) >= 2  # the file, then its folder
+    old = path.read_bytes()
+
+    broken = new_figure()
+
+    def fail(*_args, **_kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(broken, "savefig", fail)
+    with pytest.raises(OSError):
+        write_figure(path, broken)
+    assert path.read_bytes() == old and [p.name for p in tmp_path.iterdir()] == ["coverage.png"]

@@ -124,3 +124,18 @@ def test_unknown_margins_are_cropped_to_one_cell():
     image, x0, y0, _ = grid_to_world(grid_of(cells), (0.0, 0.0, 0.0))
     assert image.shape == (4, 7) and (x0, y0) == pytest.approx((0.4, 0.6))
     assert np.count_nonzero(image == 254) == 10 and set(image[0]) == {205}
+
+
+def test_exports_are_written_durably(tmp_path, monkeypatch):
+    """The map and the cognitive map go through ``runtime.files.write_atomic`` (fsync'd), no temporary file left."""
+    import os
+
+    synced: list[int] = []
+    fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), fsync(fd))[1])
+    write_cognitive_map(tmp_path / "cogmap.json", SNAPSHOT, (0.0, 0.0, 0.0), world="w")
+    assert len(synced) >= 2
+    synced.clear()
+    write_ros_map(tmp_path, grid_of(np.zeros((3, 4), np.int8)), (0.0, 0.0, 0.0), world="w")
+    assert len(synced) >= 4  # two files, each with its folder
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cogmap.json", "map.pgm", "map.yaml"]
