@@ -37,6 +37,7 @@ from scipy import ndimage
 from runtime.bus import Bus
 from schemas.base import Message, Pose2D
 from schemas.belief import BeliefState, MapSnapshot, MapSnapshotRequest, MapUpdate
+from schemas.geometry import wrap_angle
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult, MoveStatus
 from schemas.perception import Observation
@@ -116,7 +117,7 @@ def _free_run(strip: np.ndarray) -> int | None:
 def compose(a: Pose, b: Pose) -> Pose:
     """The pose ``a ∘ b`` (``b`` given in ``a``'s frame, returned in ``a``'s parent frame)."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], math.remainder(a[2] + b[2], math.tau)
+    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2])
 
 
 def invert(a: Pose) -> Pose:
@@ -296,7 +297,7 @@ class ExploreDrive:
         return MoveResult(goal_id=goal.goal_id, status=status, action=goal.action,
                           target_place_id=goal.target_place_id, start_odom=_pose(before), final_odom=_pose(after),
                           believed_dx_m=c * ox - s * oy, believed_dy_m=s * ox + c * oy,
-                          believed_dyaw_rad=math.remainder(after.odom_yaw_rad - odom0[2], math.tau),
+                          believed_dyaw_rad=wrap_angle(after.odom_yaw_rad - odom0[2]),
                           distance_m=math.hypot(ox, oy), duration_s=1.0, tick=sim.tick,
                           failure_reason="" if status is MoveStatus.REACHED else "blocked")
 

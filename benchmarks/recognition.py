@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.report import load_record
+from schemas.geometry import wrap_angle
 from services.perception.config import PerceptionConfig
 from services.perception.looks import GoalPicture, LookLog
 from services.perception.panorama import (
@@ -121,7 +122,7 @@ class Rig:
         """The front and panorama goal pictures at a pose, on the canvas (heading unknown)."""
         self.sim.teleport(x, y, yaw)
         images = self.sim.camera_images()
-        front = min(range(len(images)), key=lambda i: abs(math.remainder(self.cameras[i].yaw_rad, 2 * math.pi)))
+        front = min(range(len(images)), key=lambda i: abs(wrap_angle(self.cameras[i].yaw_rad)))
         grey, lab = project_single_lab(images[front], self.cameras[front], config=self.extent)
         pano = self.config.panorama
         return {"front": GoalPicture(grey, lab, is_panorama=False),

@@ -24,6 +24,7 @@ import yaml
 
 from runtime.files import write_atomic
 from schemas.belief import MapSnapshot, OccupancyGrid
+from schemas.geometry import sector_mid
 
 Pose = tuple[float, float, float]
 FREE_PIXEL, OCCUPIED_PIXEL, UNKNOWN_PIXEL = 254, 0, 205
@@ -139,7 +140,7 @@ def cognitive_map(snapshot: MapSnapshot, start: Pose, *, world: str) -> dict[str
     } for p in snapshot.places]
     transitions = [{
         "from_place_id": e.from_place_id, "action": e.action,
-        "heading_believed_rad": round((e.action + 0.5) * 2.0 * math.pi / sectors, 6) if e.action < sectors else None,
+        "heading_believed_rad": round(sector_mid(e.action, sectors), 6) if e.action < sectors else None,
         "to_place_id": e.to_place_id, "blocked": e.to_place_id < 0,
         "probability": round(e.probability, 6), "count": round(e.count, 4),
     } for e in snapshot.edges]

@@ -34,6 +34,7 @@ from typing import Any
 
 from schemas.base import Message
 from schemas.belief import BeliefState, EdgeInfo, MapUpdate, OccupancyGrid, PlaceInfo
+from schemas.geometry import wrap_angle
 from schemas.planner import Decision
 from schemas.simulator import LaserScan, Odometry, TruthState
 
@@ -241,17 +242,13 @@ def pose_json(x_m: float, y_m: float, yaw_rad: float = 0.0, z_m: float = 0.0) ->
 def compose(a: Pose, b: Pose) -> Pose:
     """``a ∘ b``: pose ``b`` (given in frame ``a``) in ``a``'s parent frame."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], _wrap(a[2] + b[2]))
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
 
 
 def invert(a: Pose) -> Pose:
     """The inverse transform of ``a``."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return (-(c * a[0] + s * a[1]), s * a[0] - c * a[1], _wrap(-a[2]))
-
-
-def _wrap(angle_rad: float) -> float:
-    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
+    return (-(c * a[0] + s * a[1]), s * a[0] - c * a[1], wrap_angle(-a[2]))
 
 
 def view_rgb(view_id: int) -> tuple[float, float, float]:

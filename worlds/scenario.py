@@ -31,6 +31,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from schemas.errors import describe_validation_error
+from schemas.geometry import wrap_angle
 from worlds.errors import ScenarioError
 from worlds.maps import FloatArray
 
@@ -183,7 +184,7 @@ class Teleport(_Model):
         sx, sy, syaw = start
         dx, dy, dyaw = self.offset
         c, s = math.cos(syaw), math.sin(syaw)
-        return sx + c * dx - s * dy, sy + s * dx + c * dy, math.remainder(syaw + dyaw, 2 * math.pi)
+        return sx + c * dx - s * dy, sy + s * dx + c * dy, wrap_angle(syaw + dyaw)
 
 
 class KidnapExpectation(_Model):

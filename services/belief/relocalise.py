@@ -38,6 +38,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
+from schemas.geometry import wrap_angle
 from schemas.simulator import LaserScan
 from services.belief.config import BeliefConfig
 from services.belief.visibility import VisibilityGrid, block_max, scan_angles
@@ -229,8 +230,7 @@ def global_match(gf: GridFit, scan: LaserScan, config: BeliefConfig,
         i, j = divmod(flat, yaws.size)
         f, s = _poses_fit(gf, fine_r, fine_a, px[i] + dx, py[i] + dy, yaws[j] + dt)
         k = int(np.argmax(f))
-        refined.append(Fit(float(px[i] + dx[k]), float(py[i] + dy[k]), float(math.remainder(yaws[j] + dt[k],
-                                                                                             2 * math.pi)),
+        refined.append(Fit(float(px[i] + dx[k]), float(py[i] + dy[k]), wrap_angle(float(yaws[j] + dt[k])),
                            float(f[k] / s[k]) if s[k] > 0 else 0.0, float(s[k] / n), int(s[k])))
     ranked = sorted(refined, key=lambda c: -(c.fit * c.seen))
     if not ranked:

@@ -69,6 +69,7 @@ from runtime.service import ServiceSpec
 from schemas.base import Message, Pose2D
 from schemas.belief import BeliefState
 from schemas.errors import ServiceFailure
+from schemas.geometry import wrap_angle
 from schemas.mission import Mission, MissionKind
 from schemas.motion import MoveResult
 from schemas.perception import (
@@ -290,7 +291,7 @@ class PerceptionHandler:
         """The place (if localised) and believed position of the look of ``belief.step``, and the heading offset."""
         odom_yaw = self._odom_yaw.get(belief.step)
         if odom_yaw is not None:
-            offset = math.remainder(belief.believed.yaw_rad - odom_yaw, 2 * math.pi)
+            offset = wrap_angle(belief.believed.yaw_rad - odom_yaw)
             self.progress = dataclasses.replace(self.progress, yaw_offset_rad=offset)
         place = belief.current_place_id if belief.localised else -1
         self._place_look(belief.step, place, (belief.believed.x_m, belief.believed.y_m))

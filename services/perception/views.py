@@ -46,6 +46,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from schemas.geometry import wrap_angle
 from services.perception.config import ViewMemoryConfig
 from services.perception.errors import ImageShapeError, ProfileShapeError
 from services.perception.profiles import best_profile_match, profile_agreements
@@ -85,7 +86,7 @@ class ViewMatchResult:
 def shift_to_heading(shift_px: int, width_px: int) -> float:
     """Column shift to a heading offset in radians, wrapped to (-pi, pi]."""
     a = TWO_PI * shift_px / width_px
-    return float(math.pi - (math.pi - a) % TWO_PI)
+    return wrap_angle(a)
 
 
 class ViewMemory:

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from schemas.base import Point2D, Pose2D
+from schemas.geometry import wrap_angle
 from schemas.planner import Intent
 from services.planner.graph import FloatArray, PlaceGraph
 
@@ -57,7 +58,7 @@ def make_intent(robot_id: str, origin: tuple[float, float, float], *, step: int,
                 target: tuple[float, float] | None, done: bool) -> Intent:
     """This robot's ``Intent`` (believed-frame pose and target turned into the team frame)."""
     x, y = to_team(origin, pose.x_m, pose.y_m)
-    yaw = math.remainder(origin[2] + pose.yaw_rad, 2.0 * math.pi)
+    yaw = wrap_angle(origin[2] + pose.yaw_rad)
     goal = None
     if target is not None:
         tx, ty = to_team(origin, *target)

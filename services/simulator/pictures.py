@@ -8,11 +8,11 @@ the format perception's ``ViewQuery`` splits back into the rig's cameras.
 
 from __future__ import annotations
 
-import math
 
 import cv2
 import numpy as np
 
+from schemas.geometry import wrap_angle
 from services.simulator.core import Simulator
 from services.simulator.errors import NoCameraError
 
@@ -38,7 +38,7 @@ def rig_strip(sim: Simulator, width_px: int | None = None) -> np.ndarray:
 def front_camera(sim: Simulator) -> np.ndarray:
     """The image of the rig camera looking most nearly ahead (mount yaw closest to 0), BGR uint8."""
     images = _images(sim)
-    k = min(range(len(images)), key=lambda i: abs(math.remainder(sim.config.camera.cameras[i].yaw_rad, 2 * math.pi)))
+    k = min(range(len(images)), key=lambda i: abs(wrap_angle(sim.config.camera.cameras[i].yaw_rad)))
     return images[k]
 
 

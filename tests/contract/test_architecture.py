@@ -88,3 +88,42 @@ def test_the_replacement_check_sees_a_hand_made_atomic_write():
     assert file_replacements(by_hand) == [4, 6]
     assert file_replacements("from runtime.files import write_atomic\nwrite_atomic('x', b'')\n") == []
     assert file_replacements((REPO / FILES_MODULE).read_text()) != []  # it does look at the real thing
+
+
+GEOMETRY_MODULE = Path("schemas/geometry.py")
+"""The one scalar angle wrap (``wrap_angle``, to ``(-pi, pi]``) and sector geometry."""
+
+
+def _math_call(node: ast.AST, name: str) -> bool:
+    return (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == name
+            and isinstance(node.func.value, ast.Name) and node.func.value.id == "math")
+
+
+def angle_wraps(source: str) -> list[int]:
+    """Lines of ``source`` that wrap an angle by hand: ``math.remainder(a, 2 pi)`` or
+    ``math.atan2(math.sin(a), math.cos(a))`` (``schemas.geometry.wrap_angle`` is the one way)."""
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        if _math_call(node, "remainder"):
+            lines.append(node.lineno)
+        elif (_math_call(node, "atan2") and isinstance(node, ast.Call) and len(node.args) == 2
+              and _math_call(node.args[0], "sin") and _math_call(node.args[1], "cos")):
+            lines.append(node.lineno)
+    return lines
+
+
+def test_angles_are_wrapped_only_by_schemas_geometry():
+    found = {}
+    for package in ("schemas", "runtime", "worlds", "services", "evaluation", "benchmarks", "cli"):
+        for path in sorted((REPO / package).rglob("*.py")):
+            rel = path.relative_to(REPO)
+            if rel != GEOMETRY_MODULE and (lines := angle_wraps(path.read_text())):
+                found[str(rel)] = lines
+    assert found == {}, "use schemas.geometry.wrap_angle"
+
+
+def test_the_wrap_check_sees_both_conventions():
+    by_hand = ("import math\nyaw = math.remainder(a + b, 2 * math.pi)\n"
+               "turn = math.atan2(math.sin(a - b),\n                  math.cos(a - b))\nh = math.atan2(y, x)\n")
+    assert angle_wraps(by_hand) == [2, 3]
+    assert angle_wraps((REPO / GEOMETRY_MODULE).read_text()) != []

@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from schemas.base import Point2D, Pose2D
-from schemas.geometry import sector_toward
+from schemas.geometry import sector_toward, wrap_angle
 from schemas.planner import CandidateTerms, DecisionDiagnostics, DecisionStage, PlannerMode
 from schemas.simulator import LaserScan, Odometry
 from services.planner.config import FrontierConfig, PlannerConfig
@@ -123,8 +123,7 @@ class FrontierState:
         if before is None:
             return Pose2D(x_m=after.odom_x_m, y_m=after.odom_y_m, yaw_rad=after.odom_yaw_rad)
         t = (tick - before.tick) / (after.tick - before.tick)
-        turn = math.atan2(math.sin(after.odom_yaw_rad - before.odom_yaw_rad),
-                          math.cos(after.odom_yaw_rad - before.odom_yaw_rad))
+        turn = wrap_angle(after.odom_yaw_rad - before.odom_yaw_rad)
         return Pose2D(x_m=before.odom_x_m + t * (after.odom_x_m - before.odom_x_m),
                       y_m=before.odom_y_m + t * (after.odom_y_m - before.odom_y_m),
                       yaw_rad=before.odom_yaw_rad + t * turn)
