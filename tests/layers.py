@@ -13,10 +13,13 @@ deliberately broken tree. The rules (``ARCHITECTURE.md``, "Layers"):
   zenoh.
 - **Pure cores.** Every module of ``services/<name>/`` except its edges (``adapter``,
   ``__main__``, ``checkpoint``, ``storage``) is pure: it imports neither zenoh, the runtime,
-  ``logging``, ``time``, ``os``, ``socket``, ``subprocess``, ``threading`` nor ``random``; it calls
-  no ``open``, ``print`` or ``input``; it uses no global random generator (``np.random.<f>`` other
-  than ``default_rng``/``Generator``/``PCG64``/``SeedSequence``).
-- **Size.** No Python file outside ``tests/`` is over ``MAX_LINES`` lines, unless it carries a
+  ``logging``, a clock (``time``, ``datetime``), the file system (``os``, ``pathlib``, ``shutil``,
+  ``tempfile``, ``glob``), the network, processes or threads (``socket``, ``subprocess``,
+  ``signal``, ``threading``, ``multiprocessing``, ``concurrent``, ``asyncio``), ``importlib``
+  nor ``random``; it calls no ``open``, ``print``, ``input`` or ``__import__``; it uses no global
+  random generator (``np.random.<f>`` or ``from numpy.random import <f>`` other than
+  ``default_rng``/``Generator``/``PCG64``/``SeedSequence``) and seeds every ``default_rng``.
+- **Size.** No Python file (the tests' too) is over ``MAX_LINES`` lines, unless it carries a
   ``# long-file: <reason>`` comment in its first 30 lines.
 """
 
@@ -40,9 +43,10 @@ LAYERS: dict[str, frozenset[str]] = {
 EDGE_MODULES = frozenset({"adapter", "__main__", "checkpoint", "storage"})
 """Modules of a service that talk to the bus, files or the process: everything else is a pure core."""
 
-IMPURE_MODULES = frozenset({"zenoh", "runtime", "logging", "time", "os", "socket", "subprocess", "threading",
-                            "random"})
-IMPURE_CALLS = frozenset({"open", "print", "input"})
+IMPURE_MODULES = frozenset({"zenoh", "runtime", "logging", "time", "datetime", "os", "pathlib", "shutil", "tempfile",
+                            "glob", "socket", "subprocess", "signal", "threading", "multiprocessing", "concurrent",
+                            "asyncio", "importlib", "random"})
+IMPURE_CALLS = frozenset({"open", "print", "input", "__import__"})
 SEEDED_RNG = frozenset({"default_rng", "Generator", "PCG64", "SeedSequence"})
 MAX_LINES = 500
 LONG_FILE_MARK = "# long-file:"
@@ -130,6 +134,15 @@ def purity_violations(module: Module, tree: ast.AST, names: set[str]) -> list[st
         if name.split(".")[0] in IMPURE_MODULES:
             out.append(f"{module.path}: pure core imports {name}")
     for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and not node.level and node.module in ("numpy", "numpy.random"):
+            for alias in node.names:
+                if alias.name not in SEEDED_RNG and (node.module == "numpy.random" or alias.name == "random"):
+                    out.append(f"{module.path}:{node.lineno}: pure core imports the global generator "
+                               f"{node.module}.{alias.name}")
+        if (isinstance(node, ast.Call) and not node.args and not node.keywords
+                and (isinstance(node.func, ast.Attribute) and node.func.attr == "default_rng"
+                     or isinstance(node.func, ast.Name) and node.func.id == "default_rng")):
+            out.append(f"{module.path}:{node.lineno}: pure core draws from an unseeded default_rng()")
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in IMPURE_CALLS:
             out.append(f"{module.path}:{node.lineno}: pure core calls {node.func.id}()")
         if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Attribute)
@@ -159,4 +172,7 @@ def check(root: Path) -> list[str]:
         if is_core(module):
             out += purity_violations(module, tree, names)
         out += size_violations(module, text)
+    for path in sorted((root / "tests").rglob("*.py")):
+        rel = path.relative_to(root)
+        out += size_violations(Module(rel, ".".join(rel.with_suffix("").parts)), path.read_text())
     return out

@@ -24,7 +24,7 @@ CLEAN = {
     "worlds/maps.py": "from schemas import base\n",
     "services/belief/core.py": "import numpy as np\nfrom schemas.base import BaseModel\nfrom . import graph\n"
                                "rng = np.random.default_rng(0)\n",
-    "services/belief/graph.py": "import math\n",
+    "services/belief/graph.py": "import math\nfrom numpy import zeros\nfrom numpy.random import Generator\n",
     "services/belief/adapter.py": "import logging\nfrom runtime.bus import Bus\nfrom services.belief import core\n",
     "services/simulator/core.py": "from worlds.maps import World\n",
     "evaluation/harness.py": "import time\nfrom runtime.bus import Bus\nfrom worlds.maps import World\n",
@@ -53,6 +53,14 @@ def test_a_clean_tree_passes(tmp_path: Path) -> None:
     ("services/perception/views.py", "def f():\n    print(1)\n", "pure core calls print()"),
     ("services/planner/mcts.py", "import numpy as np\nx = np.random.random()\n", "global generator"),
     ("services/belief/learning.py", "from ...runtime import bus\n", "pure core imports runtime"),
+    ("services/belief/novelty.py", "from datetime import datetime\n", "pure core imports datetime"),
+    ("services/planner/policies.py", "from pathlib import Path\n", "pure core imports pathlib"),
+    ("services/belief/frontiers.py", "import shutil\n", "pure core imports shutil"),
+    ("services/planner/mcts.py", "from concurrent.futures import ThreadPoolExecutor\n", "pure core imports concurrent"),
+    ("services/planner/mcts.py", "from numpy.random import random\n", "global generator numpy.random.random"),
+    ("services/planner/mcts.py", "from numpy import random\n", "global generator numpy.random"),
+    ("services/planner/mcts.py", "import numpy as np\nrng = np.random.default_rng()\n", "unseeded default_rng"),
+    ("services/belief/graph.py", "m = __import__('services.planner.graph')\n", "pure core calls __import__()"),
 ])
 def test_each_violation_is_reported(tmp_path: Path, rel: str, text: str, expected: str) -> None:
     found = check(_tree(tmp_path, {**CLEAN, rel: text}))
@@ -63,5 +71,7 @@ def test_a_long_file_needs_a_reason(tmp_path: Path) -> None:
     long = "x = 1\n" * (MAX_LINES + 1)
     found = check(_tree(tmp_path, {**CLEAN, "services/belief/core.py": long}))
     assert any("over 500" in line for line in found)
+    in_tests = check(_tree(tmp_path / "with_tests", {**CLEAN, "tests/unit/test_big.py": long}))
+    assert any("tests/unit/test_big.py" in line and "over 500" in line for line in in_tests)
     marked = "# long-file: one table of constants, generated\n" + long
     assert check(_tree(tmp_path, {**CLEAN, "services/belief/core.py": marked})) == []
