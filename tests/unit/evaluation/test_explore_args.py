@@ -84,3 +84,12 @@ def test_listen_and_router_connect_reach_the_runs_router(tmp_path) -> None:
     assert compose.router.connect == ["tcp/10.77.1.2:7447"]
     assert not compose.services["planner"].enabled and not compose.services["belief"].enabled
     assert build_compose(_args([]), tmp_path / "out", name="t").router.listen == ["tcp/127.0.0.1:0"]
+
+
+def test_the_flags_default_to_the_harness_limits() -> None:
+    """``cogmap explore`` and ``bench explore`` without limit flags run under ``Limits()`` (issue 13: they disagreed)."""
+    from evaluation.explore import run_limits
+    from evaluation.harness import Limits
+
+    assert run_limits(_args([])) == Limits()
+    assert run_limits(_args(["--max-steps", "7"])) == Limits(max_steps=7)
