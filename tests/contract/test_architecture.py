@@ -127,3 +127,21 @@ def test_the_wrap_check_sees_both_conventions():
                "turn = math.atan2(math.sin(a - b),\n                  math.cos(a - b))\nh = math.atan2(y, x)\n")
     assert angle_wraps(by_hand) == [2, 3]
     assert angle_wraps((REPO / GEOMETRY_MODULE).read_text()) != []
+
+
+UNLISTED = {"__init__", "__main__", "config", "errors"}
+"""Modules every service has, which the process table does not name."""
+
+
+def test_the_process_table_names_every_module_of_every_service():
+    """ARCHITECTURE.md's "Processes" table lists each service's modules by stage: none is left out."""
+    text = (REPO / "ARCHITECTURE.md").read_text()
+    missing = {}
+    for service in sorted(p.name for p in (REPO / "services").iterdir() if (p / "__init__.py").exists()):
+        row = next(line for line in text.splitlines() if line.startswith(f"| {service} | `services/{service}/`"))
+        named = set(re.findall(r"`([\w/]+)`", row))
+        modules = {p.stem for p in (REPO / "services" / service).glob("*.py")} - UNLISTED
+        packages = {f"{p.name}/" for p in (REPO / "services" / service).iterdir() if (p / "__init__.py").exists()}
+        if left := sorted((modules | packages) - named):
+            missing[service] = left
+    assert missing == {}
