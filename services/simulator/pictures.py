@@ -8,7 +8,6 @@ the format perception's ``ViewQuery`` splits back into the rig's cameras.
 
 from __future__ import annotations
 
-
 import cv2
 import numpy as np
 

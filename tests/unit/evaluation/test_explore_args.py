@@ -87,7 +87,7 @@ def test_listen_and_router_connect_reach_the_runs_router(tmp_path) -> None:
 
 
 def test_the_flags_default_to_the_harness_limits() -> None:
-    """``cogmap explore`` and ``bench explore`` without limit flags run under ``Limits()`` (issue 13: they disagreed)."""
+    """``cogmap explore`` and ``bench explore`` without limit flags run under ``Limits()`` (issue 13)."""
     from evaluation.explore import run_limits
     from evaluation.harness import Limits
 
