@@ -54,14 +54,14 @@ TARGETS = {"front_top1_near": 0.8, "panorama_top1_near": 0.9}
 
 
 def free_pose(world, rng: np.random.Generator, *, around: tuple[float, float] | None = None,
-              radius_m: float = 1.0, clearance_m: float = 0.3) -> tuple[float, float, float]:
-    """A random free pose with ``clearance_m`` (within ``radius_m`` of ``around`` if given) and heading."""
+              within_m: float = 1.0, clearance_m: float = 0.3) -> tuple[float, float, float]:
+    """A random free pose with ``clearance_m`` (within ``within_m`` of ``around`` if given) and heading."""
     x0, y0, x1, y1 = world.extent
     for _ in range(100_000):
         if around is None:
             x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
         else:
-            a, d = rng.uniform(0, 2 * math.pi), radius_m * math.sqrt(rng.uniform())
+            a, d = rng.uniform(0, 2 * math.pi), within_m * math.sqrt(rng.uniform())
             x, y = around[0] + d * math.cos(a), around[1] + d * math.sin(a)
         if world.is_free(x, y) and world.clearance_m(x, y) >= clearance_m:
             return float(x), float(y), float(rng.uniform(-math.pi, math.pi))

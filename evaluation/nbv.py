@@ -32,6 +32,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from schemas.robot import RobotBody
 from worlds.maps import FloatArray, World
 from worlds.reachability import Reach, fitting_cells
 from worlds.visibility import SHIFT, StaticScene, lattice, lattice_yaw, polygon_window, scan_polygon
@@ -69,7 +70,7 @@ class NbvSettings:
     stop_share: float = 0.995
     max_failures: int = 2
     failure_radius_m: float = 1.0
-    radius_m: float = 0.22
+    radius_m: float = RobotBody().radius_m
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from schemas.robot import RobotBody
 from worlds.canvas import Box, clear_cells, disc_kernel
 from worlds.errors import GenerationError
 from worlds.floorplans import Plan, Space, plan_sliced
@@ -38,7 +39,8 @@ KINDS = ("office", "house", "warehouse")
 AREA_LIMITS_M2 = (20.0, 2000.0)
 AREA_TOLERANCE = 0.15
 RESOLUTION_M = 0.05
-ROBOT_RADIUS_M = 0.22
+ROBOT_RADIUS_M = RobotBody().radius_m
+"""The body the generated worlds must let through (the robot's, ``schemas.robot``)."""
 START_CLEARANCE_M = 0.5
 START_COUNT = 5
 _START_MARGIN_M = 0.05

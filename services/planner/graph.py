@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from schemas.belief import EdgeInfo, MapSnapshot, MapUpdate, PlaceInfo
 from schemas.geometry import sector_step
+from schemas.robot import RobotBody
 from services.planner.errors import UnknownPlace
 
 BLOCKED = -1
@@ -97,7 +98,7 @@ class PlaceGraph:
             (``goal_field``'s confident rows), by key.
     """
 
-    def __init__(self, action_count: int, *, step_m: float = 0.65, influence_radius_m: float = 0.5,
+    def __init__(self, action_count: int, *, step_m: float = RobotBody().step_m, influence_radius_m: float = 0.5,
                  capacity: int = 64) -> None:
         if action_count < 2:
             raise ValueError(f"action_count must be at least 2 (sectors + STAY), got {action_count}")

@@ -145,3 +145,44 @@ def test_the_process_table_names_every_module_of_every_service():
         if left := sorted((modules | packages) - named):
             missing[service] = left
     assert missing == {}
+
+
+BODY_MODULE = Path("schemas/robot.py")
+BODY_NAMES = {"radius_m", "step_m", "sector_count", "robot_radius_m", "ROBOT_RADIUS_M", "STEP_M", "SECTOR_COUNT"}
+"""Names of the robot's dimensions: anywhere but ``RobotBody`` they take its value, never a number of their own."""
+
+
+def restated_body(source: str) -> list[tuple[int, str]]:
+    """Lines of ``source`` where a robot dimension gets a number: a default, a field or a constant."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        pairs: list[tuple[str, ast.expr]] = []
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = node.args
+            defaulted = (a.posonlyargs + a.args)[len(a.posonlyargs) + len(a.args) - len(a.defaults):]
+            pairs += [(p.arg, d) for p, d in zip(defaulted, a.defaults, strict=True)]
+            pairs += [(p.arg, d) for p, d in zip(a.kwonlyargs, a.kw_defaults, strict=True) if d is not None]
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.value is not None:
+            pairs.append((node.target.id, node.value))
+        elif isinstance(node, ast.Assign):
+            pairs += [(t.id, node.value) for t in node.targets if isinstance(t, ast.Name)]
+        found += [(node.lineno, name) for name, value in pairs if name in BODY_NAMES
+                  and isinstance(value, ast.Constant) and type(value.value) in (int, float)]
+    return sorted(found)
+
+
+def test_the_robot_body_is_stated_once():
+    found = {}
+    for package in ("schemas", "runtime", "worlds", "services", "evaluation", "benchmarks", "cli"):
+        for path in sorted((REPO / package).rglob("*.py")):
+            rel = path.relative_to(REPO)
+            if rel != BODY_MODULE and (lines := restated_body(path.read_text())):
+                found[str(rel)] = lines
+    assert found == {}, "take the value from schemas.robot.RobotBody"
+
+
+def test_the_body_check_sees_defaults_fields_and_constants():
+    source = ("ROBOT_RADIUS_M = 0.22\nclass S:\n    radius_m: float = 0.22\n"
+              "def f(n, *, step_m: float = 0.65, sector_count=12, influence_radius_m=0.5):\n    pass\n"
+              "def g(radius_m=RobotBody().radius_m):\n    pass\n")
+    assert restated_body(source) == [(1, "ROBOT_RADIUS_M"), (3, "radius_m"), (4, "sector_count"), (4, "step_m")]
