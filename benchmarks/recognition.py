@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.report import load_record
+from schemas.geometry import wrap_angle
 from services.perception.config import PerceptionConfig
 from services.perception.looks import GoalPicture, LookLog
 from services.perception.panorama import (
@@ -53,14 +54,14 @@ TARGETS = {"front_top1_near": 0.8, "panorama_top1_near": 0.9}
 
 
 def free_pose(world, rng: np.random.Generator, *, around: tuple[float, float] | None = None,
-              radius_m: float = 1.0, clearance_m: float = 0.3) -> tuple[float, float, float]:
-    """A random free pose with ``clearance_m`` (within ``radius_m`` of ``around`` if given) and heading."""
+              within_m: float = 1.0, clearance_m: float = 0.3) -> tuple[float, float, float]:
+    """A random free pose with ``clearance_m`` (within ``within_m`` of ``around`` if given) and heading."""
     x0, y0, x1, y1 = world.extent
     for _ in range(100_000):
         if around is None:
             x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
         else:
-            a, d = rng.uniform(0, 2 * math.pi), radius_m * math.sqrt(rng.uniform())
+            a, d = rng.uniform(0, 2 * math.pi), within_m * math.sqrt(rng.uniform())
             x, y = around[0] + d * math.cos(a), around[1] + d * math.sin(a)
         if world.is_free(x, y) and world.clearance_m(x, y) >= clearance_m:
             return float(x), float(y), float(rng.uniform(-math.pi, math.pi))
@@ -121,7 +122,7 @@ class Rig:
         """The front and panorama goal pictures at a pose, on the canvas (heading unknown)."""
         self.sim.teleport(x, y, yaw)
         images = self.sim.camera_images()
-        front = min(range(len(images)), key=lambda i: abs(math.remainder(self.cameras[i].yaw_rad, 2 * math.pi)))
+        front = min(range(len(images)), key=lambda i: abs(wrap_angle(self.cameras[i].yaw_rad)))
         grey, lab = project_single_lab(images[front], self.cameras[front], config=self.extent)
         pano = self.config.panorama
         return {"front": GoalPicture(grey, lab, is_panorama=False),
