@@ -11,7 +11,9 @@ liveliness token comes back (it restarted), the current mission is re-sent with 
 service that lost it (a restarted planner) gets it again, the others ignore it, and nothing the
 robot decides depends on when the harness grew impatient (mission ids count up from the record's
 ``last_mission_id``, never from the clock). Those kicks are counted. A service that reports a fatal
-error in its ``Health`` (or that its supervisor reports failed) ends the run ``failed``.
+error in its ``Health`` (or that its supervisor reports failed) ends the run ``failed``, and so does
+a belief whose map comes back smaller than one it published (a damaged or emptied checkpoint
+under ``--resume`` or a restart).
 """
 
 from __future__ import annotations
@@ -125,6 +127,10 @@ class Harness:
         self._distance_limit_m = limits.max_distance_m
         self._t0 = time.monotonic()
         self._wall_before = record.wall_s
+        # The belief makes a step durable before it publishes its state, and never drops a place: a
+        # map with fewer places than one it published (a resumed or restarted belief whose
+        # checkpoint was emptied or cut short before its first step) lost what the run had built.
+        self._places_floor = record.places
 
     def _on_alive(self, service: str, alive: bool) -> None:
         """A service that comes back (a restart, or the router's) missed the mission: note it."""
@@ -420,6 +426,13 @@ class Harness:
                         self.limits.no_progress_s, self.record.interventions, t.true_x_m, t.true_y_m)
 
     def _on_belief(self, b: BeliefState) -> None:
+        if b.place_count < self._places_floor:
+            if not self.record.failure:
+                self._fail(f"belief: its map came back with {b.place_count} places where it had "
+                           f"{self._places_floor}: its checkpoint was emptied or damaged (see its log); the run "
+                           "stops rather than build a new map over the old one")
+            return
+        self._places_floor = b.place_count
         self.belief = b
         self.record.places = b.place_count
         self.record.views = b.view_count

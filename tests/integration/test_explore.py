@@ -106,6 +106,25 @@ def test_resume_goes_on_from_the_checkpoints(tmp_path):
     assert after["interventions"] == 0
 
 
+@pytest.mark.parametrize("damage", ["emptied", "cut short in its first record"])
+def test_resume_over_a_lost_belief_map_is_one_line(tmp_path, damage):
+    """Before (issue 17, finding 4): the belief set the damage aside (or found an empty journal) and began a
+    new map from nothing; the resumed run went on over it and said "report written"."""
+    out = tmp_path / "run"
+    first = _explore("--max-steps", "4", "--out", str(out), state_dir=tmp_path / "s")
+    assert first.returncode == 0, first.stderr[-2000:]
+    folder = out / "state" / "belief"
+    (journal,) = folder.glob("journal-*.log")
+    assert not list(folder.glob("snapshot-*")), "generation 0: the journal's first record is the whole first step"
+    with open(journal, "r+b") as f:
+        f.truncate(0 if damage == "emptied" else 100)
+    second = _explore("--max-steps", "8", "--resume", str(out), state_dir=tmp_path / "s")
+    assert second.returncode == 2, second.stderr[-2000:]
+    assert "Traceback" not in second.stderr
+    assert second.stderr.strip().splitlines()[-1].startswith(
+        "cogmap explore: error: belief: its map came back with "), second.stderr[-2000:]
+
+
 def test_resume_without_checkpoints_is_a_clear_error(tmp_path):
     proc = _explore("--resume", str(tmp_path / "nothing"), state_dir=tmp_path / "s")
     assert proc.returncode == 2

@@ -174,3 +174,42 @@ def test_a_belief_is_judged_against_the_truth_of_its_own_observation():
     assert (sample.tick, sample.true_x_m) == (3, 1.0)
     harness.close()
 
+
+
+def _state(step: int, places: int):
+    from schemas.base import Pose2D
+    from schemas.belief import BeliefState
+
+    return BeliefState(stamp_ns=step, seq=step, step=step, map_seq=step, current_place_id=0, confidence=1.0,
+                       entropy_nats=0.0, believed=Pose2D(x_m=0.0, y_m=0.0, yaw_rad=0.0), localised=True,
+                       place_count=places, view_count=1)
+
+
+def test_a_resumed_belief_whose_map_came_back_smaller_stops_the_run():
+    """Before (issue 17, finding 4): ``--resume`` over an emptied belief journal (or one cut short in its
+    first record) started a new map over the old one; the run went on and reported success."""
+    bus = FakeBus()
+    record = RunRecord(world="grid", steps=7, places=12,
+                       truth=[TruthSample(40, 4.0, 1.0, 2.0, 0.0, 5.0, 0.8, 40.0, 1.0)])
+    harness = Harness(bus, record, limits=Limits(max_wall_s=5.0))
+    bus.inject(_state(8, 1))
+    harness._drain(0.05)
+    assert harness.done_reason == "failed"
+    assert record.failure.startswith("belief: its map came back with 1 places where it had 12")
+    assert "\n" not in record.failure and record.places == 12, "the record keeps what the run had"
+    harness.close()
+
+
+def test_a_belief_that_kept_its_map_goes_on():
+    bus = FakeBus()
+    record = RunRecord(world="grid", steps=7, places=12,
+                       truth=[TruthSample(40, 4.0, 1.0, 2.0, 0.0, 5.0, 0.8, 40.0, 1.0)])
+    harness = Harness(bus, record, limits=Limits(max_wall_s=5.0))
+    bus.inject(_state(8, 12))
+    bus.inject(_state(9, 14))
+    harness._drain(0.05)
+    assert not record.failure and record.places == 14
+    bus.inject(_state(10, 3))  # a restarted belief that lost its map mid-run
+    harness._drain(0.05)
+    assert "came back with 3 places where it had 14" in record.failure
+    harness.close()
