@@ -274,6 +274,8 @@ def _serve(bus, request_cls, reply):
     ("simulator", "CameraRequest", "CameraFrames", ["planner", "perception", "belief", "motion"], "perception"),
     ("belief", "MapSnapshotRequest", "MapSnapshot", ["perception", "planner", "simulator", "motion"], "planner"),
     ("perception", "ViewQuery", "ViewMatch", ["planner", "belief", "simulator", "motion"], "planner"),
+    ("belief", "GridRequest", "OccupancyGrid", ["perception", "planner", "simulator", "motion"], "planner"),
+    ("perception", "ViewDigestRequest", "ViewDigests", ["planner", "belief", "simulator", "motion"], "planner"),
 ])
 def test_only_the_owner_of_a_queryable_may_declare_it_and_reply(secure_router, owner, request_cls, reply_cls,
                                                                  forgers, asker):
