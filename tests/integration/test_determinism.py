@@ -20,9 +20,13 @@ from tests.conftest import REPO
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(600)]
 
 
-def test_two_runs_under_a_cpu_burner_are_identical(tmp_path):
+@pytest.mark.parametrize("planner", ["aif", "frontier"])
+def test_two_runs_under_a_cpu_burner_are_identical(tmp_path, planner):
+    """The frontier baseline's runs parted in 2 of 6 (a scan lost when its odometry came after the next scan:
+    ``test_a_scan_whose_odometry_comes_after_the_next_scan_is_not_lost``)."""
     proc = subprocess.run([sys.executable, "-m", "cli.main", "bench", "determinism", "--world", "warehouse_mini",
-                           "--runs", "2", "--burners", "1", "--max-steps", "30", "--out", str(tmp_path / "det")],
+                           "--planner", planner, "--runs", "2", "--burners", "1", "--max-steps", "30",
+                           "--out", str(tmp_path / "det")],
                           cwd=REPO, capture_output=True, text=True, timeout=580,
                           env={**os.environ, "COGMAP_STATE_DIR": str(tmp_path / "state")})
     assert proc.returncode == 0, proc.stderr[-3000:]

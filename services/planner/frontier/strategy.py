@@ -78,7 +78,11 @@ class FrontierState:
         best_distance_m: Lowest path cost to that target seen so far.
         odometry: Recent odometry (to find the pose each scan was taken at).
         last_scan_tick: Tick of the last scan integrated (-1 for none).
-        pending: The newest scan whose tick no odometry has reached yet (integrated once one has).
+        pending: The scans whose tick no odometry has reached yet, oldest first (each integrated, in
+            tick order, once odometry has reached its tick). Scans and odometry come through two
+            subscriptions, each with its own delivery thread, so the odometry of tick k may come
+            after the scan of tick k + 1: keeping only the newest lost tick k's scan now and then,
+            and the grid (and the frontier run) then depended on the machine's load.
         config: The configuration the last scan came with (for a pending scan).
     """
 
@@ -91,16 +95,15 @@ class FrontierState:
     best_distance_m: float = math.inf
     odometry: deque[Odometry] = field(default_factory=lambda: deque(maxlen=ODOMETRY_KEPT))
     last_scan_tick: int = -1
-    pending: LaserScan | None = None
+    pending: list[LaserScan] = field(default_factory=list)
     config: FrontierConfig | None = None
 
     def observe_odometry(self, odom: Odometry) -> None:
-        """Remember an odometry sample (the latest is the robot's pose); integrate a scan that waited for it."""
+        """Remember an odometry sample (the latest is the robot's pose); integrate the scans that waited for it."""
         self.odometry.append(odom)
         self.pose = Pose2D(x_m=odom.odom_x_m, y_m=odom.odom_y_m, yaw_rad=odom.odom_yaw_rad)
-        if self.pending is not None and self.config is not None and odom.tick >= self.pending.tick:
-            scan, self.pending = self.pending, None
-            self.observe_scan(scan, self.config)
+        if self.config is not None:
+            self._integrate_pending(self.config)
 
     def pose_at(self, tick: int) -> Pose2D | None:
         """The odometry pose at ``tick``: its own sample, else interpolated between the samples around it.
@@ -136,24 +139,33 @@ class FrontierState:
             Whether the scan was integrated now (not a repeat, and the pose of its tick was known).
         """
         self.config = config
-        if scan.tick == self.last_scan_tick:
+        if scan.tick == self.last_scan_tick or any(p.tick == scan.tick for p in self.pending):
             return False
-        pose = self.pose_at(scan.tick)
-        if pose is None:
-            self.pending = scan
-            return False
+        self.pending.append(scan)
+        del self.pending[:-ODOMETRY_KEPT]
+        self._integrate_pending(config)
+        return self.last_scan_tick == scan.tick
+
+    def _integrate_pending(self, config: FrontierConfig) -> None:
+        """Integrate the waiting scans, oldest first, as long as the pose of the next one's tick is known."""
+        while self.pending:
+            pose = self.pose_at(self.pending[0].tick)
+            if pose is None:
+                return
+            self._integrate(self.pending.pop(0), pose, config)
+
+    def _integrate(self, scan: LaserScan, pose: Pose2D, config: FrontierConfig) -> None:
         if self.grid is None:
             self.grid = OccupancyGrid(pose.x_m, pose.y_m, config)
         ranges = np.frombuffer(scan.ranges_m, dtype="<f4").astype(np.float64)
         angles = scan.angle_min_rad + scan.angle_increment_rad * np.arange(scan.beam_count)
         self.grid.integrate(ranges, angles, pose, range_min_m=scan.range_min_m, range_max_m=scan.range_max_m)
         self.last_scan_tick = scan.tick
-        return True
 
     def for_new_mission(self) -> FrontierState:
-        """The state a new mission starts from: the same grid and pose, nothing else."""
+        """The state a new mission starts from: the same grid, pose and waiting scans, nothing else."""
         return FrontierState(grid=self.grid, pose=self.pose, odometry=self.odometry,
-                             last_scan_tick=self.last_scan_tick)
+                             last_scan_tick=self.last_scan_tick, pending=self.pending, config=self.config)
 
     def fail(self) -> None:
         """Blacklist the current target (its move failed or timed out)."""

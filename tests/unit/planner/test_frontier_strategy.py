@@ -258,10 +258,43 @@ def test_a_scan_waits_for_the_odometry_of_its_tick() -> None:
     config = FrontierConfig(extent_m=8.0)
     state.observe_odometry(_odom(4, 0.0))
     assert not state.observe_scan(_scan(5), config)  # the simulator sends tick 5's scan before its odometry
-    assert state.grid is None and state.pending is not None
+    assert state.grid is None and len(state.pending) == 1
     state.observe_odometry(_odom(5, 1.0, yaw=0.5))
-    assert state.pending is None and state.last_scan_tick == 5
+    assert not state.pending and state.last_scan_tick == 5
     assert state.grid is not None and state.grid.log_odds[state.grid.cell_of(1.0, 0.0)] < 0  # at x = 1, not 0
+
+
+def test_a_scan_whose_odometry_comes_after_the_next_scan_is_not_lost() -> None:
+    """Scans and odometry come through two subscriptions, each with its own delivery thread: the odometry of
+    tick 5 may come after the scan of tick 6. Before, the scan of tick 5 was then dropped (in 1 to 3 ticks of
+    800 on warehouse_mini under a CPU burner), and the frontier baseline's runs parted (issue 17, finding 7)."""
+    config = FrontierConfig(extent_m=8.0)
+    in_order, crossed = FrontierState(), FrontierState()
+    for state in (in_order, crossed):
+        state.observe_odometry(_odom(4, 0.0))
+    in_order.observe_scan(_scan(5, 1.0), config)
+    in_order.observe_odometry(_odom(5, 1.0, yaw=0.5))
+    in_order.observe_scan(_scan(6, 2.0), config)
+    in_order.observe_odometry(_odom(6, 2.0, yaw=1.0))
+    assert not crossed.observe_scan(_scan(5, 1.0), config)
+    assert not crossed.observe_scan(_scan(6, 2.0), config)
+    crossed.observe_odometry(_odom(5, 1.0, yaw=0.5))
+    crossed.observe_odometry(_odom(6, 2.0, yaw=1.0))
+    assert in_order.grid is not None and crossed.grid is not None
+    np.testing.assert_array_equal(crossed.grid.log_odds, in_order.grid.log_odds)
+    assert crossed.last_scan_tick == 6 and not crossed.pending
+
+
+def test_a_repeated_scan_that_waits_is_kept_once() -> None:
+    state = FrontierState()
+    config = FrontierConfig(extent_m=8.0)
+    state.observe_odometry(_odom(4, 0.0))
+    for _ in range(3):  # the simulator re-publishes its tick while nobody drives
+        assert not state.observe_scan(_scan(5), config)
+    assert len(state.pending) == 1
+    state.observe_odometry(_odom(5, 1.0))
+    assert state.last_scan_tick == 5 and not state.pending
+    assert not state.observe_scan(_scan(5), config)
 
 
 def test_the_pose_of_a_tick_between_two_samples_is_interpolated() -> None:
