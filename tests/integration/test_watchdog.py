@@ -38,7 +38,15 @@ def run(sup):
     return stop, runner
 
 
-def test_a_hung_handler_is_killed_by_the_watchdog_and_restarted(state_dir):
+def ps_table(capsys) -> str:
+    from cli.compositions import main_ps
+
+    capsys.readouterr()
+    main_ps([])
+    return capsys.readouterr().out
+
+
+def test_a_hung_handler_is_killed_by_the_watchdog_and_restarted(state_dir, capsys):
     """Before: a handler that never returns left the service 'running' with 0 restarts for ever."""
     sup = Supervisor(echo_compose(hang_on_tick=7))
     stop, runner = run(sup)
@@ -53,6 +61,7 @@ def test_a_hung_handler_is_killed_by_the_watchdog_and_restarted(state_dir):
             assert sup.children["echo"].reason.startswith("watchdog: no health for")
             state = {s["name"]: s for s in sup.status()["services"]}
             assert state["echo"]["reason"].startswith("watchdog")
+            assert wait_for(lambda: "watchdog: no health for" in ps_table(capsys), timeout=10), "cogmap ps says why"
             assert wait_for(lambda: "echo" in bus.alive_services(), timeout=15)
     finally:
         stop.set()
