@@ -83,6 +83,7 @@ class PlannerHandler:
         self.next_goal_id = 1
         self.frontier = FrontierState()
         self._waiting: BeliefState | None = None
+        self._map_wait: BeliefState | None = None  # a state whose map delta has not come yet
         self._goal_place = -1
         self._in_flight = -1  # goal id of the MoveTo sent and not answered yet (-1: none)
         self._goals_file = Path(config.state_dir) / GOALS_FILE if config.state_dir else None
@@ -117,6 +118,7 @@ class PlannerHandler:
         match msg:
             case MapUpdate():
                 self._on_map_update(msg)
+                return self._decide_waiting_for_map()
             case Mission():
                 self._on_mission(msg)
             case BeliefState():
@@ -150,6 +152,33 @@ class PlannerHandler:
             return
         self.graph.apply_update(update)
 
+    def _decide_waiting_for_map(self) -> list[Message]:
+        """Decide on the state that waited for its map delta, once the mirror has it (or a gap needs a snapshot)."""
+        belief = self._map_wait
+        if belief is None or self.graph is None or (self.graph.is_behind(belief.map_seq) and not self.map_gap):
+            return []
+        self._map_wait = None
+        return self._on_belief(belief)
+
+    def _waits_for_map(self, belief: BeliefState) -> bool:
+        """Whether to wait for the delta of ``belief.map_seq`` rather than load a snapshot now.
+
+        The belief publishes a step's ``MapUpdate`` before its ``BeliefState``, but each subscription
+        delivers on its own thread, so the state may come first. A snapshot then (what this used to do)
+        has the exact novelty where the deltas' is up to ``novelty_publish_delta_m2`` stale: the mirror,
+        and the decisions, depended on the machine's load (``cogmap bench determinism``: 1 run in 3 on
+        warehouse_small parted at decision 20). The same state again (the belief re-publishes it after
+        2 s of quiet) with the delta still missing loads the snapshot.
+        """
+        if self.graph is None or self.map_gap or not self.graph.is_behind(belief.map_seq):
+            return False
+        if self._map_wait is not None and self._map_wait.step == belief.step:
+            return False
+        self._map_wait = belief
+        log.debug("planner: step %d: map seq %d not here yet (mirror at %d): waiting for its delta", belief.step,
+                  belief.map_seq, self.graph.seq)
+        return True
+
     def _sync_map(self, map_seq: int) -> None:
         if self.graph is not None and not self.map_gap and not self.graph.is_behind(map_seq):
             return
@@ -175,6 +204,7 @@ class PlannerHandler:
             return
         self.active = True
         self._waiting = None
+        self._map_wait = None
         self._goal_place = -1
         self.frontier = self.frontier.for_new_mission()
         xy = (mission.goal_believed.x_m, mission.goal_believed.y_m) if mission.goal_believed else None
@@ -225,8 +255,9 @@ class PlannerHandler:
         self._latest_step = belief.step
         if not self.active or self.goal is None or belief.step <= self.last_step:
             return []
-        if not self._answers(belief):
+        if not self._answers(belief) or self._waits_for_map(belief):
             return []
+        self._map_wait = None
         self.last_step = belief.step
         t0 = time.perf_counter()
         self._sync_map(belief.map_seq)

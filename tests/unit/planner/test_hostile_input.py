@@ -119,6 +119,37 @@ def test_a_map_that_disagrees_with_the_belief_is_reloaded():
     assert len(asked) == 1
 
 
+def _counting_snapshots(bus, u):
+    asked = []
+    bus.replies[MapSnapshotRequest] = lambda req: asked.append(req) or MapSnapshot(
+        seq=u.seq + 1, places=u.places, edges=u.edges, action_count=13, influence_radius_m=0.5, step_m=0.65)
+    return asked
+
+
+def test_a_state_that_comes_before_its_map_delta_waits_for_it():
+    """The MapUpdate and the BeliefState come through two subscriptions (a delivery thread each). Before, a
+    state that came first loaded a snapshot (exact novelty, where the deltas' is stale by up to
+    novelty_publish_delta_m2), so the mirror and the decisions depended on the machine's load: 1 run in 3 of
+    ``cogmap bench determinism`` on warehouse_small parted at decision 20 (issue 17, finding 7)."""
+    h, bus, u, move = started()
+    asked = _counting_snapshots(bus, u)
+    state = answering(belief_at(u, HERE, step=4, map_seq=u.seq + 1), move.goal_id)
+    assert _feed(h, state) == []
+    out = _feed(h, MapUpdate(seq=u.seq + 1, places=[], action_count=13))
+    assert isinstance(out[0], Decision) and out[0].step == 4
+    assert asked == [], "the deltas made the mirror: no snapshot"
+    assert _feed(h, state) == [], "decided once"
+
+
+def test_a_state_whose_map_delta_never_comes_loads_the_snapshot():
+    h, bus, u, move = started()
+    asked = _counting_snapshots(bus, u)
+    state = answering(belief_at(u, HERE, step=4, map_seq=u.seq + 1), move.goal_id)
+    assert _feed(h, state) == []
+    out = _feed(h, state)  # the belief re-publishes its state after 2 s of quiet
+    assert isinstance(out[0], Decision) and len(asked) == 1
+
+
 def test_an_extra_look_while_a_move_is_in_flight_is_skipped():
     """After a 10 s stall the harness's re-sent mission made perception look again: two moves per step."""
     h, _bus, u, move = started()
