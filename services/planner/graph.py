@@ -25,6 +25,9 @@ from services.planner.errors import UnknownPlace
 
 BLOCKED = -1
 """Outcome code of a failed move (``EdgeInfo.to_place_id == -1``)."""
+STANDING_M = 0.2
+"""A place this close to the believed pose is where the robot stands (motion's tolerance is 0.15 m):
+no move goes there, and its look is the robot's own (``policies.plan_explore_path``, ``picture.search_bonus``)."""
 EMPTY = -2
 """Filler of unused outcome slots in ``row_to``."""
 MAX_OUTCOMES = 8

@@ -44,8 +44,10 @@ between decisions (``PictureGoal``) and turns it into goal scores over places:
   the goal is seen from there (``search_bonus``): near a weak candidate its posterior, elsewhere
   an even share of "no look shows it". The preference over observations pulls the exploration to
   where the goal may be seen, and keeps it going, after the lidar has nothing new to show, until
-  every place was looked from. Exploring everything without a verified goal ends the mission as
-  *not found*.
+  every place was looked from. A place within ``STANDING_M`` of where a fresh look was taken
+  (``PictureGoal.looked``) gets no bonus, visited or not: the robot never drives there (it stood
+  there) and saw what a look there would show. Exploring everything without a verified goal ends
+  the mission as *not found*.
 """
 
 from __future__ import annotations
@@ -54,10 +56,11 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from schemas.perception import ViewMatch
 from services.planner.config import PictureConfig
-from services.planner.graph import FloatArray, PlaceGraph
+from services.planner.graph import STANDING_M, FloatArray, PlaceGraph
 
 
 def odds(p: float) -> float:
@@ -120,6 +123,7 @@ class PictureGoal:
         looks: Looks perception had at the last update.
         probe: The local search under way (None: none).
         probed: Where the local searches that ended had their best look.
+        looked: Where the mission's fresh looks were taken while localised (believed frame).
     """
 
     candidates: tuple[tuple[int, float], ...] = ()
@@ -132,6 +136,7 @@ class PictureGoal:
     looks: int = 0
     probe: Probe | None = None
     probed: tuple[tuple[float, float], ...] = ()
+    looked: tuple[tuple[float, float], ...] = ()
 
 
 def hypotheses(graph: PlaceGraph, goal: PictureGoal, config: PictureConfig, *,
@@ -212,6 +217,8 @@ def update(goal: PictureGoal, match: ViewMatch | None, graph: PlaceGraph, *, pla
                 replace(goal, probe=None, probed=(*goal.probed, goal.probe.best_xy))
         return goal
     index = graph.index_of(place_id)
+    if xy is not None:
+        goal = replace(goal, looked=(*goal.looked, xy))
     at_goal_place = goal_scores(graph, goal, config)[index] >= 0.5
     groups = hypotheses(graph, goal, config, override=(index, here.probability))
     posterior = posterior_of(groups, index)
@@ -390,4 +397,23 @@ def search_bonus(graph: PlaceGraph, goal: PictureGoal, config: PictureConfig) ->
             d = np.hypot(graph.x_m[: graph.size] - graph.x_m[index], graph.y_m[: graph.size] - graph.y_m[index])
             near = unvisited & (d <= config.distinct_m)
             bonus = np.where(near, np.maximum(bonus, config.search_nats * o / total), bonus)
-    return bonus
+    return np.where(looked_from(graph, goal.looked), 0.0, bonus)
+
+
+def looked_from(graph: PlaceGraph, looked: tuple[tuple[float, float], ...]) -> npt.NDArray[np.bool_]:
+    """Places within ``STANDING_M`` of where a fresh look was taken, shape ``(graph.size,)``.
+
+    Such a place may stay unvisited (the belief put the robot at a neighbouring place), but the
+    planner never drives there (it is where the robot stood) and its look was taken: without this
+    its search bonus pulled the robot back each time it stepped away (warehouse_large, a front
+    picture: 33 decisions between two places 0.5 m apart, drawn by an unvisited place 0.1 m from
+    one of them, until the 100-decision limit and two interventions).
+    """
+    near = np.zeros(graph.size, dtype=bool)
+    if not looked:
+        return near
+    pts = np.asarray(looked, dtype=np.float64)
+    x, y = graph.x_m[: graph.size], graph.y_m[: graph.size]
+    for lx, ly in pts:
+        near |= np.hypot(x - lx, y - ly) <= STANDING_M
+    return near

@@ -19,7 +19,7 @@ from schemas.planner import CandidateTerms, DecisionDiagnostics, DecisionStage, 
 from services.planner import efe, goal_field
 from services.planner.config import PlannerConfig
 from services.planner.fields import Fields
-from services.planner.graph import BLOCKED, FloatArray, PlaceGraph, first_place
+from services.planner.graph import BLOCKED, STANDING_M, FloatArray, PlaceGraph, first_place
 from services.planner.plan import Plan, PlanContext, point, top_candidates
 
 LAST_RESORT_PROBABILITY = 1e-4
@@ -185,10 +185,6 @@ def _path_length_m(graph: PlaceGraph, path: list[int]) -> float:
     return float(np.hypot(np.diff(graph.x_m[idx]), np.diff(graph.y_m[idx])).sum())
 
 
-HOP_REACHED_M = 0.2
-"""A first hop whose place is this close to the believed pose is skipped (motion's tolerance is 0.15 m)."""
-
-
 def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg: goal_field.ConfidentGraph,
                       fields: Fields, gain: FloatArray, time_cost: float, w_e: float) -> Plan | None:
     """Explore by the best path policy: go to the place whose view is worth most, net of the way there.
@@ -237,7 +233,7 @@ def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg:
     # at once with nothing seen and the next decision choose it again (warehouse_mini, a picture
     # search: 340 decisions of 0 m toward a place 0.07 m away)
     here = np.zeros(reach.shape, dtype=bool)
-    here[:n] = reach[:n] & (np.hypot(graph.x_m[:n] - bx, graph.y_m[:n] - by) <= HOP_REACHED_M)
+    here[:n] = reach[:n] & (np.hypot(graph.x_m[:n] - bx, graph.y_m[:n] - by) <= STANDING_M)
     reach &= ~here
     if not reach.any():
         if here.any():
@@ -277,7 +273,7 @@ def plan_explore_path(ctx: PlanContext, config: PlannerConfig, *, root: int, cg:
                 best_p, action = p, a
     if action < 0:
         return None
-    if len(path) > 2 and math.hypot(graph.x_m[first] - bx, graph.y_m[first] - by) <= HOP_REACHED_M:
+    if len(path) > 2 and math.hypot(graph.x_m[first] - bx, graph.y_m[first] - by) <= STANDING_M:
         # the first hop's place is where the robot already stands: that move would end at once and the
         # next decision choose it again (a generated house: 1,200 decisions of 0 m); aim at the next hop
         first = path[-3]

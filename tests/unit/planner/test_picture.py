@@ -4,6 +4,7 @@ import math
 
 import pytest
 
+from schemas.belief import PlaceInfo
 from schemas.perception import LookCandidate, ViewMatch
 from schemas.planner import DecisionStage
 from services.planner.config import PictureConfig
@@ -239,3 +240,30 @@ def test_an_accepted_look_is_confirmed_by_looking_closer_and_the_mission_ends_at
     assert peak.accepted_place_id == 3, "where the scores around say the spot is here, the look ends the mission"
     back = update(goal, _here(3, 0.93, step, score=0.6), g, place_id=3, step=step, localised=True, config=CFG, xy=best)
     assert back.accepted_place_id == 3 and back.probe is None
+
+
+def test_no_search_bonus_is_left_where_a_fresh_look_was_taken():
+    """A place the belief never marked visited, 0.1 m from where the robot looked, is looked from.
+
+    Without this its bonus pulled the robot back whenever it stepped away, and the planner never
+    drives to a place that close (``STANDING_M``): on warehouse_large a front picture's search went
+    back and forth between two places for 56 of its 100 decisions.
+    """
+    u = lattice_map({(i, 0): (i < 6, i) for i in range(12)}, diagonal=False)
+    five = next(p for p in u.places if p.place_id == 5)
+    beside = PlaceInfo(place_id=12, x_m=five.x_m + 0.1, y_m=five.y_m, visited=False, view_id=-1,
+                       view_confidence=0.0)
+    g = PlaceGraph(u.action_count, step_m=0.65)
+    g.apply_update(u.model_copy(update={"places": [*u.places, beside]}))
+    goal = PictureGoal()
+    before = search_bonus(g, goal, CFG)
+    assert before[g.index_of(12)] > 0 and before[g.index_of(7)] > 0
+    seen = update(goal, _match([], here=(8, 0.1)), g, place_id=5, step=8, localised=True, config=CFG,
+                  xy=(five.x_m, five.y_m))
+    assert seen.looked == ((five.x_m, five.y_m),)
+    after = search_bonus(g, seen, CFG)
+    assert after[g.index_of(12)] == 0.0, "its look is the one the robot took 0.1 m away"
+    assert after[g.index_of(7)] == pytest.approx(before[g.index_of(7)]), "places farther keep their bonus"
+    lost = update(goal, _match([], here=(8, 0.1)), g, place_id=5, step=8, localised=False, config=CFG,
+                  xy=(five.x_m, five.y_m))
+    assert lost.looked == (), "a look the belief cannot place marks nothing"
