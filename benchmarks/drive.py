@@ -15,9 +15,14 @@ and the ``MoveTo`` that comes back is carried out. Only two services are stood i
   panorama matching, which is not what the belief's cost depends on.
 
 So a 10,000-place map takes minutes, not hours, and every step goes through the services' entry
-points. ``bench_world`` names the worlds: a shipped one, a generated one (``warehouse``,
-``office``, ``house``: ``worlds.generate``, 2,000 m²) or ``campus`` (generated buildings side by
-side, joined by doors: the 10,000-place world).
+points. Known flaw (measured on 2026-12-25): the motion stand-in refuses moves the real controller
+makes. On the generated 2,000 m² office it refused 365 of the first 400 moves, and the exploration
+stopped growing at 438 places, while ``cogmap bench inprocess`` (real motion) had 1,065 places and
+29 % coverage at 200 steps. The campus stops at 6,471 places.
+
+``bench_world`` names the worlds: a shipped one, a generated one (``warehouse``, ``office``,
+``house``: ``worlds.generate``, 2,000 m²) or ``campus`` (generated buildings side by side, joined
+by doors: meant as the 10,000-place world).
 """
 
 from __future__ import annotations
