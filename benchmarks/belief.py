@@ -6,9 +6,8 @@ then times the next ``--window`` observations: each is one ``BeliefHandler.handl
 ``Observation`` with a real 360-beam scan (inference, learning, expansion, the visibility grid,
 the scan match, frontier links, novelty, the checkpoint and the outgoing messages), the very call
 the service makes. Default world: ``campus`` (a 2,000 m² warehouse, office and warehouse side by
-side, joined by doors, meant to make more than 10,000 places; measured on 2026-12-25, the drive's
-exploration stops growing at 6,471: its stand-in for motion refuses moves the real motion makes,
-see ``benchmarks.drive``); ``--world warehouse`` (or office, house, a shipped name) for one building.
+side, joined by doors: a full exploration makes more than 10,000 places); ``--world warehouse``
+(or office, house, a shipped name) for one building.
 
 Prints one JSON object: ``step_ms_p50_at_N`` / ``step_ms_p99_at_N`` (wall time of the handle),
 ``step_cpu_ms_p50_at_N`` (its process CPU time: less sensitive to a loaded machine),

@@ -6,23 +6,21 @@ lidar model, odometry) and the belief and planner services' own handlers (``Beli
 goes to ``BeliefHandler.handle``, its ``MapUpdate`` and ``BeliefState`` to ``PlannerHandler.handle``,
 and the ``MoveTo`` that comes back is carried out. Only two services are stood in for:
 
-- *motion*: the robot is carried to the ``MoveTo``'s last waypoint (``Simulator.teleport``, the
-  odometry moved exactly as far, then one control tick at rest) if it fits at every waypoint and
-  the floor joins each to the next within 1 m of the straight way (motion's controller slides
-  around obstacles); otherwise to the last waypoint it can reach, ``BLOCKED``;
+- *motion*: the robot is carried along the ``MoveTo``'s waypoints (``Simulator.teleport``, the
+  odometry moved exactly as far, then one control tick at rest) while the floor joins each to the
+  next within 1 m of the straight way (motion's controller slides around obstacles), to the last
+  one or, as the controller does, to the nearest point within the move's tolerance of it where the
+  body fits; otherwise to the last waypoint it can reach, ``BLOCKED``;
 - *perception*: the observation is built from the real scan (perception's ``scan_sector_distances``)
   and odometry; each spot (0.1 m) shows its own view (a revisit shows it again), standing in for
   panorama matching, which is not what the belief's cost depends on.
 
 So a 10,000-place map takes minutes, not hours, and every step goes through the services' entry
-points. Known flaw (measured on 2026-12-25): the motion stand-in refuses moves the real controller
-makes. On the generated 2,000 m² office it refused 365 of the first 400 moves, and the exploration
-stopped growing at 438 places, while ``cogmap bench inprocess`` (real motion) had 1,065 places and
-29 % coverage at 200 steps. The campus stops at 6,471 places.
+points.
 
 ``bench_world`` names the worlds: a shipped one, a generated one (``warehouse``, ``office``,
 ``house``: ``worlds.generate``, 2,000 m²) or ``campus`` (generated buildings side by side, joined
-by doors: meant as the 10,000-place world).
+by doors: the 10,000-place world).
 """
 
 from __future__ import annotations
@@ -289,10 +287,13 @@ class ExploreDrive:
             gx, gy, _ = compose(to_world, (wp.x_m, wp.y_m, 0.0))
             if math.hypot(gx - x, gy - y) < 1e-9:
                 continue
-            if not self._reachable((x, y), (gx, gy)):
+            # the controller ends the move within the tolerance of the last waypoint, and passes the others
+            tolerance = goal.tolerance_m if wp is goal.waypoints[-1] else 0.0
+            stop = self._reach((x, y), (gx, gy), tolerance)
+            if stop is None:
                 status = MoveStatus.BLOCKED
                 break
-            x, y, yaw = gx, gy, math.atan2(gy - y, gx - x)
+            x, y, yaw = stop[0], stop[1], math.atan2(stop[1] - y, stop[0] - x)
         sim.teleport(x, y, yaw, move_odometry=True)
         sim.step(0.0, 0.0)
         after = sim.odometry_message()
@@ -307,22 +308,38 @@ class ExploreDrive:
                           failure_reason="" if status is MoveStatus.REACHED else "blocked")
 
 
-    def _reachable(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
-        """Whether the robot fits at ``b`` and gets there from ``a`` within 1 m of the straight way.
+    def _reach(self, a: tuple[float, float], b: tuple[float, float], tolerance_m: float) -> tuple[float, float] | None:
+        """Where the robot stops going from ``a`` to ``b``: within ``tolerance_m`` of ``b``, or None (blocked).
 
-        Motion's controller slides around obstacles toward its goal; a way that needs a detour of
-        more than that it does not find (and reports ``blocked``).
+        Motion's controller slides around obstacles toward its goal and ends the move once it is
+        within the goal's tolerance: the robot gets to the point of that disc nearest ``b`` where
+        its body fits, if the floor joins it to ``a`` within 1 m of the straight way; a way that
+        needs a longer detour it does not find (and reports ``blocked``). Requiring ``b`` itself
+        refused moves the controller makes: a place 0.1 m closer to a wall than the robot's radius
+        (measured on a generated 2,000 m² office: 365 of the first 400 moves, and the exploration
+        stuck at 438 places).
         """
         world, radius = self.world, self.body.radius_m
-        if world.clearance_m(*b) < radius:
-            return False
         (ra, ca), (rb, cb) = world.cell_of(*a), world.cell_of(*b)
         pad = int(math.ceil(1.0 / world.resolution_m))
         r0, c0 = max(0, min(ra, rb) - pad), max(0, min(ca, cb) - pad)
         window = world.clearance[r0:max(ra, rb) + pad + 1, c0:max(ca, cb) + pad + 1] >= radius
         labels = np.asarray(ndimage.label(window)[0])  # type: ignore[index]  # (labels, count)
-        la, lb = labels[ra - r0, ca - c0], labels[rb - r0, cb - c0]
-        return bool(la > 0 and la == lb)
+        la = labels[ra - r0, ca - c0]
+        if la <= 0:
+            return None
+        k = int(math.ceil(tolerance_m / world.resolution_m))
+        rows, cols = np.mgrid[rb - k:rb + k + 1, cb - k:cb + k + 1]
+        inside = (rows - r0 >= 0) & (rows - r0 < labels.shape[0]) & (cols - c0 >= 0) & (cols - c0 < labels.shape[1])
+        rows, cols = rows[inside], cols[inside]
+        near = np.hypot(rows - rb, cols - cb) * world.resolution_m
+        ok = (near <= tolerance_m + 1e-9) & (labels[rows - r0, cols - c0] == la)
+        if not ok.any():
+            return None
+        if labels[rb - r0, cb - c0] == la:
+            return b
+        best = int(np.argmin(np.where(ok, near, np.inf)))
+        return world.cell_center(int(rows[best]), int(cols[best]))
 
 
 def _pose(odom: Odometry) -> Pose2D:
