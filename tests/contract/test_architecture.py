@@ -2,7 +2,9 @@
 
 import ast
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from schemas import REGISTRY
 from tests.layers import check
@@ -61,6 +63,20 @@ FILES_MODULE = Path("runtime/files.py")
 """The one implementation of durable atomic writes (``write_atomic``) and of a folder's fsync (``fsync_dir``)."""
 
 
+
+PACKAGES = ("schemas", "runtime", "worlds", "services", "evaluation", "benchmarks", "cli")
+
+
+def offences(check: Callable[[str], list[Any]], *, exempt: Path) -> dict[str, list[Any]]:
+    """``{file: what check found}`` for every module of the packages but ``exempt`` where ``check`` finds something."""
+    found = {}
+    for package in PACKAGES:
+        for path in sorted((REPO / package).rglob("*.py")):
+            rel = path.relative_to(REPO)
+            if rel != exempt and (hits := check(path.read_text())):
+                found[str(rel)] = hits
+    return found
+
 def file_replacements(source: str) -> list[int]:
     """Lines of ``source`` that rename a file over another (``os.replace``, ``os.rename``) or open a folder to
     fsync it (``os.O_DIRECTORY``): what only ``runtime/files.py`` may do."""
@@ -73,12 +89,7 @@ def file_replacements(source: str) -> list[int]:
 
 
 def test_files_are_replaced_only_through_runtime_files():
-    found = {}
-    for package in ("schemas", "runtime", "worlds", "services", "evaluation", "benchmarks", "cli"):
-        for path in sorted((REPO / package).rglob("*.py")):
-            rel = path.relative_to(REPO)
-            if rel != FILES_MODULE and (lines := file_replacements(path.read_text())):
-                found[str(rel)] = lines
+    found = offences(file_replacements, exempt=FILES_MODULE)
     assert found == {}, "write through runtime.files.write_atomic / fsync_dir instead"
 
 
@@ -113,12 +124,7 @@ def angle_wraps(source: str) -> list[int]:
 
 
 def test_angles_are_wrapped_only_by_schemas_geometry():
-    found = {}
-    for package in ("schemas", "runtime", "worlds", "services", "evaluation", "benchmarks", "cli"):
-        for path in sorted((REPO / package).rglob("*.py")):
-            rel = path.relative_to(REPO)
-            if rel != GEOMETRY_MODULE and (lines := angle_wraps(path.read_text())):
-                found[str(rel)] = lines
+    found = offences(angle_wraps, exempt=GEOMETRY_MODULE)
     assert found == {}, "use schemas.geometry.wrap_angle"
 
 
@@ -172,12 +178,7 @@ def restated_body(source: str) -> list[tuple[int, str]]:
 
 
 def test_the_robot_body_is_stated_once():
-    found = {}
-    for package in ("schemas", "runtime", "worlds", "services", "evaluation", "benchmarks", "cli"):
-        for path in sorted((REPO / package).rglob("*.py")):
-            rel = path.relative_to(REPO)
-            if rel != BODY_MODULE and (lines := restated_body(path.read_text())):
-                found[str(rel)] = lines
+    found = offences(restated_body, exempt=BODY_MODULE)
     assert found == {}, "take the value from schemas.robot.RobotBody"
 
 
