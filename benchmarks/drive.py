@@ -315,7 +315,7 @@ class ExploreDrive:
         within the goal's tolerance: the robot gets to the point of that disc nearest ``b`` where
         its body fits, if the floor joins it to ``a`` within 1 m of the straight way; a way that
         needs a longer detour it does not find (and reports ``blocked``). Requiring ``b`` itself
-        refused moves the controller makes: a place 0.1 m closer to a wall than the robot's radius
+        refused moves the controller makes: a place closer to a wall than the robot's radius
         (measured on a generated 2,000 m² office: 365 of the first 400 moves, and the exploration
         stuck at 438 places).
         """
@@ -328,6 +328,8 @@ class ExploreDrive:
         la = labels[ra - r0, ca - c0]
         if la <= 0:
             return None
+        if labels[rb - r0, cb - c0] == la:
+            return b
         k = int(math.ceil(tolerance_m / world.resolution_m))
         rows, cols = np.mgrid[rb - k:rb + k + 1, cb - k:cb + k + 1]
         inside = (rows - r0 >= 0) & (rows - r0 < labels.shape[0]) & (cols - c0 >= 0) & (cols - c0 < labels.shape[1])
@@ -336,8 +338,6 @@ class ExploreDrive:
         ok = (near <= tolerance_m + 1e-9) & (labels[rows - r0, cols - c0] == la)
         if not ok.any():
             return None
-        if labels[rb - r0, cb - c0] == la:
-            return b
         best = int(np.argmin(np.where(ok, near, np.inf)))
         return world.cell_center(int(rows[best]), int(cols[best]))
 
