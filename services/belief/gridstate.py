@@ -77,7 +77,8 @@ def _grown(box: Box, by: int, shape: tuple[int, int]) -> Box:
     return max(0, r0 - by), min(shape[0], r1 + by), max(0, c0 - by), min(shape[1], c1 + by)
 
 
-def _seen_box(seen: BoolArray) -> Box | None:
+def seen_box_of(seen: BoolArray) -> Box | None:
+    """The box of the seen cells of ``seen`` (None when nothing is seen)."""
     rows = np.flatnonzero(seen.any(axis=1))
     if rows.size == 0:
         return None
@@ -139,7 +140,7 @@ def derive(state: GridState | None, grid: VisibilityGrid, *, parent: VisibilityG
         whole = (0, grid.shape[0], 0, grid.shape[1])
         return GridState(seen=grid.seen, radius_m=radius_m, passable=free_cells(grid, whole, radius_m),
                          band=_band(grid, whole, radius_m), opaque=_opaque(grid, whole),
-                         screen=_screen(grid, whole), seen_box=_seen_box(grid.seen), **_fit_blocks(grid, None, whole))
+                         screen=_screen(grid, whole), seen_box=seen_box_of(grid.seen), **_fit_blocks(grid, None, whole))
     assert state is not None
     return _update(state, grid, radius_m, passable_reach=clearance_cells(radius_m, grid.cell_m),
                    band_reach=band_reach(radius_m, grid.cell_m), opaque_reach=opaque_reach(grid.cell_m),

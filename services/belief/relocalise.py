@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -122,17 +123,24 @@ def coarsened(grid: VisibilityGrid, cell_m: float, *, blocks: CoarseBlocks | Non
 
 
 class GridFit:
-    """The grid's fit maps, computed once per grid: occupied-or-next-to-it and seen (on ``FIT_CELL_M`` cells)."""
+    """The grid's fit maps, computed once per grid: occupied-or-next-to-it and seen (on ``FIT_CELL_M`` cells).
+
+    ``near`` (the dilation over the whole seen window) is made when first asked for: a localised
+    step only scores the strict fit, on the occupied cells (2.4 ms a step at 10,000 places).
+    """
 
     def __init__(self, grid: VisibilityGrid, *, blocks: CoarseBlocks | None = None):
         grid = coarsened(grid, FIT_CELL_M, blocks=blocks)
         self.grid = grid
         occupied = grid.occ > 0
         self.occupied: BoolArray = np.asarray(occupied, dtype=bool)
-        self.near: BoolArray = np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)),
-                                          dtype=bool)
         self.seen: BoolArray = np.asarray(grid.seen, dtype=bool)
         self.occupied_cells = int(np.count_nonzero(occupied))
+
+    @cached_property
+    def near(self) -> BoolArray:
+        """The occupied cells and their eight neighbours."""
+        return np.asarray(ndimage.binary_dilation(self.occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
 
     def free_lattice(self, spacing_m: float) -> FloatArray:
         """Centres of seen cells at least a cell from any occupied one, on a ``spacing_m`` lattice, shape (n, 2)."""

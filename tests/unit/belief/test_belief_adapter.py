@@ -154,3 +154,27 @@ def test_the_occupancy_grid_is_served_and_published_throttled():
     assert (cells == 100).any() and (cells == -1).any()
     quiet = BeliefHandler(BeliefServiceConfig(grid_publish_every=0)).handle(_observation_with_scan())
     assert not [m for m in quiet if isinstance(m, OccupancyGrid)]
+
+
+def test_the_occupancy_grid_is_the_seen_window_of_the_grid_cell_for_cell():
+    """The int8 cells over the derived seen box equal the nested ``np.where`` over the seen rows and columns."""
+    import dataclasses
+
+    from services.belief import core, messages
+    from tests.unit.belief.recorded import recorded
+
+    config = BeliefServiceConfig()
+    belief = core.initial_belief(config)
+    for obs in recorded(12, "warehouse_small"):
+        belief, _ = core.step(belief, obs, config)
+        grid = belief.grid
+        assert grid is not None
+        rows, cols = np.flatnonzero(grid.seen.any(axis=1)), np.flatnonzero(grid.seen.any(axis=0))
+        r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+        want = np.where(grid.seen[r0:r1, c0:c1], np.where(grid.occ[r0:r1, c0:c1] > 0, 100, 0), -1).astype(np.int8)
+        for b in (belief, dataclasses.replace(belief, derived=None)):
+            got = messages.occupancy_grid(b)
+            assert got is not None and got.data == want.tobytes()
+            assert (got.height_cells, got.width_cells) == want.shape
+            assert got.origin_x_m == grid.origin_x_m + c0 * grid.cell_m
+            assert got.origin_y_m == grid.origin_y_m + r0 * grid.cell_m

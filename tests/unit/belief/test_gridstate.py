@@ -18,7 +18,7 @@ import pytest
 from services.belief import core
 from services.belief.config import BeliefConfig, BeliefServiceConfig
 from services.belief.frontiers import Frontiers, frontier_band, frontier_regions
-from services.belief.gridstate import GridState, _seen_box, _update, band_reach, derive
+from services.belief.gridstate import GridState, _update, band_reach, derive, seen_box_of
 from services.belief.novelty import SCREEN_RADIUS_M, opaque_mask, opaque_reach, screen_mask
 from services.belief.passage import clearance_cells, free_cells, passage
 from services.belief.relocalise import GridFit
@@ -56,8 +56,8 @@ def differences(state: GridState, grid: VisibilityGrid) -> list[str]:
             and (fit.grid.shape, fit.grid.origin_x_m, fit.grid.origin_y_m, fit.grid.cell_m)
             == (ref.grid.shape, ref.grid.origin_x_m, ref.grid.origin_y_m, ref.grid.cell_m)):
         out.append("fit blocks")
-    if state.seen_box != _seen_box(grid.seen):
-        out.append(f"seen box {state.seen_box} != {_seen_box(grid.seen)}")
+    if state.seen_box != seen_box_of(grid.seen):
+        out.append(f"seen box {state.seen_box} != {seen_box_of(grid.seen)}")
     p, q = state.passage(grid), passage(grid, radius_m=RADIUS_M)
     if (p.row0, p.col0) != (q.row0, q.col0) or not np.array_equal(p.ok, q.ok):
         out.append("passage window")
