@@ -197,7 +197,8 @@ def _first_step(belief: Belief, obs: Observation, config: BeliefConfig) -> tuple
     expand_sectors(editor, origin, bx, by, free, 1.0, config, passable,
                    looked_sectors(obs.scan, byaw, config.body.sector_count))
     links, floors = link_frontiers(editor, grid, bx, by, belief.frontier_links, config, passable=passable,
-                                   band=derived.band if derived is not None else None)
+                                   band=derived.band if derived is not None else None,
+                                   tiles=derived.tiles if derived is not None else None)
     places = editor.freeze()
     novelty, touched = estimate_novelty(grid, belief.novelty_m2, places, obs, bx, by, config, floors=floors,
                                         opaque=derived.opaque if derived is not None else None,
@@ -277,7 +278,8 @@ def _step(belief: Belief, obs: Observation, config: BeliefConfig, *,
         free = rotate_sectors(obs.sector_free_m, pyaw - obs.odom.yaw_rad)
         expand_sectors(editor, place, bx, by, free, confidence, config, passable, looked_sectors(obs.scan, pyaw, n))
         links, floors = link_frontiers(editor, grid, float(bx), float(by), links, config, passable=passable,
-                                       band=derived.band if derived is not None else None)
+                                       band=derived.band if derived is not None else None,
+                                       tiles=derived.tiles if derived is not None else None)
     places = editor.freeze()
     if localised:
         novelty, touched = estimate_novelty(grid, novelty, places, obs, float(editor.xy[place, 0]),

@@ -8,7 +8,7 @@ Pure: no I/O. ``frontier_regions`` finds the reachable frontier clusters of the 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import cv2
@@ -20,6 +20,7 @@ from services.belief.config import BeliefConfig
 from services.belief.geodesic import geodesic_paths
 from services.belief.graph import BLOCKED, BoolArray, FloatArray, IntArray, MapEditor
 from services.belief.passage import Passage, passage
+from services.belief.tiles import FrontierTiles, TiledReach, reachable_clusters
 from services.belief.visibility import VisibilityGrid, opaque_cells
 
 
@@ -32,14 +33,15 @@ class Frontiers:
             nearest the cluster's centroid), largest cluster first.
         sizes: Shape (K,), cells per cluster.
         reachable: Shape (rows, cols) of the window, True for the seen-free cells at least the
-            clearance from seen-occupied ones that the robot can reach through such cells.
+            clearance from seen-occupied ones that the robot can reach through such cells (an
+            array, or ``tiles.TiledReach``: indexed alike, made from the grid's tiles when asked for).
         row0: Grid row of the window's first row.
         col0: Grid column of the window's first column.
     """
 
     points: FloatArray
     sizes: npt.NDArray[np.int64]
-    reachable: BoolArray
+    reachable: BoolArray | TiledReach
     row0: int
     col0: int
 
@@ -54,7 +56,7 @@ class Frontiers:
 
 def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_m: float,
                      min_cells: int, passable: Passage | None = None, band: BoolArray | None = None,
-                     most: int | None = None) -> Frontiers:
+                     most: int | None = None, tiles: FrontierTiles | None = None) -> Frontiers:
     """Clusters of reachable free cells that border unseen space (where a new view would reveal most).
 
     A cell is *passable* when the robot's disc fits there (``passage``: seen, not occupied, the
@@ -76,6 +78,9 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         band: Shape of the grid: ``frontier_band`` of the whole grid if already computed
             (``gridstate.GridState.band``).
         most: Only the ``most`` largest clusters (None: all of them).
+        tiles: The grid's tiles of ``passable`` and ``band`` (``gridstate.GridState.tiles``): the
+            same components from the tiles a sweep changed (``tiles.reachable_clusters``), not
+            from a flood fill and a labelling of the whole window.
 
     Returns:
         The frontiers (no points when nothing is seen or the robot is not on a passable cell).
@@ -100,16 +105,22 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
         return empty
     d2 = (hits[:, 0] + lo_r - rr0) ** 2 + (hits[:, 1] + lo_c - cc0) ** 2
     own_r, own_c = (int(v) for v in hits[int(np.argmin(d2))])
-    reachable = _component8(ok, own_r + lo_r, own_c + lo_c)
-    if band is None:
-        grown = frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0,
-                              opaque_cells(grid)[r0:r1, c0:c1], iterations=2 * k + 2)
+    reachable: BoolArray | TiledReach
+    clusters: Iterable[IntArray]
+    if tiles is not None:
+        reachable, clusters = reachable_clusters(tiles, own_r + lo_r + r0, own_c + lo_c + c0, (r0, r1, c0, c1),
+                                                 min_cells=min_cells, most=most)
     else:
-        grown = band[r0:r1, c0:c1]
-    frontier = reachable & grown
+        reachable = _component8(ok, own_r + lo_r, own_c + lo_c)
+        if band is None:
+            grown = frontier_band(grid.seen[r0:r1, c0:c1], grid.occ[r0:r1, c0:c1] > 0,
+                                  opaque_cells(grid)[r0:r1, c0:c1], iterations=2 * k + 2)
+        else:
+            grown = band[r0:r1, c0:c1]
+        clusters = _clusters_by_size(reachable & grown)
     points, kept = [], []
-    w = frontier.shape[1]
-    for members in _clusters_by_size(frontier):
+    w = c1 - c0
+    for members in clusters:
         if members.size < min_cells or (most is not None and len(kept) >= most):
             break
         mr, mc = np.divmod(members, w)
@@ -219,7 +230,8 @@ def frontier_length_m(cells: int, cell_m: float, config: BeliefConfig) -> float:
 
 def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y_m: float,
                    linked: frozenset[tuple[int, int]], config: BeliefConfig, *, passable: Passage | None = None,
-                   band: BoolArray | None = None) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
+                   band: BoolArray | None = None,
+                   tiles: FrontierTiles | None = None) -> tuple[frozenset[tuple[int, int]], dict[int, float]]:
     """Make the grid's reachable frontier regions places the planner can reach, in place on ``editor``.
 
     The place graph only grows along free sectors from where the robot stood, so unseen space can
@@ -251,6 +263,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         config: ``frontier_*``, ``body``, ``influence_radius_m``, ``learning``.
         passable: ``passage(grid, radius_m=body.radius_m)`` if already computed.
         band: The grid's frontier band if already computed (``frontier_regions``).
+        tiles: The grid's tiles of both (``frontier_regions``).
 
     Returns:
         ``linked`` plus the pairs chained now, and the novelty floor of the frontier places (m²).
@@ -260,7 +273,7 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
     if passable is None:
         passable = passage(grid, radius_m=config.body.radius_m)
     fr = frontier_regions(grid, x_m, y_m, clearance_m=config.body.radius_m, min_cells=config.frontier_min_cells,
-                          passable=passable, band=band, most=config.frontier_max)
+                          passable=passable, band=band, most=config.frontier_max, tiles=tiles)
     if len(fr.points) == 0:
         return linked, {}
     out = set(linked)

@@ -10,7 +10,9 @@ recomputes the whole-grid masks in that box grown by each operation's reach, fro
 the box grown by twice the reach (every cell of the output box then sees all of its inputs), and
 keeps the rest: the same masks a computation over the whole grid gives, cell for cell
 (``tests/unit/belief/test_gridstate.py`` compares them on recorded and random sweeps). A grid that
-grew, a restored one or one of unknown origin is computed whole.
+grew, a restored one or one of unknown origin is computed whole. The components ``frontier_regions``
+labels are not local; on a big grid (``TILED_FROM_CELLS``) they are kept per tile (``tiles``), the
+tiles whose passable or band cells changed redone.
 """
 
 from __future__ import annotations
@@ -25,10 +27,19 @@ from services.belief.graph import BoolArray, readonly
 from services.belief.novelty import SCREEN_RADIUS_M, dilate_disc, opaque_reach
 from services.belief.passage import Passage, clearance_cells, free_cells, passage_margin
 from services.belief.relocalise import FIT_CELL_M, CoarseBlocks
+from services.belief.tiles import TILE_CELLS, FrontierTiles, build_tiles, update_tiles
 from services.belief.visibility import VisibilityGrid, block_max, opaque_cells
 
 Box = tuple[int, int, int, int]
 """``(row0, row1, col0, col1)``, half-open."""
+
+TILED_FROM_CELLS = 2_000_000
+"""Grids of at least this many cells keep ``GridState.tiles`` (a 70 m square at 0.05 m).
+
+Measured on the campus (process CPU, a loaded machine): at 10,000 places (5.3 M cells) the flood
+fill and labelling of the window took 29 ms a step, the tiles 11 ms with their update; at 1,000
+(1.1 M cells, the window half of it) 9 ms against 17 ms: a sweep's boxes then cover most tiles.
+"""
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +57,8 @@ class GridState:
             (``relocalise.FIT_CELL_M``, ``f`` grid cells a side), None when they are the grid's.
         fit_occupied: ``block_max(occ > 0, f)``, likewise.
         seen_box: The box of the seen cells, None when nothing is seen.
+        tiles: The components of ``passable`` and of ``passable & band`` per tile
+            (``tiles.FrontierTiles``: what ``frontier_regions`` labels), None when not kept.
     """
 
     seen: BoolArray
@@ -57,6 +70,7 @@ class GridState:
     seen_box: Box | None
     fit_seen: BoolArray | None = None
     fit_occupied: BoolArray | None = None
+    tiles: FrontierTiles | None = None
 
     def fit_blocks(self) -> CoarseBlocks | None:
         """The coarse cells ``relocalise.GridFit`` scores on, None when the grid's own cells are."""
@@ -115,7 +129,7 @@ def _patch(full: BoolArray, out: Box, inner: Box, values: BoolArray) -> None:
 
 
 def derive(state: GridState | None, grid: VisibilityGrid, *, parent: VisibilityGrid | None,
-           radius_m: float) -> GridState:
+           radius_m: float, tile_cells: int | None = None) -> GridState:
     """The masks of ``grid``, from those of ``parent`` (the grid it was integrated from) where they are known.
 
     Args:
@@ -124,6 +138,8 @@ def derive(state: GridState | None, grid: VisibilityGrid, *, parent: VisibilityG
         parent: The grid ``grid`` was integrated from by one sweep (``visibility.integrate_scan``),
             or None.
         radius_m: The body radius, metres.
+        tile_cells: Keep tiles of this side whatever the grid's size (None: tiles of ``TILE_CELLS``
+            on a grid of ``TILED_FROM_CELLS`` or more). An update keeps its state's tiles, if any.
 
     Returns:
         The masks of ``grid``: ``state`` itself if it already describes it; updated in the box the
@@ -138,9 +154,10 @@ def derive(state: GridState | None, grid: VisibilityGrid, *, parent: VisibilityG
                    and grid.cell_m == parent.cell_m)
     if not incremental:
         whole = (0, grid.shape[0], 0, grid.shape[1])
-        return GridState(seen=grid.seen, radius_m=radius_m, passable=free_cells(grid, whole, radius_m),
-                         band=_band(grid, whole, radius_m), opaque=_opaque(grid, whole),
-                         screen=_screen(grid, whole), seen_box=seen_box_of(grid.seen), **_fit_blocks(grid, None, whole))
+        passable, band = free_cells(grid, whole, radius_m), _band(grid, whole, radius_m)
+        return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, opaque=_opaque(grid, whole),
+                         screen=_screen(grid, whole), seen_box=seen_box_of(grid.seen), **_fit_blocks(grid, None, whole),
+                         tiles=_tiles(passable, band, tile_cells))
     assert state is not None
     return _update(state, grid, radius_m, passable_reach=clearance_cells(radius_m, grid.cell_m),
                    band_reach=band_reach(radius_m, grid.cell_m), opaque_reach=opaque_reach(grid.cell_m),
@@ -167,15 +184,15 @@ def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable
     if changed[0] >= changed[1] or changed[2] >= changed[3]:
         return GridState(seen=grid.seen, radius_m=radius_m, passable=state.passable, band=state.band,
                          opaque=state.opaque, screen=state.screen, seen_box=state.seen_box, fit_seen=state.fit_seen,
-                         fit_occupied=state.fit_occupied)
+                         fit_occupied=state.fit_occupied, tiles=state.tiles)
     shape = grid.shape
     passable, band, opaque = state.passable.copy(), state.band.copy(), state.opaque.copy()
-    out = _grown(changed, passable_reach, shape)
-    inner = _grown(out, passable_reach, shape)
-    _patch(passable, out, inner, free_cells(grid, inner, radius_m))
-    out = _grown(changed, band_reach, shape)
-    inner = _grown(out, band_reach, shape)
-    _patch(band, out, inner, _band(grid, inner, radius_m))
+    ok_box = _grown(changed, passable_reach, shape)
+    inner = _grown(ok_box, passable_reach, shape)
+    _patch(passable, ok_box, inner, free_cells(grid, inner, radius_m))
+    band_box = _grown(changed, band_reach, shape)
+    inner = _grown(band_box, band_reach, shape)
+    _patch(band, band_box, inner, _band(grid, inner, radius_m))
     out = _grown(changed, opaque_reach, shape)
     inner = _grown(out, opaque_reach, shape)
     _patch(opaque, out, inner, _opaque(grid, inner))
@@ -189,8 +206,18 @@ def _update(state: GridState, grid: VisibilityGrid, radius_m: float, *, passable
                                                   max(state.seen_box[3], changed[3]))
     for mask in (passable, band, opaque, screen):
         mask.setflags(write=False)
+    tiles = (_tiles(passable, band, None) if state.tiles is None
+             else update_tiles(state.tiles, passable, band, ok_box=ok_box, band_box=band_box,
+                               was=(state.passable, state.band)))
     return GridState(seen=grid.seen, radius_m=radius_m, passable=passable, band=band, opaque=opaque, screen=screen,
-                     seen_box=box, **_fit_blocks(grid, state, changed))
+                     seen_box=box, **_fit_blocks(grid, state, changed), tiles=tiles)
+
+
+def _tiles(passable: BoolArray, band: BoolArray, side: int | None) -> FrontierTiles | None:
+    """The tiles of a grid computed whole (``derive``'s ``tile_cells``)."""
+    if side is None:
+        return build_tiles(passable, band, side=TILE_CELLS) if passable.size >= TILED_FROM_CELLS else None
+    return build_tiles(passable, band, side=side)
 
 
 def _fit_blocks(grid: VisibilityGrid, state: GridState | None, changed: Box) -> dict[str, BoolArray | None]:
