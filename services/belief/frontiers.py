@@ -125,9 +125,11 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
             break
         mr, mc = np.divmod(members, w)
         size = members.size
-        best = int(np.argmin((mr - float(mr.sum()) / size) ** 2 + (mc - float(mc.sum()) / size) ** 2))
-        points.append((grid.origin_x_m + (mc[best] + c0 + 0.5) * grid.cell_m,
-                       grid.origin_y_m + (mr[best] + r0 + 0.5) * grid.cell_m))
+        far = (mr - float(mr.sum()) / size) ** 2 + (mc - float(mc.sum()) / size) ** 2
+        best = int(members[far == far.min()].min())  # of the cells nearest the centroid, the first (raster order)
+        br, bc = divmod(best, w)
+        points.append((grid.origin_x_m + (bc + c0 + 0.5) * grid.cell_m,
+                       grid.origin_y_m + (br + r0 + 0.5) * grid.cell_m))
         kept.append(size)
     pts = np.array(points, dtype=np.float64).reshape(-1, 2)
     return Frontiers(pts, np.array(kept, dtype=np.int64), reachable, r0, c0)

@@ -357,7 +357,12 @@ class TiledReach:
             assert tile.dense is not None
             b0, b1, a0, a1 = tiles.box_of(t)
             i0, i1, j0, j1 = max(r0, b0), min(r1, b1), max(c0, a0), min(c1, a1)
-            out[i0 - r0:i1 - r0, j0 - c0:j1 - c0] = self._lut(t)[tile.dense[i0 - b0:i1 - b0, j0 - a0:j1 - a0]]
+            lut = self._lut(t)
+            labels = tile.dense[i0 - b0:i1 - b0, j0 - a0:j1 - a0]
+            if lut[1:].all():  # the common tile: all its components reachable (or none)
+                out[i0 - r0:i1 - r0, j0 - c0:j1 - c0] = labels != 0
+            elif lut.any():
+                out[i0 - r0:i1 - r0, j0 - c0:j1 - c0] = lut[labels]
         return out
 
     def __getitem__(self, key: tuple[Any, Any]) -> Any:
@@ -403,8 +408,9 @@ def reachable_clusters(tiles: FrontierTiles, row: int, col: int, window: Box, *,
 
     Returns:
         The reachable cells of the window, and the kept clusters of reachable band cells, largest
-        first (clusters of one size in the order of their first cell): each one's window-flat cells
-        in raster order, as ``frontiers._clusters_by_size`` gives them.
+        first (clusters of one size in the order of their first cell), as ``frontiers._clusters_by_size``
+        gives them: each one's window-flat cells, but not in raster order (the caller's use does not
+        depend on the order).
     """
     cols = tiles.tile_cols
     side = tiles.side
@@ -452,11 +458,12 @@ def reachable_clusters(tiles: FrontierTiles, row: int, col: int, window: Box, *,
         ids.append(of[sel])
         cells.append((lr + b0 - wr0) * width + (lc + a0 - wc0))
     cid, flat = np.concatenate(ids), np.concatenate(cells)
-    order = np.lexsort((flat, cid))
+    key = cid.astype(np.int16) if clusters.size < 2**15 else cid
+    order = np.argsort(key, kind="stable")  # grouped by cluster (a radix sort), not sorted within
     cid, flat = cid[order], flat[order]
     starts = np.searchsorted(cid, np.arange(clusters.size + 1))
     members = [flat[starts[i]:starts[i + 1]] for i in range(clusters.size)]
-    firsts = np.array([m[0] for m in members], dtype=np.int64)
+    firsts = np.array([m.min() for m in members], dtype=np.int64)
     ranked = np.lexsort((firsts, -total[clusters]))
     if most is not None:
         ranked = ranked[:most]
