@@ -164,10 +164,16 @@ class GridFit:
 
 def _poses_fit(gf: GridFit, ranges: FloatArray, angles: FloatArray, xs: FloatArray, ys: FloatArray,
                yaws: FloatArray, *, strict: bool = False) -> tuple[FloatArray, FloatArray]:
-    """Fit and seen counts of every (x, y, yaw) triple of equal-shape arrays, shape of ``xs``."""
-    a = yaws[..., None] + angles
-    ex = xs[..., None] + ranges * np.cos(a)
-    ey = ys[..., None] + ranges * np.sin(a)
+    """Fit and seen counts of every (x, y, yaw) triple of equal-shape arrays, shape of ``xs``.
+
+    The beams' directions are computed once per distinct heading (a scan fit tries 225 poses at 9
+    headings): the same cosines and sines, 25 times fewer.
+    """
+    headings, which = np.unique(yaws, return_inverse=True)
+    which = which.reshape(np.shape(yaws))
+    a = headings[:, None] + angles
+    ex = xs[..., None] + ranges * np.cos(a)[which]
+    ey = ys[..., None] + ranges * np.sin(a)[which]
     return gf.score(ex, ey, strict=strict)
 
 

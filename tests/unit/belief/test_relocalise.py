@@ -128,3 +128,19 @@ def test_a_kidnapped_belief_is_lost_at_once_and_finds_itself_from_the_lidar():
     assert all(not localised or error <= 1.0 for localised, error in history), history
     back = next(k for k, (localised, error) in enumerate(history) if localised and error < 0.5)
     assert back <= 3, history
+
+
+@pytest.mark.parametrize("strict", [False, True])
+def test_the_fit_of_many_poses_is_the_fit_of_each_beam_at_its_own_heading(mapped, strict):
+    """``_poses_fit`` computes each heading's beam directions once; the counts are those of the direct formula."""
+    from services.belief.relocalise import _endpoints, _poses_fit
+
+    gf = mapped
+    ranges, angles = _endpoints(scan_at(4.0, 3.0, 0.3), 2)
+    rng = np.random.default_rng(5)
+    xs, ys = 1.0 + 8.0 * rng.random((7, 9)), 1.0 + 4.0 * rng.random((7, 9))
+    yaws = rng.choice(np.linspace(-math.pi, math.pi, 5), size=(7, 9))
+    a = yaws[..., None] + angles
+    want = gf.score(xs[..., None] + ranges * np.cos(a), ys[..., None] + ranges * np.sin(a), strict=strict)
+    got = _poses_fit(gf, ranges, angles, xs, ys, yaws, strict=strict)
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
