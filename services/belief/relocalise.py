@@ -206,6 +206,12 @@ def is_kidnapped(fit: Fit, config: BeliefConfig) -> bool:
     return fit.points >= config.kidnap_min_points and fit.fit < threshold
 
 
+COARSE_CHUNK_POSES = 16384
+"""Poses ``global_match``'s coarse pass scores at once. All of a 10,000-place map's lattice at once
+(27k points, 36 headings, 60 beams: 58 M end points) held 3.6 GB of temporaries; in chunks, the
+same fits in about 60 MB."""
+
+
 def global_match(gf: GridFit, scan: LaserScan, config: BeliefConfig,
                  places_xy: FloatArray | None = None) -> Fit | None:
     """Where in the mapped area the sweep fits unambiguously (see the module docstring), None if nowhere.
@@ -230,7 +236,9 @@ def global_match(gf: GridFit, scan: LaserScan, config: BeliefConfig,
     xs = np.broadcast_to(px[:, None], (px.size, yaws.size))
     ys = np.broadcast_to(py[:, None], (px.size, yaws.size))
     ts = np.broadcast_to(yaws[None, :], (px.size, yaws.size))
-    fit, _seen = _poses_fit(gf, r, a, xs, ys, ts)
+    rows = max(1, COARSE_CHUNK_POSES // yaws.size)  # lattice points a chunk
+    fit = np.concatenate([_poses_fit(gf, r, a, xs[i:i + rows], ys[i:i + rows], ts[i:i + rows])[0]
+                          for i in range(0, px.size, rows)])
     order = np.argsort(-fit.ravel())[: config.relocalise_refine]
     refined: list[Fit] = []
     step = 0.1

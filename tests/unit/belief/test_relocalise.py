@@ -144,3 +144,16 @@ def test_the_fit_of_many_poses_is_the_fit_of_each_beam_at_its_own_heading(mapped
     want = gf.score(xs[..., None] + ranges * np.cos(a), ys[..., None] + ranges * np.sin(a), strict=strict)
     got = _poses_fit(gf, ranges, angles, xs, ys, yaws, strict=strict)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
+def test_the_global_match_in_chunks_is_the_match_in_one_pass(mapped, monkeypatch):
+    """The coarse pass scored a few lattice points at a time proposes what one pass over all of them does."""
+    from services.belief import relocalise
+
+    scan = scan_at(8.7, 4.9, -1.2)
+    monkeypatch.setattr(relocalise, "COARSE_CHUNK_POSES", 10**9)
+    whole = global_match(mapped, scan, CFG)
+    for poses in (1, 37, 500):
+        monkeypatch.setattr(relocalise, "COARSE_CHUNK_POSES", poses)
+        assert global_match(mapped, scan, CFG) == whole
+    assert whole is not None
