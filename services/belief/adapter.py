@@ -28,7 +28,7 @@ from schemas.belief import BeliefState, GridRequest, MapSnapshot, MapSnapshotReq
 from schemas.errors import InputRejected, ServiceFailure
 from schemas.mission import Mission
 from schemas.perception import Observation
-from services.belief import checkpoint, core, messages
+from services.belief import checkpoint, core, messages, tiles
 from services.belief.config import BeliefServiceConfig
 from services.belief.errors import BeliefError
 
@@ -55,6 +55,7 @@ class BeliefHandler:
         self.store = (checkpoint.BeliefStore(self._dir, compact_every=config.checkpoint_compact_every)
                       if self._dir is not None else None)
         self._restore()
+        tiles.warm_up()  # not mid-run, when the grid first grows big enough to keep tiles
 
     def _restore(self) -> None:
         if self.store is None:

@@ -279,6 +279,16 @@ def _roots(n: int, a: IntArray, b: IntArray) -> IntArray:  # pragma: no cover - 
     return parent
 
 
+def warm_up() -> None:
+    """Compile the kernels now, or load them from numba's cache (14 ms).
+
+    A fresh machine spent 3-5 s compiling them at the step the grid first reached
+    ``gridstate.TILED_FROM_CELLS``, in the middle of an exploration.
+    """
+    _touching(np.zeros(1, dtype=np.uint16), np.zeros(1, dtype=np.uint16))
+    _roots(1, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+
+
 @dataclass(frozen=True, slots=True)
 class Joined:
     """The components of one mask over the whole grid: the tiles' components joined.
