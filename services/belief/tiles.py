@@ -216,7 +216,13 @@ def _tiles_of(box: Box, side: int, shape: tuple[int, int]) -> set[int]:
 
 
 def build_tiles(passable: BoolArray, band: BoolArray, *, side: int = TILE_CELLS) -> FrontierTiles:
-    """The tiles of the whole grid (``passable`` and ``band`` of the grid's shape)."""
+    """The tiles of the whole grid (``passable`` and ``band`` of the grid's shape).
+
+    Raises:
+        ValueError: ``side`` is not in 1-256 (a tile's labels must fit 16 bits).
+    """
+    if not 1 <= side <= 256:
+        raise ValueError(f"tile side {side} cells, expected 1 to 256")
     shape = (int(passable.shape[0]), int(passable.shape[1]))
     rows, cols = -(-shape[0] // side), -(-shape[1] // side)
     empty = FrontierTiles(shape, side, (None,) * (rows * cols), (None,) * (rows * cols), (None,) * (rows * cols * 4),

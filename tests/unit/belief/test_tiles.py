@@ -166,3 +166,8 @@ def test_the_tiled_reach_is_indexed_as_the_array_it_stands_for() -> None:
         assert got.reachable[int(i), int(j)] == bool(want[i, j])
     with pytest.raises(IndexError):
         got.reachable[h, 0]
+
+
+def test_a_tile_too_big_for_16_bit_labels_is_refused() -> None:
+    with pytest.raises(ValueError, match="tile side"):
+        build_tiles(np.ones((4, 4), dtype=bool), np.ones((4, 4), dtype=bool), side=300)
