@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -122,17 +123,24 @@ def coarsened(grid: VisibilityGrid, cell_m: float, *, blocks: CoarseBlocks | Non
 
 
 class GridFit:
-    """The grid's fit maps, computed once per grid: occupied-or-next-to-it and seen (on ``FIT_CELL_M`` cells)."""
+    """The grid's fit maps, computed once per grid: occupied-or-next-to-it and seen (on ``FIT_CELL_M`` cells).
+
+    ``near`` (the dilation over the whole seen window) is made when first asked for: a localised
+    step only scores the strict fit, on the occupied cells (2.4 ms a step at 10,000 places).
+    """
 
     def __init__(self, grid: VisibilityGrid, *, blocks: CoarseBlocks | None = None):
         grid = coarsened(grid, FIT_CELL_M, blocks=blocks)
         self.grid = grid
         occupied = grid.occ > 0
         self.occupied: BoolArray = np.asarray(occupied, dtype=bool)
-        self.near: BoolArray = np.asarray(ndimage.binary_dilation(occupied, structure=np.ones((3, 3), dtype=bool)),
-                                          dtype=bool)
         self.seen: BoolArray = np.asarray(grid.seen, dtype=bool)
         self.occupied_cells = int(np.count_nonzero(occupied))
+
+    @cached_property
+    def near(self) -> BoolArray:
+        """The occupied cells and their eight neighbours."""
+        return np.asarray(ndimage.binary_dilation(self.occupied, structure=np.ones((3, 3), dtype=bool)), dtype=bool)
 
     def free_lattice(self, spacing_m: float) -> FloatArray:
         """Centres of seen cells at least a cell from any occupied one, on a ``spacing_m`` lattice, shape (n, 2)."""
@@ -156,10 +164,16 @@ class GridFit:
 
 def _poses_fit(gf: GridFit, ranges: FloatArray, angles: FloatArray, xs: FloatArray, ys: FloatArray,
                yaws: FloatArray, *, strict: bool = False) -> tuple[FloatArray, FloatArray]:
-    """Fit and seen counts of every (x, y, yaw) triple of equal-shape arrays, shape of ``xs``."""
-    a = yaws[..., None] + angles
-    ex = xs[..., None] + ranges * np.cos(a)
-    ey = ys[..., None] + ranges * np.sin(a)
+    """Fit and seen counts of every (x, y, yaw) triple of equal-shape arrays, shape of ``xs``.
+
+    The beams' directions are computed once per distinct heading (a scan fit tries 225 poses at 9
+    headings): the same cosines and sines, 25 times fewer.
+    """
+    headings, which = np.unique(yaws, return_inverse=True)
+    which = which.reshape(np.shape(yaws))
+    a = headings[:, None] + angles
+    ex = xs[..., None] + ranges * np.cos(a)[which]
+    ey = ys[..., None] + ranges * np.sin(a)[which]
     return gf.score(ex, ey, strict=strict)
 
 
@@ -192,6 +206,12 @@ def is_kidnapped(fit: Fit, config: BeliefConfig) -> bool:
     return fit.points >= config.kidnap_min_points and fit.fit < threshold
 
 
+COARSE_CHUNK_POSES = 16384
+"""Poses ``global_match``'s coarse pass scores at once. All of a 10,000-place map's lattice at once
+(27k points, 36 headings, 60 beams: 58 M end points) held 3.6 GB of temporaries; in chunks, the
+same fits in about 60 MB."""
+
+
 def global_match(gf: GridFit, scan: LaserScan, config: BeliefConfig,
                  places_xy: FloatArray | None = None) -> Fit | None:
     """Where in the mapped area the sweep fits unambiguously (see the module docstring), None if nowhere.
@@ -216,7 +236,9 @@ def global_match(gf: GridFit, scan: LaserScan, config: BeliefConfig,
     xs = np.broadcast_to(px[:, None], (px.size, yaws.size))
     ys = np.broadcast_to(py[:, None], (px.size, yaws.size))
     ts = np.broadcast_to(yaws[None, :], (px.size, yaws.size))
-    fit, _seen = _poses_fit(gf, r, a, xs, ys, ts)
+    rows = max(1, COARSE_CHUNK_POSES // yaws.size)  # lattice points a chunk
+    fit = np.concatenate([_poses_fit(gf, r, a, xs[i:i + rows], ys[i:i + rows], ts[i:i + rows])[0]
+                          for i in range(0, px.size, rows)])
     order = np.argsort(-fit.ravel())[: config.relocalise_refine]
     refined: list[Fit] = []
     step = 0.1
