@@ -26,6 +26,7 @@ from services.planner.graph import BLOCKED, FloatArray, PlaceGraph
 from services.planner.mcts import SearchParams, SearchProblem, search
 from services.planner.plan import Plan, PlanContext, point, top_candidates
 from services.planner.policies import (
+    ISLAND_EXIT_BEFORE_DONE_M,
     LAST_RESORT_PROBABILITY,
     best_target,
     direct_move,
@@ -237,7 +238,7 @@ def _explore(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
         # something is left, but no transition from here leads to it (the robot's place is an island:
         # measured on a generated house, the run ended at 80 % with rooms unseen): drive to the
         # nearest visited place the island does not reach, and decide again from there
-        exit_plan = leave_island(graph, ctx.belief, root)
+        exit_plan = leave_island(graph, ctx.belief, root, within_m=ISLAND_EXIT_BEFORE_DONE_M)
         if exit_plan is not None:
             return exit_plan
     if best < bound:

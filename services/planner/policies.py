@@ -29,6 +29,15 @@ LAST_RESORT_PROBABILITY = 1e-4
 ISLAND_EXIT_M = 2.0
 """Farthest visited place a robot whose place leads nowhere drives to directly, metres."""
 
+ISLAND_EXIT_BEFORE_DONE_M = 6.0
+"""The same while exploring, when the island is all that keeps the exploration from going on, metres.
+
+At 2 m a generated house ended "complete" at 80 % of its ceiling: moves that stalled had left the
+robot's room with BLOCKED rows only towards its door, and the nearest visited place outside was
+3.7 m away (motion giving up after 2 m without progress). A goal that no transition leads to is
+looked for by exploring instead; an exploration has nothing else left. The 29 suite runs with
+today's motion do not change."""
+
 
 def snap_pose_goal(graph: PlaceGraph, score: FloatArray, xy: tuple[float, float],
                     config: PlannerConfig) -> FloatArray:
@@ -50,8 +59,9 @@ def snap_pose_goal(graph: PlaceGraph, score: FloatArray, xy: tuple[float, float]
     return out
 
 
-def leave_island(graph: PlaceGraph, belief: BeliefState, root: int) -> Plan | None:
-    """A direct move to the nearest visited place no transition from ``root`` leads to (None if none near).
+def leave_island(graph: PlaceGraph, belief: BeliefState, root: int, *,
+                 within_m: float = ISLAND_EXIT_M) -> Plan | None:
+    """A direct move to the nearest visited place no transition from ``root`` leads to (None beyond ``within_m``).
 
     The robot's place can end up an island: every sector there gathered BLOCKED counts (it stood
     close to a rack) and only its neighbours link back. No path then leads anywhere, whatever the
@@ -67,7 +77,7 @@ def leave_island(graph: PlaceGraph, belief: BeliefState, root: int) -> Plan | No
     x, y = belief.believed.x_m, belief.believed.y_m
     d = np.hypot(graph.x_m[others] - x, graph.y_m[others] - y)
     k = int(np.argmin(d))
-    if d[k] > ISLAND_EXIT_M:
+    if d[k] > within_m:
         return None
     target = int(others[k])
     return direct_move(graph, belief, (float(graph.x_m[target]), float(graph.y_m[target])), graph.place_ids[target],

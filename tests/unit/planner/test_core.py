@@ -7,7 +7,7 @@ from services.planner.config import MctsConfig, PlannerConfig
 from services.planner.core import decide
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
-from tests.unit.planner.maps import ACTIONS, belief_at, lattice_map, sector_of
+from tests.unit.planner.maps import ACTIONS, STEP_M, belief_at, lattice_map, sector_of
 
 ARGMAX = PlannerConfig(mcts=MctsConfig(sample_action=False))
 
@@ -193,8 +193,11 @@ def test_a_goal_no_known_transition_leads_to_is_looked_for_by_exploring():
     gap = list(cells).index((2, 0))
     u = lattice_map(cells, diagonal=False, blocked={(gap, sector_of(1, 0)): 1.0})
     plan = decide(PlanContext(_graph(u), belief_at(u, start), Goal("reach", view_id=9)), ARGMAX)
-    assert plan.mode is PlannerMode.EXPLORE
     assert plan.action != ACTIONS - 1 or plan.done  # never a STAY that waits for ever
+    # nothing reachable is left to explore, so rather than "goal not found" the robot drives to the
+    # goal's place, 3.9 m away beyond the gap (ISLAND_EXIT_BEFORE_DONE_M)
+    assert not plan.done and plan.diagnostics.stage is DecisionStage.ISLAND_EXIT
+    assert _cell_of(cells, plan.target_place_id) == (6, 0)
 
 
 def test_a_robot_whose_place_leads_nowhere_drives_to_the_next_known_place():
@@ -207,3 +210,18 @@ def test_a_robot_whose_place_leads_nowhere_drives_to_the_next_known_place():
     assert not plan.done and _cell_of(cells, plan.target_place_id) == (1, 0)
     assert plan.action == sector_of(1, 0) and plan.diagnostics.stage is DecisionStage.ISLAND_EXIT
     assert sum(c.probability for c in plan.candidates) == pytest.approx(1.0)  # a decision like any other
+
+
+def test_an_exploration_leaves_an_island_whose_nearest_way_out_is_metres_away_rather_than_end():
+    # the robot's room (places 0-2) lost its way out: the move through the door failed and learned
+    # BLOCKED, the places beyond are hypothetical, and the nearest visited place outside is 2.6 m away
+    # (measured on a generated house: 3.7 m, and the run ended "complete" at 80 % of the ceiling)
+    cells = {(i, 0): (i < 3 or i >= 6, 9 if i == 7 else (-1 if 3 <= i < 6 else i % 4)) for i in range(8)}
+    ids = list(cells)
+    door = ids.index((2, 0))
+    blocked = {(door, sector_of(1, 0)): 1.0, (ids.index((3, 0)), sector_of(-1, 0)): 1.0}
+    u = lattice_map(cells, diagonal=False, blocked=blocked)
+    plan = decide(PlanContext(_graph(u), belief_at(u, door), Goal("explore")), ARGMAX)
+    assert not plan.done and plan.diagnostics.stage is DecisionStage.ISLAND_EXIT
+    assert _cell_of(cells, plan.target_place_id) == (6, 0)
+    assert plan.diagnostics.path_length_m == pytest.approx(4 * STEP_M)
