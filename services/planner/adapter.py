@@ -231,6 +231,13 @@ class PlannerHandler:
         seen = update(goal.picture, match, graph, place_id=belief.current_place_id, step=belief.step,
                       localised=belief.localised, config=self.config.picture,
                       xy=(belief.believed.x_m, belief.believed.y_m))
+        if match is not None:
+            here = match.here
+            log.debug("planner: step %d at place %d%s: goal picture here %s; candidates %s", belief.step,
+                     belief.current_place_id, "" if belief.localised else " (not localised)",
+                     f"score {here.score:.2f} p {here.probability:.2f} (step {here.step})" if here is not None
+                     else "none", ", ".join(f"{c.place_id}: {c.score:.2f}/{c.probability:.2f}"
+                                            for c in match.candidates[:4]))
         if seen.rejected != goal.picture.rejected:
             log.info("planner: step %d: the fresh look at place %d does not show the goal (p %.2f): dropped",
                      belief.step, belief.current_place_id, seen.here_probability)
