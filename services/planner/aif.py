@@ -228,12 +228,27 @@ def _explore(ctx: PlanContext, config: PlannerConfig, *, root: int, score: Float
     commit = -1
     if lidar and graph.has_place(ctx.previous_goal_place_id):
         commit = graph.index_of(ctx.previous_goal_place_id)
-    fields = compute_fields(graph, cg, score, w_e=w_e, w_p=0.0, time_cost=time_cost, config=config,
-                            nonadditive=lidar, commit=commit)
-    if bonus is not None and bonus.any():  # the preference over observations: look where the goal may be seen
-        fields = replace(fields, info_gain=fields.info_gain + bonus)
+
+    def explore_fields(cg: goal_field.ConfidentGraph) -> Fields:
+        out = compute_fields(graph, cg, score, w_e=w_e, w_p=0.0, time_cost=time_cost, config=config,
+                             nonadditive=lidar, commit=commit)
+        if bonus is not None and bonus.any():  # the preference over observations: look where the goal may be seen
+            out = replace(out, info_gain=out.info_gain + bonus)
+        return out
+
+    fields = explore_fields(cg)
     reachable = goal_field.reachable_from(cg, root)
     best = float(fields.info_gain[reachable].max()) if reachable.size else 0.0
+    if best < bound and lidar and time_cost > 0 and float(fields.info_gain.max(initial=0.0)) >= bound:
+        # what is left lies only beyond doubtful transitions (failed moves made them unlikely, not
+        # impossible; measured on a generated office: "complete" at 96 % of the ceiling with rooms
+        # unseen 2 m away): explore through them, as a goal is approached, before anything else
+        loose = goal_field.confident_graph(graph, min_probability=LAST_RESORT_PROBABILITY,
+                                           risk_steps=cfg.collision_weight / time_cost)
+        loose_reach = goal_field.reachable_from(loose, root)
+        if loose_reach.size and float(fields.info_gain[loose_reach].max()) >= bound:
+            cg, reachable, fields = loose, loose_reach, explore_fields(loose)
+            best = float(fields.info_gain[reachable].max())
     if best < bound and float(fields.info_gain.max(initial=0.0)) >= bound:
         # something is left, but no transition from here leads to it (the robot's place is an island:
         # measured on a generated house, the run ended at 80 % with rooms unseen): drive to the

@@ -9,7 +9,7 @@ from services.planner.config import PlannerConfig
 from services.planner.core import decide
 from services.planner.graph import PlaceGraph
 from services.planner.plan import Goal, PlanContext
-from tests.unit.planner.maps import ACTIONS, belief_at, lattice_map
+from tests.unit.planner.maps import ACTIONS, belief_at, lattice_map, sector_of
 
 CFG = PlannerConfig()
 
@@ -169,3 +169,17 @@ def test_a_goal_where_the_robot_already_stands_is_no_goal():
     assert plan.done and plan.diagnostics.stage is DecisionStage.EXPLORE_COMPLETE
     plan = decide(PlanContext(g, belief, Goal("explore")), CFG)
     assert not plan.done and plan.target_place_id == index[(1, 0)], "from its own place it goes"
+
+
+def test_what_is_left_only_beyond_a_doubtful_transition_is_explored_rather_than_called_complete():
+    # the move east from (1, 0) failed often (2 % left of its probability, below the exploration
+    # floor of 5 %) and the only unseen area lies beyond it: measured on a generated office, the run
+    # ended "complete" at 96 % of the coverage ceiling with rooms unseen 2 m away
+    cells, _ = _corridor(4)
+    ids = list(cells)
+    u = lattice_map(cells, blocked={(ids.index((1, 0)), sector_of(1, 0)): 0.98})
+    beyond = ids.index((3, 0))
+    g = _with_novelty(u, {beyond: 10.0})
+    plan = decide(PlanContext(g, belief_at(u, ids.index((0, 0))), Goal("explore")), CFG)
+    assert not plan.done and plan.goal_place_id == beyond
+    assert ids[plan.target_place_id][0] == 1
