@@ -225,3 +225,128 @@ def walk_back(dist: FloatArray, reach: BoolArray, row: int, col: int, orth_m: fl
         chain.append(best)
         r, c = best // w, best % w
     return np.array(chain, dtype=np.int64), True
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _find(parent: IntArray, x: int) -> int:  # pragma: no cover - compiled
+    """The root of ``x`` (the least cell of its set), halving the path on the way."""
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _label8(flat: IntArray, w: int) -> tuple[IntArray, IntArray]:  # pragma: no cover - compiled
+    n = flat.shape[0]
+    parent = np.empty(n, dtype=np.int64)
+    up = 0  # the first cell that may neighbour the current one from the row above
+    row_start, row_end = 0, 0
+    for k in range(n):
+        f = flat[k]
+        if f >= row_end:  # a division per row, not per cell
+            row_start = (f // w) * w
+            row_end = row_start + w
+        c = f - row_start
+        above = f - w
+        while up < k and flat[up] < above - 1:
+            up += 1
+        nw = n_ = ne = -1  # the neighbours above: up-left, up, up-right
+        j = up
+        while j < k and flat[j] <= above + 1:
+            d = flat[j] - above
+            if d == -1 and c > 0:
+                nw = j
+            elif d == 0:
+                n_ = j
+            elif d == 1 and c < w - 1:
+                ne = j
+            j += 1
+        # Cells 8-adjacent to each other are joined already: left with up-left and up (its up and
+        # up-right), up with both of its sides.
+        if k > 0 and c > 0 and flat[k - 1] == f - 1:  # left
+            parent[k] = _find(parent, k - 1)
+            if ne >= 0:
+                _join(parent, ne, k)
+        elif n_ >= 0:
+            parent[k] = _find(parent, n_)
+        elif nw >= 0:
+            parent[k] = _find(parent, nw)
+            if ne >= 0:
+                _join(parent, ne, k)
+        elif ne >= 0:
+            parent[k] = _find(parent, ne)
+        else:
+            parent[k] = k
+    label = np.empty(n, dtype=np.int64)
+    count = 0
+    for k in range(n):  # parent[k] <= k: a set's root is its first cell, labels go by first cell
+        p = parent[parent[k]]
+        parent[k] = p
+        if p == k:
+            label[k] = count
+            count += 1
+        else:
+            label[k] = label[p]
+    starts = np.zeros(count + 1, dtype=np.int64)
+    for k in range(n):
+        starts[label[k] + 1] += 1
+    for g in range(count):
+        starts[g + 1] += starts[g]
+    fill = starts[:-1].copy()
+    cells = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        cells[fill[label[k]]] = flat[k]
+        fill[label[k]] += 1
+    return cells, starts
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _join(parent: IntArray, x: int, y: int) -> None:  # pragma: no cover - compiled
+    """Merge the sets of ``x`` and ``y``; the least root stays the root."""
+    a, b = _find(parent, x), _find(parent, y)
+    if a < b:
+        parent[b] = a
+    elif b < a:
+        parent[a] = b
+
+
+def components8(mask: BoolArray) -> tuple[IntArray, IntArray]:
+    """The 8-connected components of ``mask``: ``(cells, starts)``, a union-find over its cells only.
+
+    Components come in the order of their first cell (raster order); ``cells[starts[g]:starts[g + 1]]``
+    are the flat indices of component ``g``'s cells, in raster order (the numbering ``ndimage.label``
+    gives, with each component's cells as ``np.flatnonzero(labels == g + 1)``). The cells of the
+    row above a cell are found by a pointer that only moves forward over the sorted cells, so the
+    work is that of the mask's cells, not of its window.
+    """
+    if mask.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    return _label8(np.flatnonzero(mask.reshape(-1)), int(mask.shape[1]))
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def central_cell(members: IntArray, w: int) -> int:  # pragma: no cover - compiled
+    """Of a cluster's cells (flat, rows of ``w`` cells, any order), the least of those nearest its centroid.
+
+    The float operations of numpy's ``(rows - rows.sum() / n) ** 2 + (cols - cols.sum() / n) ** 2``
+    (a square is a product), then the least cell of the least value: the same cell, without the
+    temporaries (a Python loop over 24 clusters spent 0.5 ms a step on them).
+    """
+    n = members.shape[0]
+    sr = 0
+    sc = 0
+    for k in range(n):
+        sr += members[k] // w
+        sc += members[k] % w
+    mr = float(sr) / n
+    mc = float(sc) / n
+    best = -1
+    best_far = np.inf
+    for k in range(n):
+        dr = float(members[k] // w) - mr
+        dc = float(members[k] % w) - mc
+        far = dr * dr + dc * dc
+        if far < best_far or (far == best_far and members[k] < best):
+            best, best_far = members[k], far
+    return best

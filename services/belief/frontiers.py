@@ -16,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from schemas.geometry import reverse_action, sector_of
+from services.belief import cellgraph
 from services.belief.config import BeliefConfig
 from services.belief.geodesic import geodesic_paths
 from services.belief.graph import BLOCKED, BoolArray, FloatArray, IntArray, MapEditor
@@ -123,10 +124,8 @@ def frontier_regions(grid: VisibilityGrid, x_m: float, y_m: float, *, clearance_
     for members in clusters:
         if members.size < min_cells or (most is not None and len(kept) >= most):
             break
-        mr, mc = np.divmod(members, w)
         size = members.size
-        far = (mr - float(mr.sum()) / size) ** 2 + (mc - float(mc.sum()) / size) ** 2
-        best = int(members[far == far.min()].min())  # of the cells nearest the centroid, the first (raster order)
+        best = int(cellgraph.central_cell(members, w))  # of the cells nearest the centroid, the first (raster order)
         br, bc = divmod(best, w)
         points.append((grid.origin_x_m + (bc + c0 + 0.5) * grid.cell_m,
                        grid.origin_y_m + (br + r0 + 0.5) * grid.cell_m))
@@ -191,28 +190,18 @@ def _component8(mask: BoolArray, row: int, col: int) -> BoolArray:
 def _clusters_by_size(mask: BoolArray) -> Iterator[IntArray]:
     """The 8-connected clusters of ``mask``, largest first: the flat indices of each one's cells, in raster order.
 
-    A generator: the cells of a cluster are gathered only when it is asked for.
+    A generator: a cluster's cells are sliced out only when it is asked for.
 
     Clusters of one size come in the order of their first cell (raster order), as a numbering
-    (``ndimage.label``'s, by first cell) sorted stably by size would give them. The cells are
-    grouped by a stable sort of their labels (a radix sort on 16 bits when the labels fit), not by
-    a pass per cluster.
+    (``ndimage.label``'s, by first cell) sorted stably by size would give them. The clusters are
+    those of a compiled union-find over the mask's cells (``cellgraph.components8``: a few
+    per cent of a building's window), which also groups the cells; OpenCV's labelling of the
+    whole window and the sort of the labels took 2-3 ms a step at 1,000 places.
     """
-    raw = _components8(mask)
-    flat = np.flatnonzero(mask.reshape(-1))
-    if flat.size == 0:
-        return
-    lab = raw.reshape(-1)[flat]
-    key = lab.astype(np.uint16) if int(lab.max()) < 2**16 else lab
-    order = np.argsort(key, kind="stable")  # each cluster's cells together, in raster order
-    grouped = lab[order]
-    starts = np.concatenate([[0], np.flatnonzero(grouped[1:] != grouped[:-1]) + 1, [flat.size]])
-    sizes = np.diff(starts)
-    firsts = flat[order[starts[:-1]]]
-    by_first = np.argsort(firsts)  # the clusters in the order of their first cell
-    ranked = by_first[np.argsort(-sizes[by_first], kind="stable")]
+    cells, starts = cellgraph.components8(mask)
+    ranked = np.argsort(-np.diff(starts), kind="stable")
     for g in ranked:
-        yield flat[order[starts[g]:starts[g + 1]]]
+        yield cells[starts[g]:starts[g + 1]]
 
 
 def frontier_length_m(cells: int, cell_m: float, config: BeliefConfig) -> float:

@@ -214,3 +214,77 @@ def segments_clear(ok: npt.NDArray[np.bool_], row0: int, col0: int, origin_x: fl
                 break
         out[k] = clear
     return out
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _apply_sweep(seen: npt.NDArray[np.bool_], occ: npt.NDArray[np.int8], was_seen: npt.NDArray[np.bool_],
+                 free_r: IntArray, free_c: IntArray, hit_r: IntArray, hit_c: IntArray, hit: int,
+                 clamp: int) -> tuple[IntArray, IntArray, int]:  # pragma: no cover - compiled
+    n_free, n_hit = free_r.shape[0], hit_r.shape[0]
+    flipped = np.empty(n_free + n_hit, dtype=np.int64)
+    box = np.zeros(4, dtype=np.int64)
+    if n_free + n_hit == 0:
+        return flipped[:0].copy(), box, 0
+    h, w = seen.shape
+    r0, r1, c0, c1 = h, -1, w, -1
+    for k in range(n_free):
+        r0, r1, c0, c1 = min(r0, free_r[k]), max(r1, free_r[k]), min(c0, free_c[k]), max(c1, free_c[k])
+    for k in range(n_hit):
+        r0, r1, c0, c1 = min(r0, hit_r[k]), max(r1, hit_r[k]), min(c0, hit_c[k]), max(c1, hit_c[k])
+    bw = c1 - c0 + 1
+    done = np.zeros((r1 - r0 + 1) * bw, dtype=np.bool_)  # each cell once; a hit cell is not a free one
+    n = 0
+    delta = 0
+    b0, b1, a0, a1 = h, -1, w, -1
+    for k in range(n_hit + n_free):
+        if k < n_hit:
+            r, c = hit_r[k], hit_c[k]
+        else:
+            r, c = free_r[k - n_hit], free_c[k - n_hit]
+        at = (r - r0) * bw + (c - c0)
+        if done[at]:
+            continue
+        done[at] = True
+        old = np.int64(occ[r, c])
+        new = min(old + hit, clamp) if k < n_hit else max(old - 1, -clamp)
+        occ[r, c] = new
+        seen[r, c] = True
+        turned = (old > 0) != (new > 0)
+        if turned:
+            flipped[n] = r * w + c
+            n += 1
+            delta += 1 if new > 0 else -1
+        if turned or not was_seen[r, c]:
+            b0, b1, a0, a1 = min(b0, r), max(b1, r), min(a0, c), max(a1, c)
+    if b1 >= 0:
+        box[0], box[1], box[2], box[3] = b0, b1 + 1, a0, a1 + 1
+    return flipped[:n].copy(), box, delta
+
+
+def apply_sweep(seen: npt.NDArray[np.bool_], occ: npt.NDArray[np.int8], was_seen: npt.NDArray[np.bool_],
+                free: tuple[IntArray, IntArray], hits: tuple[IntArray, IntArray], *, hit: int,
+                clamp: int) -> tuple[IntArray, tuple[int, int, int, int], int]:
+    """Mark a sweep's cells seen and update their occupancy evidence, in place on ``seen`` and ``occ``.
+
+    Each cell once: a hit cell (a beam's end point) gains ``hit`` up to ``clamp``, a free one
+    (crossed by a beam, not a hit cell) loses 1 down to ``-clamp``; duplicates count once.
+
+    Args:
+        seen: The new grid's seen cells (a copy, written).
+        occ: Its occupancy evidence (a copy, written).
+        was_seen: The seen cells before the sweep (read only).
+        free: ``(rows, cols)`` of the free samples inside the grid, duplicates allowed.
+        hits: ``(rows, cols)`` of the end points inside the grid, duplicates allowed.
+        hit: Evidence a hit adds.
+        clamp: Bound of the evidence.
+
+    Returns:
+        The flat cells whose occupancy (``occ > 0``) flipped (no order), the half-open box
+        ``(row0, row1, col0, col1)`` of those and of the cells seen for the first time
+        (``(0, 0, 0, 0)`` for none), and the change of the occupied cells' count.
+    """
+    flipped, box, delta = _apply_sweep(seen, occ, was_seen, np.ascontiguousarray(free[0], dtype=np.int64),
+                                       np.ascontiguousarray(free[1], dtype=np.int64),
+                                       np.ascontiguousarray(hits[0], dtype=np.int64),
+                                       np.ascontiguousarray(hits[1], dtype=np.int64), int(hit), int(clamp))
+    return flipped, (int(box[0]), int(box[1]), int(box[2]), int(box[3])), int(delta)

@@ -31,7 +31,7 @@ from schemas.simulator import LaserScan
 from schemas.sweep import sweep_cells
 from services.belief.config import BeliefConfig
 from services.belief.graph import readonly
-from services.belief.raycast import sweep_free_cells
+from services.belief.raycast import apply_sweep, sweep_free_cells
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -170,22 +170,6 @@ def _update_opaque(opaque: BoolArray, occ: Int8Array, flipped: npt.NDArray[np.in
     return out
 
 
-def unique_cells(rows: npt.NDArray[np.int64], cols: npt.NDArray[np.int64], width: int) -> npt.NDArray[np.int64]:
-    """``np.unique(rows * width + cols)``, by marking the cells in their bounding box (no sort).
-
-    A sweep's cells lie within its range of the robot, so the box is small next to the grid and
-    the work does not grow with the map.
-    """
-    if rows.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    r0, c0 = int(rows.min()), int(cols.min())
-    bw = int(cols.max()) - c0 + 1
-    box = np.zeros((int(rows.max()) - r0 + 1) * bw, dtype=bool)
-    box[(rows - r0) * bw + (cols - c0)] = True
-    local = np.flatnonzero(box)
-    return (local // bw + r0) * width + (local % bw + c0)
-
-
 def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float,
                    y_m: float, yaw_rad: float, range_min_m: float, range_max_m: float) -> VisibilityGrid:
     """The grid after one lidar sweep taken at (x, y, yaw) in the believed frame.
@@ -216,44 +200,23 @@ def integrate_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: Float
     cos, sin = np.cos(a), np.sin(a)
     fr, fc = sweep_free_cells(x_m, y_m, cos, sin, r - 0.5 * c, t, origin_x_m=grid.origin_x_m,
                               origin_y_m=grid.origin_y_m, cell_m=c, shape=grid.shape)
-    h, w = grid.shape
-    free_flat = unique_cells(fr, fc, w)
     hr, hc, hin = grid.cells(x_m + cos[hit] * r[hit], y_m + sin[hit] * r[hit])
-    hit_flat = unique_cells(hr[hin], hc[hin], w)
-    free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
     seen = grid.seen.copy()
     occ = grid.occ.copy()
     filled = _fill_sweep(seen, grid, x_m, y_m, a, r)
-    sflat, oflat = seen.reshape(-1), occ.reshape(-1)
-    sflat[free_flat] = True
-    sflat[hit_flat] = True
-    touched = np.concatenate([free_flat, hit_flat])
-    was = oflat[touched] > 0
-    was_seen = grid.seen.reshape(-1)[touched]
-    oflat[free_flat] = np.maximum(oflat[free_flat].astype(np.int16) - 1, -_CLAMP).astype(np.int8)
-    oflat[hit_flat] = np.minimum(oflat[hit_flat].astype(np.int16) + _HIT, _CLAMP).astype(np.int8)
-    now = oflat[touched] > 0
-    flipped = was != now
+    flipped, box, delta = apply_sweep(seen, occ, grid.seen, (fr, fc), (hr[hin], hc[hin]), hit=_HIT, clamp=_CLAMP)
     if grid.occupied_count is None:  # a restored grid: counted once
         count = int(np.count_nonzero(occ > 0))
     else:
-        count = grid.occupied_count + int(np.count_nonzero(now & ~was)) - int(np.count_nonzero(was & ~now))
+        count = grid.occupied_count + delta
     if grid.opaque is None:
         opaque = dilate_occupied(occ > 0)
     else:
-        opaque = _update_opaque(grid.opaque, occ, touched[flipped])
+        opaque = _update_opaque(grid.opaque, occ, flipped)
     return VisibilityGrid(seen=readonly(seen), occ=readonly(occ), origin_x_m=grid.origin_x_m,
                           origin_y_m=grid.origin_y_m, cell_m=grid.cell_m, scans=grid.scans + 1,
-                          opaque=readonly(opaque), changed=_union(_box_of(touched[flipped | ~was_seen], w), filled),
+                          opaque=readonly(opaque), changed=_union(box, filled),
                           occupied_count=count)
-
-
-def _box_of(flat: npt.NDArray[np.int64], width: int) -> tuple[int, int, int, int]:
-    """The half-open ``(row0, row1, col0, col1)`` box of flat cells (``(0, 0, 0, 0)`` for none)."""
-    if flat.size == 0:
-        return 0, 0, 0, 0
-    rows, cols = np.divmod(flat, width)
-    return int(rows.min()), int(rows.max()) + 1, int(cols.min()), int(cols.max()) + 1
 
 
 def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[int, int, int, int]:

@@ -45,3 +45,34 @@ def test_the_compiled_graph_is_the_numpy_one(seed: int) -> None:
         a, b = getattr(new, name), getattr(old, name)
         assert a.dtype == b.dtype, name
         np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_the_compiled_components_are_ndimage_labels(seed: int) -> None:
+    from scipy import ndimage
+
+    from services.belief import cellgraph
+
+    rng = np.random.default_rng(100 + seed)
+    thin = seed % 4 == 0  # a column or two: the row above wraps
+    shape = (int(rng.integers(1, 40)), 1 + seed % 3) if thin else (int(rng.integers(1, 70)), int(rng.integers(1, 70)))
+    mask = rng.random(shape) < rng.uniform(0.05, 0.9)
+    labels, _ = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))  # pyright: ignore[reportGeneralTypeIssues]
+    count = int(labels.max())
+    cells, starts = cellgraph.components8(mask)
+    assert len(starts) == count + 1
+    for g in range(count):
+        np.testing.assert_array_equal(cells[starts[g]:starts[g + 1]], np.flatnonzero(labels.reshape(-1) == g + 1))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_compiled_central_cell_is_the_numpy_one(seed: int) -> None:
+    from services.belief import cellgraph
+
+    rng = np.random.default_rng(200 + seed)
+    w = int(rng.integers(1, 50))
+    members = rng.choice(w * 40, size=int(rng.integers(1, min(200, w * 40) + 1)), replace=False).astype(np.int64)
+    mr, mc = np.divmod(members, w)
+    far = (mr - float(mr.sum()) / members.size) ** 2 + (mc - float(mc.sum()) / members.size) ** 2
+    assert cellgraph.central_cell(members, w) == int(members[far == far.min()].min())
+    assert cellgraph.central_cell(np.sort(members), w) == int(members[far == far.min()].min())

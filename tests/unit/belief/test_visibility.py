@@ -199,3 +199,40 @@ def test_the_screened_ray_casting_counts_what_the_plain_one_does_and_less_behind
     _, unscreened = screened_weights(xy, fan.dx, fan.dy, fan.opaque_from, seen=seen, opaque=opaque,
                                      screen=np.zeros_like(screen), **grid)
     assert np.array_equal(unscreened, plain)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_compiled_sweep_update_is_the_numpy_one(seed: int) -> None:
+    """``raycast.apply_sweep`` against the numpy update ``integrate_scan`` made before it was compiled
+    (unique free cells minus the hit cells, then the clamped evidence), on random cells with repeats."""
+    from services.belief.raycast import apply_sweep
+
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(5, 60)), int(rng.integers(5, 60))
+    was_seen = rng.random((h, w)) < 0.5
+    occ0 = rng.integers(-6, 7, size=(h, w)).astype(np.int8)
+    free = (rng.integers(0, h, 400), rng.integers(0, w, 400))
+    n_hits = int(rng.integers(0, 60))
+    hits = (rng.integers(0, h, n_hits), rng.integers(0, w, n_hits))
+    free_flat = np.unique(free[0] * w + free[1])
+    hit_flat = np.unique(hits[0] * w + hits[1])
+    free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
+    seen_ref, occ_ref = was_seen.copy(), occ0.copy()
+    sflat, oflat = seen_ref.reshape(-1), occ_ref.reshape(-1)
+    sflat[free_flat] = True
+    sflat[hit_flat] = True
+    touched = np.concatenate([free_flat, hit_flat])
+    was = oflat[touched] > 0
+    oflat[free_flat] = np.maximum(oflat[free_flat].astype(np.int16) - 1, -6).astype(np.int8)
+    oflat[hit_flat] = np.minimum(oflat[hit_flat].astype(np.int16) + 2, 6).astype(np.int8)
+    now = oflat[touched] > 0
+    box_cells = touched[(was != now) | ~was_seen.reshape(-1)[touched]]
+    seen, occ = was_seen.copy(), occ0.copy()
+    flipped, box, delta = apply_sweep(seen, occ, was_seen, free, hits, hit=2, clamp=6)
+    np.testing.assert_array_equal(seen, seen_ref)
+    np.testing.assert_array_equal(occ, occ_ref)
+    np.testing.assert_array_equal(np.sort(flipped), np.sort(touched[was != now]))
+    assert delta == int(np.count_nonzero(now & ~was)) - int(np.count_nonzero(was & ~now))
+    br, bc = np.divmod(box_cells, w)
+    assert box == ((int(br.min()), int(br.max()) + 1, int(bc.min()), int(bc.max()) + 1) if box_cells.size
+                   else (0, 0, 0, 0))
