@@ -350,3 +350,55 @@ def central_cell(members: IntArray, w: int) -> int:  # pragma: no cover - compil
         if far < best_far or (far == best_far and members[k] < best):
             best, best_far = members[k], far
     return best
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _grow4(seed: BoolArray, mask: BoolArray, iterations: int) -> BoolArray:  # pragma: no cover - compiled
+    h, w = seed.shape
+    out = np.empty((h, w), dtype=np.bool_)
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = seed[r, c]
+    queue = np.empty(h * w, dtype=np.int64)  # every cell enters at most once
+    n = 0
+    for r in range(h):
+        for c in range(w):
+            if seed[r, c] and ((r > 0 and mask[r - 1, c] and not seed[r - 1, c])
+                               or (r + 1 < h and mask[r + 1, c] and not seed[r + 1, c])
+                               or (c > 0 and mask[r, c - 1] and not seed[r, c - 1])
+                               or (c + 1 < w and mask[r, c + 1] and not seed[r, c + 1])):
+                queue[n] = r * w + c
+                n += 1
+    head = 0
+    for _ in range(iterations):
+        end = n
+        if head == end:
+            break
+        while head < end:
+            cell = queue[head]
+            head += 1
+            r = cell // w
+            c = cell - r * w
+            for k in range(4):
+                r2 = r + (-1 if k == 0 else (1 if k == 1 else 0))
+                c2 = c + (-1 if k == 2 else (1 if k == 3 else 0))
+                if 0 <= r2 < h and 0 <= c2 < w and mask[r2, c2] and not out[r2, c2]:
+                    out[r2, c2] = True
+                    queue[n] = r2 * w + c2
+                    n += 1
+    return out
+
+
+def grow4(seed: BoolArray, mask: BoolArray, iterations: int) -> BoolArray:
+    """``ndimage.binary_dilation(seed, 4-connected, iterations, mask=mask)``: ``seed`` grown inside ``mask``.
+
+    A breadth-first search from the seed cells that border the mask, ``iterations`` layers deep:
+    a cell of ``mask`` joins when a 4-connected path of at most ``iterations`` steps over ``mask``
+    cells leads to it from a seed cell (the seed cells stay, in ``mask`` or not). The work is the
+    seed's border and the cells it reaches, not ``iterations`` passes over the window (a frontier
+    band of 12 steps was 36 OpenCV passes over a sweep's box, 1 ms a step at 1,000 places).
+    """
+    seed = np.ascontiguousarray(seed, dtype=np.bool_)
+    if seed.size == 0:
+        return seed.copy()
+    return _grow4(seed, np.ascontiguousarray(mask, dtype=np.bool_), int(iterations))

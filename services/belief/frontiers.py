@@ -158,13 +158,11 @@ def _dilate(mask: BoolArray, structure: BoolArray) -> BoolArray:
 
 
 def _geodesic_dilation(seed: BoolArray, mask: BoolArray, *, iterations: int) -> BoolArray:
-    """``ndimage.binary_dilation(seed, 4-connected, iterations, mask=mask)``: grow ``seed`` inside ``mask``."""
-    grown = seed.astype(np.uint8)
-    allowed = mask.astype(np.uint8)
-    for _ in range(iterations):
-        grown = cv2.bitwise_or(grown, cv2.bitwise_and(cv2.dilate(grown, _CROSS, borderType=cv2.BORDER_CONSTANT,
-                                                                 borderValue=0), allowed))
-    return grown.astype(bool)
+    """``ndimage.binary_dilation(seed, 4-connected, iterations, mask=mask)``: grow ``seed`` inside ``mask``.
+
+    Compiled (``cellgraph.grow4``): a breadth-first search from the seed's border.
+    """
+    return cellgraph.grow4(seed, mask, iterations)
 
 
 def _components8(mask: BoolArray) -> npt.NDArray[np.int32]:

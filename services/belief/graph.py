@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from operator import itemgetter
 
 import numpy as np
 import numpy.typing as npt
@@ -128,8 +129,8 @@ def cell_of(x_m: float, y_m: float, cell_m: float) -> Cell:
 
 
 def row_total(row: Row) -> float:
-    """Sum of a row's counts."""
-    return sum(c for _, c in row)
+    """Sum of a row's counts (in the row's order)."""
+    return sum([c for _, c in row])
 
 
 def row_probabilities(row: Row) -> list[tuple[int, float, float]]:
@@ -319,20 +320,21 @@ class MapEditor:
                 if i0 <= i <= i1 and j0 <= j <= j1:
                     ids.extend(found)
         else:
+            get = self._cells.get
             for i in range(i0, i1 + 1):
                 for j in range(j0, j1 + 1):
-                    found = self._cells.get((i, j))
+                    found = get((i, j))
                     if found:
                         ids.extend(found)
         if not ids:
             return []
-        xy = self._xy
+        item = self._xy.item  # a Python float without a numpy scalar in between (the same value)
         r2 = radius_m * radius_m
         close: list[tuple[float, int]] = []
         for place_id in ids:
-            dx, dy = float(xy[place_id, 0]) - x_m, float(xy[place_id, 1]) - y_m
+            dx, dy = item(place_id, 0) - x_m, item(place_id, 1) - y_m
             d2 = dx * dx + dy * dy
             if d2 <= r2:
                 close.append((d2, place_id))
-        close.sort(key=lambda t: t[0])
+        close.sort(key=itemgetter(0))
         return [place_id for _, place_id in close]

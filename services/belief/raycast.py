@@ -288,3 +288,28 @@ def apply_sweep(seen: npt.NDArray[np.bool_], occ: npt.NDArray[np.int8], was_seen
                                        np.ascontiguousarray(hits[0], dtype=np.int64),
                                        np.ascontiguousarray(hits[1], dtype=np.int64), int(hit), int(clamp))
     return flipped, (int(box[0]), int(box[1]), int(box[2]), int(box[3])), int(delta)
+
+
+@njit(cache=True, nogil=True, fastmath=False)
+def _mark_new(window: npt.NDArray[np.bool_], inside: npt.NDArray[np.bool_]) -> IntArray:  # pragma: no cover - compiled
+    h, w = inside.shape
+    box = np.zeros(4, dtype=np.int64)
+    r0, r1, c0, c1 = h, -1, w, -1
+    for r in range(h):
+        for c in range(w):
+            if inside[r, c] and not window[r, c]:
+                window[r, c] = True
+                r0, r1, c0, c1 = min(r0, r), max(r1, r), min(c0, c), max(c1, c)
+    if r1 >= 0:
+        box[0], box[1], box[2], box[3] = r0, r1 + 1, c0, c1 + 1
+    return box
+
+
+def mark_new(window: npt.NDArray[np.bool_], inside: npt.NDArray[np.bool_]) -> tuple[int, int, int, int]:
+    """``window |= inside`` in place; the half-open box of the cells that were not set before (zeros for none).
+
+    One compiled pass instead of numpy's five over a sweep's polygon box (``inside & ~window``, the
+    ``|=``, two ``any`` and their ``nonzero``).
+    """
+    box = _mark_new(window, np.ascontiguousarray(inside, dtype=np.bool_))
+    return int(box[0]), int(box[1]), int(box[2]), int(box[3])

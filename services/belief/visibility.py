@@ -31,7 +31,7 @@ from schemas.simulator import LaserScan
 from schemas.sweep import sweep_cells
 from services.belief.config import BeliefConfig
 from services.belief.graph import readonly
-from services.belief.raycast import apply_sweep, sweep_free_cells
+from services.belief.raycast import apply_sweep, mark_new, sweep_free_cells
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -150,10 +150,13 @@ def opaque_cells(grid: VisibilityGrid) -> BoolArray:
 
 
 def _update_opaque(opaque: BoolArray, occ: Int8Array, flipped: npt.NDArray[np.int64]) -> BoolArray:
-    """``dilate_occupied(occ > 0)`` from the old dilation, given the flat cells whose occupancy flipped."""
-    out = opaque.copy()
+    """``dilate_occupied(occ > 0)`` from the old dilation, given the flat cells whose occupancy flipped.
+
+    Nothing flipped: the old (read-only) array itself, not a copy.
+    """
     if flipped.size == 0:
-        return out
+        return opaque
+    out = opaque.copy()
     h, w = occ.shape
     fr, fc = np.divmod(flipped, w)
     rows = np.concatenate([fr + dr for dr, _ in _NEIGHBOURS])
@@ -242,13 +245,10 @@ def _fill_sweep(seen: BoolArray, grid: VisibilityGrid, x_m: float, y_m: float, a
     if drawn is None:
         return none
     r0, c0, inside = drawn
-    window = seen[r0:r0 + inside.shape[0], c0:c0 + inside.shape[1]]
-    new = inside & ~window
-    window |= new
-    rows, cols = np.nonzero(new.any(axis=1))[0], np.nonzero(new.any(axis=0))[0]
-    if rows.size == 0:
+    b0, b1, a0, a1 = mark_new(seen[r0:r0 + inside.shape[0], c0:c0 + inside.shape[1]], inside)
+    if b1 <= b0:
         return none
-    return r0 + int(rows[0]), r0 + int(rows[-1]) + 1, c0 + int(cols[0]), c0 + int(cols[-1]) + 1
+    return r0 + b0, r0 + b1, c0 + a0, c0 + a1
 
 
 def match_scan(grid: VisibilityGrid, ranges_m: FloatArray, angles_rad: FloatArray, *, x_m: float, y_m: float,

@@ -236,3 +236,20 @@ def test_the_compiled_sweep_update_is_the_numpy_one(seed: int) -> None:
     br, bc = np.divmod(box_cells, w)
     assert box == ((int(br.min()), int(br.max()) + 1, int(bc.min()), int(bc.max()) + 1) if box_cells.size
                    else (0, 0, 0, 0))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_compiled_polygon_marking_is_the_numpy_one(seed: int) -> None:
+    """``raycast.mark_new`` against the numpy ``_fill_sweep`` used before it was compiled."""
+    from services.belief.raycast import mark_new
+
+    rng = np.random.default_rng(seed)
+    shape = (int(rng.integers(1, 40)), int(rng.integers(1, 40)))
+    window = rng.random(shape) < rng.uniform(0.0, 1.0)
+    inside = rng.random(shape) < rng.uniform(0.0, 1.0)
+    new = inside & ~window
+    rows, cols = np.nonzero(new.any(axis=1))[0], np.nonzero(new.any(axis=0))[0]
+    expected = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1) if rows.size else (0, 0, 0, 0)
+    marked = window.copy()
+    assert mark_new(marked, inside) == expected
+    np.testing.assert_array_equal(marked, window | inside)
