@@ -156,12 +156,14 @@ def add_to_row(row: Row, target: int, delta: float, *, max_targets: int, count_c
     """
     counts = dict(row)
     counts[target] = max(0.0, counts.get(target, 0.0) + delta)
-    counts = {t: c for t, c in counts.items() if c > 0.0}
-    places = [t for t in counts if t != BLOCKED]
-    while len(places) > max_targets:
-        weakest = min((t for t in places if t != target), key=lambda t: (counts[t], t))
-        del counts[weakest]
-        places.remove(weakest)
+    if min(counts.values()) <= 0.0:  # (the filter only when there is something to drop: the same dict)
+        counts = {t: c for t, c in counts.items() if c > 0.0}
+    if len(counts) - (BLOCKED in counts) > max_targets:
+        places = [t for t in counts if t != BLOCKED]
+        while len(places) > max_targets:
+            weakest = min((t for t in places if t != target), key=lambda t: (counts[t], t))
+            del counts[weakest]
+            places.remove(weakest)
     total = sum(counts.values())
     if total > count_cap:
         scale = count_cap / total

@@ -76,3 +76,33 @@ def test_editor_is_copy_on_write_and_grid_lookups_see_new_places():
     assert m2.near(0.55, 0.05, 0.2) == [b]
     assert m2.nearest(0.0, 0.0, 1.0, exclude=a) == b
     assert base.place_count == 0
+
+
+def _add_to_row_before(row, target, delta, *, max_targets, count_cap):  # type: ignore[no-untyped-def]
+    """``add_to_row`` as it was before its shortcuts (the reference of the test below)."""
+    counts = dict(row)
+    counts[target] = max(0.0, counts.get(target, 0.0) + delta)
+    counts = {t: c for t, c in counts.items() if c > 0.0}
+    places = [t for t in counts if t != BLOCKED]
+    while len(places) > max_targets:
+        weakest = min((t for t in places if t != target), key=lambda t: (counts[t], t))
+        del counts[weakest]
+        places.remove(weakest)
+    total = sum(counts.values())
+    if total > count_cap:
+        scale = count_cap / total
+        counts = {t: c * scale for t, c in counts.items()}
+    return tuple(sorted(counts.items()))
+
+
+def test_add_to_row_is_the_same_row_as_before_its_shortcuts():
+    import random
+
+    rng = random.Random(7)
+    for _ in range(3000):
+        targets = rng.sample(range(-1, 9), rng.randint(0, 7))
+        row = tuple(sorted((t, rng.choice([0.0, rng.uniform(0.0, 3.0)])) for t in targets))
+        target = rng.randint(-1, 9)
+        delta = rng.uniform(-3.0, 3.0)
+        kw = {"max_targets": rng.randint(1, 5), "count_cap": rng.choice([2.0, 6.0, 100.0])}
+        assert add_to_row(row, target, delta, **kw) == _add_to_row_before(row, target, delta, **kw)
