@@ -67,9 +67,6 @@ class ControllerConfig(_Model):
         default=3.0, gt=0, description="Switch to the escape behaviour after this long without progress.")
     blocked_time_s: float = Field(default=2.0, gt=0, description="How long no heading may be open before 'blocked'.")
     stall_time_s: float = Field(default=20.0, gt=0, description="How long without progress before 'stalled'.")
-    escape_side_by_map: bool = Field(
-        default=True, description="A new escape keeps to the side the sweep's map says the way round begins on "
-                                  "(services/motion/local.py), else to the side of the nearest open heading.")
     progress_epsilon_m: float = Field(default=0.05, gt=0, description="Smallest gain in remaining path that counts.")
 
     @property

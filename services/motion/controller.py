@@ -59,7 +59,6 @@ from services.motion.field import (
     free_travel,
     scan_points,
 )
-from services.motion.local import side_by_map
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -301,12 +300,6 @@ def step(state: MotionState, scan: LaserScan, odom: Odometry, *, config: Control
                             escape_heading_rad=wrap_angle(state.escape_heading_rad - pose.yaw_rad),
                             may_flip=state.escape_flips < MAX_ESCAPE_FLIPS, force_escape=force_escape,
                             open_travel_m=open_travel, config=config)
-    if choice.mode == MODE_ESCAPE and state.escape_side == 0 and config.escape_side_by_map:
-        prefer = side_by_map(scan, (gx, gy), clearance_m=config.safety_distance_m)
-        if prefer not in (0, choice.escape_side):
-            choice = choose_heading(points, (gx, gy), beam_spacing_rad=scan.angle_increment_rad, escape_side=0,
-                                    escape_heading_rad=None, may_flip=True, force_escape=force_escape,
-                                    open_travel_m=open_travel, config=config, prefer_side=prefer)
     side = choice.escape_side
     entry = state.escape_entry_m
     first_heading = state.escape_heading_rad

@@ -151,8 +151,7 @@ def field_direction(points: FloatArray, goal_xy: tuple[float, float], *, beam_sp
 
 def choose_heading(points: FloatArray, goal_xy: tuple[float, float], *, beam_spacing_rad: float,
                    escape_side: int, escape_heading_rad: float | None, may_flip: bool = True,
-                   force_escape: bool, open_travel_m: float, config: ControllerConfig,
-                   prefer_side: int = 0) -> HeadingChoice:
+                   force_escape: bool, open_travel_m: float, config: ControllerConfig) -> HeadingChoice:
     """Pick the heading for this tick: the potential field's, else the escape's, else none.
 
     Args:
@@ -167,8 +166,6 @@ def choose_heading(points: FloatArray, goal_xy: tuple[float, float], *, beam_spa
         force_escape: Escape even if the field's heading is open (no progress for a while).
         open_travel_m: Free travel a heading needs to count as open at all, m.
         config: Controller configuration.
-        prefer_side: The side a new escape begins on when it has an open heading there (+1 left, -1
-            right; 0: the side of the open heading nearest the goal bearing).
 
     Returns:
         The choice, with the side to keep to next tick.
@@ -194,14 +191,13 @@ def choose_heading(points: FloatArray, goal_xy: tuple[float, float], *, beam_spa
         return HeadingChoice(field, MODE_FIELD, 0, goal_open)
     thresholds = (need, min(need, open_travel_m))
     if escape_side == 0:
-        for first in ((prefer_side, 0) if prefer_side else (0,)):
-            for threshold in thresholds:
-                is_open = (cand_travel >= threshold) & in_cone
-                idx = nearest_open(offsets, is_open, side=first, bearing_rad=bearing)
-                if idx >= 0:
-                    side = first or (1 if offsets[idx] >= 0 else -1)
-                    return HeadingChoice(wrap_angle(bearing + float(offsets[idx])), MODE_ESCAPE, side, goal_open,
-                                         flipped=False)
+        for threshold in thresholds:
+            is_open = (cand_travel >= threshold) & in_cone
+            if np.any(is_open):
+                idx = nearest_open(offsets, is_open, side=0, bearing_rad=bearing)
+                side = 1 if offsets[idx] >= 0 else -1
+                return HeadingChoice(wrap_angle(bearing + float(offsets[idx])), MODE_ESCAPE, side, goal_open,
+                                     flipped=False)
         return HeadingChoice(None, MODE_BLOCKED, 0, goal_open)
     for side in (escape_side, -escape_side) if may_flip else (escape_side,):
         for threshold in thresholds:

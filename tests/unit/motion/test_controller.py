@@ -13,7 +13,7 @@ from schemas.geometry import wrap_angle
 from schemas.motion import MoveStatus
 from schemas.planner import MoveTo
 from schemas.simulator import LaserScan, Odometry
-from services.motion import controller, field, local
+from services.motion import controller, field
 from services.motion.config import ControllerConfig
 from tests.unit.motion.gridsim import GridWorld, KinematicSim, drive
 
@@ -110,33 +110,6 @@ def test_wall_across_the_path_is_followed_around_its_end():
     assert run.result.status is MoveStatus.REACHED
     assert sim.contacts == 0
     assert any(i.mode == field.MODE_ESCAPE for i in run.infos)
-
-
-@pytest.mark.parametrize(("boxes", "goal", "longest_m"), [
-    ([(1.6, 2.2, 1.8, 4.0), (0.3, 2.0, 1.8, 2.2)], (1.6, 0.0), 3.3),   # nearest-opening rule: 4.11 m
-    ([(1.6, 1.9, 1.8, 4.5), (0.0, 1.7, 1.8, 1.9)], (1.6, -0.5), 5.0),  # nearest-opening rule: stalled
-])
-def test_an_escape_goes_round_the_end_the_sweep_shows_open_not_into_a_pocket(boxes, goal, longest_m):
-    """A wall ahead whose nearer end closes on a wall beside the robot: the way round is the far end."""
-    world = GridWorld.from_boxes(6, 6, boxes)
-    sim = KinematicSim(world, 1.0, 3.0, 0.0)
-    run = drive(sim, move_to(goal))
-    assert run.result.status is MoveStatus.REACHED
-    assert run.result.distance_m < longest_m and sim.contacts == 0
-    assert any(i.mode == field.MODE_ESCAPE for i in run.infos)
-
-
-@pytest.mark.parametrize(("wall_y", "goal", "side"), [
-    ((-4.0, 0.5), (3.0, 0.0), 1), ((-0.5, 4.0), (3.0, 0.0), -1), ((-4.0, 0.5), (3.0, -1.0), 1),
-    ((-3.0, 3.0), (0.0, 3.0), 0),  # the goal's own bearing is open: no side
-])
-def test_the_sweep_map_says_which_end_of_a_wall_leads_to_the_goal(wall_y, goal, side):
-    lo, hi = wall_y
-    angles = -math.pi + (2 * math.pi / 360) * np.arange(360)
-    ranges = [1.0 / math.cos(a) if abs(a) < 1.5 and lo <= math.tan(a) <= hi else 12.0 for a in angles]
-    scan = LaserScan(tick=0, angle_min_rad=-math.pi, angle_increment_rad=2 * math.pi / 360, range_min_m=0.1,
-                     range_max_m=12.0, beam_count=360, ranges_m=struct.pack("<360f", *ranges))
-    assert local.side_by_map(scan, goal, clearance_m=CFG.safety_distance_m) == side
 
 
 def test_goal_behind_turns_in_place_first():
