@@ -27,7 +27,7 @@ from typing import Any, TypeVar
 from evaluation.explore import add_run_args, build_compose, run_limits, run_parameters
 from evaluation.harness import Limits
 from evaluation.preflight import world_of
-from evaluation.report import RunRecord, TruthSample, belief_sample, compute_metrics, decision_sample, write_report
+from evaluation.report import RunRecord, belief_sample, compute_metrics, decision_sample, truth_sample, write_report
 from runtime.bus import Closeable, OnAlive, OnMessage, OnQuery, OnRaw, OnReject, Responder
 from runtime.service import ServiceSpec
 from runtime.settings import build_config, parse_value, set_dotted
@@ -197,11 +197,11 @@ class Recorder:
         t = self.truth
         match msg:
             case TruthState():
-                if t is None or msg.tick > t.tick or msg.distance_m != t.distance_m:
+                if t is None or msg.tick > t.tick or msg.distance_m != t.distance_m or \
+                        msg.coverage_ceiling != t.coverage_ceiling:
                     self.truth = msg
-                    self.record.truth.append(TruthSample(msg.tick, msg.sim_time_s, msg.true_x_m, msg.true_y_m,
-                                                         msg.true_yaw_rad, msg.distance_m, msg.coverage_fraction,
-                                                         msg.covered_m2))
+                    self.record.truth.append(truth_sample(msg))
+                    self.record.reachable_area_m2 = msg.reachable_area_m2
                     if msg.distance_m >= self.limits.max_distance_m:
                         self.done_reason = "max_distance_m"
             case BeliefState() if self._new("belief", msg.step):
@@ -262,6 +262,7 @@ def run_inprocess(args: argparse.Namespace, *, mission: MissionKind = MissionKin
         spec, handler = build(configs[name], bus)
         _wire(bus, spec, handler)
         handlers[name] = handler
+    handlers["simulator"].finish_ceiling()
     for name in SERVICES:
         start = getattr(handlers[name], "on_start", None)
         for out in (start() if start is not None else None) or ():

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from evaluation.report import RunRecord, TruthSample, belief_sample, decision_sample, save_record
+from evaluation.report import RunRecord, belief_sample, decision_sample, save_record, truth_sample
 from runtime.bus import Bus
 from runtime.files import describe_os_error
 from schemas.base import Message, Point2D
@@ -415,8 +415,7 @@ class Harness:
         if self.truth is None or t.tick > self.truth.tick:
             self._ticked = True
         self.truth = t
-        self.record.truth.append(TruthSample(t.tick, t.sim_time_s, t.true_x_m, t.true_y_m, t.true_yaw_rad,
-                                             t.distance_m, t.coverage_fraction, t.covered_m2, t.coverage_ceiling))
+        self.record.truth.append(truth_sample(t))
         self.record.reachable_area_m2 = t.reachable_area_m2
         if t.distance_m >= self._distance_limit_m:
             self.done_reason = "max_distance_m"

@@ -206,6 +206,12 @@ def believed_to_world(start: tuple[float, float, float], x_m: float, y_m: float)
     return sx + c * x_m - s * y_m, sy + s * x_m + c * y_m
 
 
+def truth_sample(t: TruthState) -> TruthSample:
+    """The run record's sample of one ``TruthState``."""
+    return TruthSample(t.tick, t.sim_time_s, t.true_x_m, t.true_y_m, t.true_yaw_rad, t.distance_m,
+                       t.coverage_fraction, t.covered_m2, t.coverage_ceiling)
+
+
 def distance_to_coverage(truth: list[TruthSample], fraction: float) -> float | None:
     """Distance travelled when coverage first reached ``fraction`` (None if it never did)."""
     for sample in truth:

@@ -119,6 +119,18 @@ class SimulatorAdapter:
         deadline = time.perf_counter() + self.config.ceiling_budget_ms / 1000.0
         while not builder.advance(4) and time.perf_counter() < deadline:
             pass
+        self._ceiling_done(builder)
+
+    def finish_ceiling(self) -> None:
+        """Compute what is left of the coverage ceiling now: a harness without idle time calls it before a run."""
+        builder = self._ceiling
+        if builder is None:
+            return
+        while not builder.advance(64):
+            pass
+        self._ceiling_done(builder)
+
+    def _ceiling_done(self, builder: CeilingBuilder) -> None:
         if builder.done:
             mask = builder.mask()
             self.sim.set_ceiling(mask)
