@@ -124,6 +124,10 @@ class BeliefConfig(_Model):
         frontier_depth_m: A frontier place's novelty is at least its cluster's length times this, m²
             (12 m² per metre: what 1.0 times the cells times the cell side gave on the 0.05 m grid;
             6 was measured worse on bookstore (d95 45 m against 23) and left a house at 80 %).
+        frontier_looked_m: A frontier cluster whose point a visited place within this distance
+            sees (a straight line of seen, unoccupied cells) gets no novelty floor: the sweep from
+            there would have shown what lies behind it if it could be seen, so what is left is the
+            ray casting's (0: a floor whatever was seen).
         kidnap_check_enabled: A localised belief whose lidar sweep contradicts the grid is lost
             (``relocalise.scan_fit``), and a lost one looks for where the sweep fits
             (``relocalise.global_match``).
@@ -197,6 +201,7 @@ class BeliefConfig(_Model):
     frontier_link_m: float = Field(default=10.0, gt=0.0)
     frontier_max: int = Field(default=24, ge=0)
     frontier_depth_m: float = Field(default=12.0, ge=0.0)
+    frontier_looked_m: float = Field(default=2.0, ge=0.0)
     kidnap_check_enabled: bool = True
     kidnap_fit_threshold: float = Field(default=0.65, ge=0.0, le=1.0)
     kidnap_fan_fit_threshold: float = Field(default=0.55, ge=0.0, le=1.0)

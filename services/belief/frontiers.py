@@ -202,6 +202,34 @@ def _clusters_by_size(mask: BoolArray) -> Iterator[IntArray]:
         yield cells[starts[g]:starts[g + 1]]
 
 
+def looked_at(editor: MapEditor, grid: VisibilityGrid, x_m: float, y_m: float, radius_m: float) -> bool:
+    """Whether a visited place within ``radius_m`` of (x_m, y_m) saw it over seen, unoccupied cells.
+
+    Every cell on the straight line between them (sampled every half cell) must be seen and none
+    occupied. A frontier the robot swept from so close in plain view still borders unseen cells only if
+    they cannot be seen (inside an obstacle, behind a face the beams graze): measured on the
+    bookstore, such frontiers' floors of up to 17 nats drew the robot 90 m after 99.7 % of the
+    coverage ceiling, for 0.3 % more.
+    """
+    if radius_m <= 0:
+        return False
+    cell = grid.cell_m
+    rows, cols = grid.shape
+    for place in editor.near(x_m, y_m, radius_m):
+        if not editor.visited(place):
+            continue
+        px, py = float(editor.xy[place, 0]), float(editor.xy[place, 1])
+        n = max(2, int(math.ceil(2.0 * math.hypot(x_m - px, y_m - py) / cell)) + 1)
+        t = np.linspace(0.0, 1.0, n)
+        r = np.floor((py + t * (y_m - py) - grid.origin_y_m) / cell).astype(np.int64)
+        c = np.floor((px + t * (x_m - px) - grid.origin_x_m) / cell).astype(np.int64)
+        if r.min() < 0 or c.min() < 0 or r.max() >= rows or c.max() >= cols:
+            continue
+        if bool(np.all(grid.seen[r, c])) and not bool(np.any(grid.occ[r, c] > 0)):
+            return True
+    return False
+
+
 def frontier_length_m(cells: int, cell_m: float, config: BeliefConfig) -> float:
     """The length of a frontier cluster of ``cells`` cells: its area over the width of the frontier band.
 
@@ -279,8 +307,9 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         if target in targets:  # chained before: no new path search (the costly part) while still reachable
             if not fr.reaches(grid, float(editor.xy[target, 0]), float(editor.xy[target, 1])):
                 continue
-            floors[target] = max(floors.get(target, 0.0),
-                                 config.frontier_depth_m * frontier_length_m(int(size), grid.cell_m, config))
+            if not looked_at(editor, grid, float(px), float(py), config.frontier_looked_m):
+                floors[target] = max(floors.get(target, 0.0),
+                                     config.frontier_depth_m * frontier_length_m(int(size), grid.cell_m, config))
             continue
         todo.append((target, float(px), float(py), int(size)))
     if not todo or visited.size == 0:
@@ -293,8 +322,9 @@ def link_frontiers(editor: MapEditor, grid: VisibilityGrid | None, x_m: float, y
         source = int(visited[found[0]])
         if target < 0:
             target = editor.add_place(px, py, visited=False)
-        floors[target] = max(floors.get(target, 0.0), config.frontier_depth_m * frontier_length_m(size, grid.cell_m,
-                                                                                                   config))
+        if not looked_at(editor, grid, px, py, config.frontier_looked_m):
+            floors[target] = max(floors.get(target, 0.0),
+                                 config.frontier_depth_m * frontier_length_m(size, grid.cell_m, config))
         if (source, target) not in out:
             out.add((source, target))
             chain_places(editor, source, target, found[1], config, passable=passable)

@@ -143,3 +143,34 @@ def test_reaches_is_the_reachable_cell_of_the_point():
         expected = inside and 0 <= r < h and 0 <= c < w and bool(fr.reachable[r, c])
         assert fr.reaches(g, float(x), float(y)) == expected
     assert fr.reaches(g, 1.0, 1.2) and not fr.reaches(g, -0.1, 1.2)
+
+
+def test_a_frontier_seen_close_up_from_a_visited_place_promises_no_more_than_the_ray_casting():
+    # what is left at a frontier the robot swept in plain view from 1.2 m cannot be seen (inside an
+    # obstacle, behind a grazed face): the bookstore's such floors drew it 90 m for 0.3 % coverage
+    cfg = BeliefConfig()
+    g = _corridor_into_the_unknown()
+    x, y = frontier_regions(g, 1.0, 1.2, clearance_m=0.22, min_cells=3).points[0]
+    editor = MapEditor(PlaceMap.empty(0.5))
+    here = editor.add_place(x - 1.2, y, visited=True)
+    orphan = editor.add_place(x, y, visited=False)
+    _, floors = link_frontiers(editor, g, x - 1.2, y, frozenset(), cfg)
+    assert orphan not in floors
+    _, floors = link_frontiers(editor, g, x - 1.2, y, frozenset(), cfg.model_copy(update={"frontier_looked_m": 0.0}))
+    assert floors[orphan] > 0.0
+    assert here not in floors
+
+
+def test_a_frontier_a_wall_hid_from_the_visited_place_keeps_its_floor():
+    cfg = BeliefConfig()
+    g = _corridor_into_the_unknown()
+    occ = g.occ.copy()
+    occ[1:7, 10] = 2  # a half wall (x 2.0-2.2 m, y up to 1.4 m) between the place and the mouth
+    g = _grid(g.seen, occ)
+    x, y = frontier_regions(g, 1.8, 0.7, clearance_m=0.22, min_cells=3).points[0]
+    assert math.hypot(x - 1.8, y - 0.7) < cfg.frontier_looked_m
+    editor = MapEditor(PlaceMap.empty(0.5))
+    editor.add_place(1.8, 0.7, visited=True)
+    orphan = editor.add_place(x, y, visited=False)
+    _, floors = link_frontiers(editor, g, 1.8, 0.7, frozenset(), cfg)
+    assert floors[orphan] > 0.0
