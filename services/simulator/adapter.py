@@ -28,7 +28,7 @@ import dataclasses
 import logging
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +155,18 @@ class SimulatorAdapter:
         self._last_publish_s = time.monotonic()
         return list(self.sim.tick_messages())
 
+    def _tick_stream(self) -> Iterator[Message]:
+        """A lockstep tick's messages one by one: the scan and odometry go out before the truth's coverage is drawn.
+
+        The runtime publishes each message as it comes, so motion already works on the tick while the
+        simulator adds the scan to the coverage (``Simulator.step(defer_coverage=True)``): 0.5 ms of
+        each tick's critical path.
+        """
+        self._last_publish_s = time.monotonic()
+        yield self.sim.scan_message()
+        yield self.sim.odometry_message()
+        yield self.sim.truth_message()
+
     def on_stop(self) -> None:
         """Save the final checkpoint (a disk that refuses it was already reported: nothing more to do)."""
         try:
@@ -180,9 +192,9 @@ class SimulatorAdapter:
                     self.ignored_twists += 1
                     log.debug("ignoring Twist for tick %d at tick %d", msg.tick, self.sim.tick)
                     return []
-                self.sim.step(msg.v_mps, msg.w_radps)
+                self.sim.step(msg.v_mps, msg.w_radps, defer_coverage=True)
                 self._checkpoint()
-                return self._publish_tick()
+                return self._tick_stream()
             case MoveResult():
                 if msg.status is MoveStatus.REACHED:
                     self.sim.mark_reached()  # motion publishes a result before its last Twist: still tick k

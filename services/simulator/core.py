@@ -18,6 +18,7 @@ Public API (stable; other services' benchmarks use it in-process)::
     sim.camera_images()           # the same as a list of (h, w, 3) uint8 BGR arrays
     sim.tick_messages()           # [scan, odom, truth]: what the service publishes for tick k
     sim.step(v_mps, w_radps)      # one control tick (0.1 s, physics substeps inside) -> tick k+1
+                                  #   (defer_coverage=True: the tick's coverage waits for the truth)
     sim.teleport(x, y, yaw, move_odometry=False)   # harness intervention / kidnapping
     sim.scan_ranges()             # float32 ranges of tick k (numpy); sim.true_ranges() exact ones
 
@@ -117,6 +118,7 @@ class Simulator:
         self._anchor: tuple[float, float, float] = (start[0], start[1], 0.0)  # x, y, sim time of progress
         self._obstacle_poses: dict[str, tuple[float, float, float]] = {}
         self.teleports_fired: frozenset[int] = frozenset()  # coverage- or distance-triggered teleports done
+        self._coverage_due = False  # the current tick's scan is not in the coverage yet (step's defer_coverage)
         self._apply_scenario(-1.0, 0.0)
         self._invalidate()
         self._update_coverage()
@@ -196,13 +198,19 @@ class Simulator:
 
     # --- stepping ------------------------------------------------------------------------------
 
-    def step(self, v_mps: float, w_radps: float) -> None:
+    def step(self, v_mps: float, w_radps: float, *, defer_coverage: bool = False) -> None:
         """Advance one control tick under the command ``(v_mps, w_radps)``.
 
         The command is clamped to the robot's limits and reached under its acceleration limits;
         physics runs ``config.substeps`` substeps; odometry integrates the wheels; scenario events
         up to the new time apply. The tick then is ``tick + 1``.
+
+        With ``defer_coverage`` the new tick's scan joins the coverage (truth only: nothing the robot
+        senses) when something asks for it (``settle_coverage``: the truth message, the state, the
+        next step or teleport), not now, so the service can publish the scan and the odometry first
+        and draw the coverage while motion works on them. What is measured is the same.
         """
+        self.settle_coverage()
         if not (math.isfinite(v_mps) and math.isfinite(w_radps)):
             v_mps, w_radps = 0.0, 0.0
         cfg = self.config
@@ -224,8 +232,16 @@ class Simulator:
         self._apply_scenario(t0, self.sim_time_s)
         moved = (x1, y1) != (x0, y0) or result.w_radps != 0.0
         if moved or self._scenario_changed:
-            self._update_coverage()
+            self._coverage_due = True
+            if not defer_coverage:
+                self.settle_coverage()
         self._watch_progress()
+
+    def settle_coverage(self) -> None:
+        """Add the current tick's scan to the coverage if ``step(defer_coverage=True)`` left it out."""
+        if self._coverage_due:
+            self._coverage_due = False
+            self._update_coverage()
 
     def mark_reached(self) -> None:
         """A move reached its goal here: an intervention carries the robot back to this pose."""
@@ -274,6 +290,7 @@ class Simulator:
             PoseError: the pose is not in a free cell.
         """
         self._check_pose((x_m, y_m, yaw_rad))
+        self.settle_coverage()
         ox, oy, oyaw = self.physics.pose
         if move_odometry:
             c, s = math.cos(oyaw), math.sin(oyaw)
@@ -355,6 +372,7 @@ class Simulator:
         Returns:
             JSON-able scalars plus ``coverage_seen`` (uint8 array, the map's shape) when coverage is on.
         """
+        self.settle_coverage()
         s = self.odometry.state
         out: dict[str, object] = {
             "world": self.world.name, "tick": self.tick, "true_pose": list(self.physics.pose),
@@ -434,6 +452,7 @@ class Simulator:
     def truth_message(self) -> TruthState:
         """The ``TruthState`` of the current tick (evaluation only)."""
         if self._truth is None:
+            self.settle_coverage()
             x, y, yaw = self.physics.pose
             cov = self.coverage
             team = self.team  # a fleet's (None alone: those fields keep their defaults)

@@ -60,6 +60,41 @@ def test_point_inside_safety_distance_vetoes_approach_but_not_sliding_away():
     assert travel[2] > 1.0 and travel[3] > 1.0
 
 
+def every_pair_travel(points: np.ndarray, headings: np.ndarray, config: ControllerConfig) -> np.ndarray:
+    """``free_travel`` by its definition: every point against every heading (the code before the cones)."""
+    outer_r, inner_r = config.safety_distance_m, config.body.radius_m + config.contact_margin_m
+    px, py = points[:, 0:1], points[:, 1:2]
+    ux, uy = np.cos(headings)[None, :], np.sin(headings)[None, :]
+    proj, perp, dist = px * ux + py * uy, np.abs(px * uy - py * ux), np.hypot(px, py)
+    outer = dist >= outer_r
+    with np.errstate(invalid="ignore"):
+        t_outer = np.where(outer & (proj > 0) & (perp < outer_r),
+                           proj - np.sqrt(np.maximum(outer_r * outer_r - perp * perp, 0.0)), math.inf)
+        t_inner = np.where(~outer & (proj > 0) & (perp < inner_r),
+                           np.maximum(proj - np.sqrt(np.maximum(inner_r * inner_r - perp * perp, 0.0)), 0.0),
+                           math.inf)
+    veto = ~outer & (proj > math.cos(config.approach_veto_rad) * dist)
+    return np.maximum(np.where(veto, 0.0, np.minimum(t_outer, t_inner)).min(axis=0), 0.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_free_travel_tests_only_each_points_cone_and_gives_every_pairs_exact_answer(seed):
+    # Random scans near and far, on a 1 cm raster too (ties), against the escape's fan of headings
+    # turned anywhere (across the branch cut at +-pi) and against scattered headings beyond +-2 pi.
+    rng = np.random.default_rng(seed)
+    for k in range(150):
+        n = int(rng.integers(1, 400))
+        angle, rng_m = rng.uniform(-math.pi, math.pi, n), rng.uniform(0.05, 3.0 if k % 2 else 10.0, n)
+        points = np.column_stack((rng_m * np.cos(angle), rng_m * np.sin(angle)))
+        if k % 3 == 0:
+            points = np.round(points, 2)
+        if k % 2:
+            headings = np.concatenate(([rng.uniform(-4, 4)], rng.uniform(-3, 3) + np.linspace(-math.pi, math.pi, 73)))
+        else:
+            headings = rng.uniform(-7, 7, int(rng.integers(1, 80)))
+        assert np.array_equal(field.free_travel(points, headings, config=CFG), every_pair_travel(points, headings, CFG))
+
+
 def test_field_repulsion_uses_the_robot_frame():
     # A wall just left of the robot pushes the field heading to the right whatever the robot's yaw is:
     # the scan and the goal are both in the robot frame.

@@ -44,6 +44,21 @@ def test_lockstep_tick_protocol() -> None:
     assert kinds(adapter.handle(Twist(tick=1, v_mps=0.2, w_radps=0.0)))[0] == ("LaserScan", 2)
 
 
+def test_a_lockstep_tick_sends_scan_and_odometry_before_it_draws_the_coverage() -> None:
+    adapter = make()
+    adapter.on_start()
+    grew = 0
+    for tick in range(30):
+        stream = iter(adapter.handle(Twist(tick=tick, v_mps=0.26, w_radps=0.3)))
+        covered = adapter.sim.coverage.covered_cells
+        assert isinstance(next(stream), LaserScan) and isinstance(next(stream), Odometry)
+        assert adapter.sim.coverage.covered_cells == covered  # motion has the tick already: coverage is truth only
+        truth = next(stream)
+        assert isinstance(truth, TruthState) and truth.covered_m2 == pytest.approx(adapter.sim.coverage.covered_m2)
+        grew += adapter.sim.coverage.covered_cells > covered
+    assert grew >= 5
+
+
 def test_lockstep_republishes_the_current_tick_when_idle() -> None:
     adapter = make(republish_period_s=1.0)
     first = adapter.on_start()

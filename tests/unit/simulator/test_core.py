@@ -54,6 +54,22 @@ def test_truth_coverage_grows_and_stays_a_fraction() -> None:
     assert last.sim_time_s == pytest.approx(4.0)
 
 
+def test_deferred_coverage_is_drawn_when_asked_for_and_measures_the_same() -> None:
+    now, later = Simulator.from_world("warehouse_small", seed=0), Simulator.from_world("warehouse_small", seed=0)
+    for k in range(30):
+        now.step(0.26, 0.4)
+        later.step(0.26, 0.4, defer_coverage=True)
+        if k % 3 == 0:  # not asked at every tick: the next step draws the tick it skipped first
+            continue
+        covered = later.coverage.covered_cells
+        assert later.scan_message().ranges_m == now.scan_message().ranges_m
+        assert later.coverage.covered_cells == covered  # the scan does not draw it
+        assert later.truth_message().covered_m2 == now.truth_message().covered_m2  # the truth does
+    later.step(0.26, 0.4, defer_coverage=True)
+    now.step(0.26, 0.4)
+    assert np.array_equal(later.state()["coverage_seen"], now.state()["coverage_seen"])
+
+
 def test_start_index_and_explicit_start() -> None:
     sim = Simulator.from_config(SimulatorConfig(world="warehouse_mini", start_index=2))
     assert sim.true_pose == pytest.approx((1.83, 6.32, -0.41))
