@@ -66,6 +66,8 @@ SPEC = ServiceSpec(
     publishes=(Decision, MoveTo),
     republish=(MoveTo,),  # scans and odometry in order, every tick: the frontier grid must not depend on speed
 )
+SENSOR_STREAMS = (LaserScan, Odometry)
+"""What only the frontier baseline reads: its own grid. The agent leaves them out (``build``)."""
 
 
 class PlannerHandler:
@@ -359,6 +361,10 @@ class PlannerHandler:
 def build(config: PlannerConfig, bus: Bus) -> tuple[ServiceSpec, Handler]:
     """The planner's spec and handler (for ``service_main``)."""
     spec = SPEC
+    if config.strategy != "frontier":
+        # Two fewer deliveries (decode, validate, wake up) per tick: on a 2-core machine those took
+        # CPU from the simulator and motion, the lockstep loop's critical path.
+        spec = replace(spec, subscribes=tuple(c for c in spec.subscribes if c not in SENSOR_STREAMS))
     if config.team.enabled:
-        spec = replace(SPEC, publishes=(*SPEC.publishes, Intent), subscribes_all_robots=(Intent,))
+        spec = replace(spec, publishes=(*spec.publishes, Intent), subscribes_all_robots=(Intent,))
     return spec, PlannerHandler(config, bus)

@@ -8,7 +8,7 @@ from schemas.motion import MoveResult, MoveStatus
 from schemas.perception import LookCandidate, ViewMatch, ViewQuery
 from schemas.planner import Decision, DecisionStage, MoveTo, PlannerMode
 from schemas.simulator import LaserScan, Odometry
-from services.planner.adapter import SPEC, PlannerHandler
+from services.planner.adapter import SPEC, PlannerHandler, build
 from services.planner.config import MctsConfig, PlannerConfig
 from tests.fakes import FakeBus
 from tests.unit.planner.maps import belief_at, lattice_map
@@ -32,6 +32,14 @@ def _feed(handler, *msgs):
 def _answering(belief, out):
     """``belief`` as the belief's answer to the last move in ``out`` (the planner decides on no other)."""
     return belief.model_copy(update={"move_goal_id": out[-1].goal_id})
+
+
+def test_only_the_frontier_baseline_takes_every_scan_and_odometry():
+    agent, _ = build(PlannerConfig(), FakeBus())
+    baseline, _ = build(PlannerConfig(strategy="frontier"), FakeBus())
+    assert LaserScan not in agent.subscribes and Odometry not in agent.subscribes  # two deliveries a tick saved
+    assert {LaserScan, Odometry} <= set(baseline.subscribes)
+    assert set(agent.subscribes) == set(baseline.subscribes) - {LaserScan, Odometry}
 
 
 def test_belief_state_gives_a_decision_and_a_move():
