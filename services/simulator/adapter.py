@@ -156,16 +156,20 @@ class SimulatorAdapter:
         return list(self.sim.tick_messages())
 
     def _tick_stream(self) -> Iterator[Message]:
-        """A lockstep tick's messages one by one: the scan and odometry go out before the truth's coverage is drawn.
+        """A lockstep tick's messages one by one, then its checkpoint: motion gets the tick first.
 
-        The runtime publishes each message as it comes, so motion already works on the tick while the
-        simulator adds the scan to the coverage (``Simulator.step(defer_coverage=True)``): 0.5 ms of
-        each tick's critical path.
+        The runtime publishes each message as it comes, so motion already works on the scan and the
+        odometry while the simulator adds the scan to the coverage (``Simulator.step(defer_coverage=
+        True)``) and then writes the checkpoint (fsync'd every ``checkpoint_every_ticks``). Both used
+        to come first: 0.5 ms of each tick's critical path, and 14 % of the simulator's wall time
+        in the checkpoint. A crash before the checkpoint loses no more than one between two
+        checkpoints does: the restarted simulator goes on from the last one.
         """
         self._last_publish_s = time.monotonic()
         yield self.sim.scan_message()
         yield self.sim.odometry_message()
         yield self.sim.truth_message()
+        self._checkpoint()
 
     def on_stop(self) -> None:
         """Save the final checkpoint (a disk that refuses it was already reported: nothing more to do)."""
@@ -181,7 +185,11 @@ class SimulatorAdapter:
         return self._publish_tick()
 
     def handle(self, msg: Message) -> Iterable[Message]:
-        """Step on a matching ``Twist`` (lockstep) or keep it (realtime); teleport on ``SimCommand``."""
+        """Step on a matching ``Twist`` (lockstep) or keep it (realtime); teleport on ``SimCommand``.
+
+        A lockstep step's messages come from ``_tick_stream``: the checkpoint is written once they
+        have all been taken (published), as the runtime and the in-process bus do.
+        """
         match msg:
             case Twist():
                 if self.realtime:
@@ -193,7 +201,6 @@ class SimulatorAdapter:
                     log.debug("ignoring Twist for tick %d at tick %d", msg.tick, self.sim.tick)
                     return []
                 self.sim.step(msg.v_mps, msg.w_radps, defer_coverage=True)
-                self._checkpoint()
                 return self._tick_stream()
             case MoveResult():
                 if msg.status is MoveStatus.REACHED:

@@ -11,7 +11,7 @@ from tests.fakes import FakeBus
 
 def drive(adapter: SimulatorAdapter, ticks: int, v: float = 0.2, w: float = 0.3) -> None:
     for _ in range(ticks):
-        adapter.handle(Twist(tick=adapter.sim.tick, v_mps=v, w_radps=w))
+        list(adapter.handle(Twist(tick=adapter.sim.tick, v_mps=v, w_radps=w)))  # published, as the runtime does
 
 
 def test_restart_resumes_tick_pose_odometry_and_coverage(tmp_path):
@@ -38,6 +38,19 @@ def test_a_kill_loses_at_most_one_checkpoint_period(tmp_path):
     _, second = build(config, FakeBus())
     assert second.sim.tick == 20
     assert second.sim.truth_message().distance_m <= first.sim.truth_message().distance_m
+
+
+def test_a_ticks_checkpoint_is_written_after_its_scan_and_odometry_went_out(tmp_path):
+    from services.simulator import checkpoint
+
+    _, adapter = build(SimulatorConfig(world="warehouse_mini", state_dir=str(tmp_path), checkpoint_every_ticks=1),
+                       FakeBus())
+    drive(adapter, 3)
+    stream = iter(adapter.handle(Twist(tick=3, v_mps=0.2, w_radps=0.3)))
+    assert [type(next(stream)).__name__ for _ in range(3)] == ["LaserScan", "Odometry", "TruthState"]
+    assert checkpoint.load(tmp_path)["tick"] == 3  # motion has tick 4 and is at work: the disk waits
+    assert list(stream) == []
+    assert checkpoint.load(tmp_path)["tick"] == 4
 
 
 def test_a_damaged_checkpoint_is_set_aside_and_the_previous_one_used(tmp_path):
