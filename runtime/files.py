@@ -130,6 +130,13 @@ def unframe(blob: bytes) -> bytes | None:
     return payload
 
 
+def set_aside(path: Path, suffix: str) -> Path:
+    """Rename ``path`` to ``NAME<suffix>`` (replacing an older one), so that nothing reads it again; the new path."""
+    aside = path.with_name(path.name + suffix)
+    os.replace(path, aside)
+    return aside
+
+
 def previous_path(path: Path) -> Path:
     """Where the generation before ``path`` is kept."""
     return path.with_name(path.name + ".prev")
@@ -173,8 +180,7 @@ def read_verified(path: Path | str) -> bytes | None:
                 log.warning("%s is damaged (set aside as %s); using the previous generation %s", path,
                             damaged[0], candidate.name)
             return payload
-        aside = candidate.with_name(candidate.name + ".damaged")
-        os.replace(candidate, aside)
+        aside = set_aside(candidate, ".damaged")
         damaged.append(aside.name)
         log.error("%s failed its checksum (truncated or corrupted); set aside as %s", candidate, aside.name)
     if damaged:

@@ -157,6 +157,7 @@ class PerceptionHandler:
         self.looks = LookLog(config.looks, config.views, height_px=config.panorama.height_px,
                              width_px=config.panorama.width_px)
         self._odom_yaw: dict[int, float] = {}  # odometry heading of the recent observations, by step
+        self._views_saved = 0  # views this process saved: the first save writes every segment, later ones the last
         if config.state_dir is not None:
             self._restore(config.state_dir)
 
@@ -326,7 +327,7 @@ class PerceptionHandler:
     def _save_new_view(self, result: ViewMatchResult) -> None:
         if result.is_new_view and self.config.state_dir is not None:
             try:
-                save_views(self.memory, self.config.state_dir)
+                self._views_saved = save_views(self.memory, self.config.state_dir, from_view=self._views_saved)
             except OSError as exc:
                 raise ServiceFailure(describe_os_error(exc, f"cannot save the view memory to {self.config.state_dir}")
                                      ) from exc

@@ -26,7 +26,7 @@ def test_a_lidar_only_robot_explores_end_to_end(tmp_path):
     assert metrics["distance_m"] > 1.0 and metrics["coverage_fraction"] > 0.3
     assert metrics["places"] > 5 and metrics["views"] >= 2, "views come from the range profiles"
     assert metrics["interventions"] == 0 and metrics["rejected_messages"] == 0
-    assert (out / "state" / "perception" / "views.npz").is_file()
+    assert (out / "state" / "perception" / "views" / "000000.npz").is_file()
     assert not (out / "state" / "perception" / "looks").exists(), "no camera, no looks"
 
 

@@ -1,3 +1,4 @@
+import shutil
 import threading
 
 import numpy as np
@@ -144,6 +145,7 @@ def test_restart_from_a_format_1_file_keeps_the_views(setup, caplog):
     handler.handle(_odom(0))
     handler.handle(make_scan(np.full(360, 3.0), tick=0))
     handler.handle(Mission(mission_id=1, kind=MissionKind.EXPLORE))
+    shutil.rmtree(f"{config.state_dir}/views")  # a state folder from before the segments
     np.savez(f"{config.state_dir}/views.npz", panoramas=np.asarray(handler.memory.panoramas()),
              format_version=np.int64(1))
     with caplog.at_level("WARNING"):

@@ -106,7 +106,8 @@ def test_persistence_round_trip(rig, tmp_path):
         memory.add(_pano(rig, seed))
     save_views(memory, tmp_path)
     save_progress(Progress(step=4, mission_id=2), tmp_path)
-    assert sorted(os.listdir(tmp_path)) == ["progress.json", "views.npz"]
+    assert sorted(os.listdir(tmp_path)) == ["progress.json", "views"]
+    assert sorted(os.listdir(tmp_path / "views")) == ["000000.npz"]
     restored = load_views(tmp_path, ViewMemoryConfig(), height_px=H, width_px=W)
     assert restored is not None and len(restored) == 3
     assert np.array_equal(restored.panoramas(), memory.panoramas())
@@ -124,8 +125,9 @@ def test_persistence_keeps_range_profiles(rig, tmp_path):
     memory.add(_pano(rig, 1), profile)
     memory.add(_pano(rig, 2))
     save_views(memory, tmp_path)
-    with np.load(io.BytesIO(unframe((tmp_path / "views.npz").read_bytes()))) as data:  # behind its checksum
-        assert int(data["format_version"]) == 2 and data["range_profiles"].shape == (2, W)
+    with np.load(io.BytesIO(unframe((tmp_path / "views" / "000000.npz").read_bytes()))) as data:  # behind its checksum
+        assert int(data["format_version"]) == 3 and data["range_profiles"].shape == (2, W)
+        assert int(data["first_view_id"]) == 0
     restored = load_views(tmp_path, ViewMemoryConfig(), height_px=H, width_px=W)
     assert restored is not None and restored.has_profile(0) and not restored.has_profile(1)
     assert np.array_equal(restored.profiles(), memory.profiles(), equal_nan=True)
@@ -150,13 +152,28 @@ def test_format_1_files_load_without_profiles_and_unknown_versions_are_refused(r
         load_views(tmp_path, ViewMemoryConfig(), height_px=H, width_px=W)
 
 
+def test_a_views_file_from_before_the_segments_loads_and_is_written_out_as_segments(rig, tmp_path):
+    panoramas = np.stack([_pano(rig, 1), _pano(rig, 2)])
+    profiles = np.full((2, W), 2.5, np.float32)
+    np.savez(tmp_path / "views.npz", panoramas=panoramas, range_profiles=profiles, format_version=np.int64(2))
+    memory = load_views(tmp_path, ViewMemoryConfig(), height_px=H, width_px=W)
+    assert memory is not None and len(memory) == 2 and memory.has_profile(1)
+    memory.add(_pano(rig, 3))
+    assert save_views(memory, tmp_path) == 3  # a restarted perception's first save: every segment
+    (tmp_path / "views.npz").write_bytes(b"")  # the segments are read first now: the old file is not
+    restored = load_views(tmp_path, ViewMemoryConfig(), height_px=H, width_px=W)
+    assert restored is not None and len(restored) == 3
+    assert np.array_equal(restored.panoramas(), memory.panoramas())
+    assert np.array_equal(restored.profiles(), memory.profiles(), equal_nan=True)
+
+
 def test_storage_rejects_another_canvas_and_corrupt_files(rig, tmp_path):
     memory = _memory()
     memory.add(_pano(rig, 1))
     save_views(memory, tmp_path)
     with pytest.raises(StorageError):
         load_views(tmp_path, ViewMemoryConfig(), height_px=32, width_px=W)
-    (tmp_path / "views.npz").write_bytes(b"not a zip")
+    (tmp_path / "views" / "000000.npz").write_bytes(b"not a zip")
     with pytest.raises(StorageError):
         load_views(tmp_path, ViewMemoryConfig(), height_px=H, width_px=W)
     (tmp_path / "progress.json").write_text("{")
